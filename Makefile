@@ -1,0 +1,74 @@
+# One-command set-up: `make demo` and `make test` install what is missing (Debian ROS Noetic
+# packages, a venv with the pinned requirements, a catkin workspace in .ws/) and then run.
+# Every step is guarded by a stamp so that a second run with nothing changed is quick.
+SHELL := /bin/bash
+ROOT := $(CURDIR)
+VENV := $(ROOT)/.venv
+WS := $(ROOT)/.ws
+STAMPS := $(ROOT)/.stamps
+PYTHON := $(VENV)/bin/python
+ENV := source $(ROOT)/env.sh &&
+
+APT_PACKAGES := build-essential cmake python3-venv python3-dev \
+	ros-core-dev catkin catkin-lint ros-message-generation ros-message-runtime \
+	python3-rospy python3-rostest python3-rosbag python3-roslaunch rosbash \
+	python3-rostopic python3-rosnode python3-rosparam python3-rosmsg \
+	python3-std-msgs python3-geometry-msgs python3-nav-msgs python3-sensor-msgs \
+	python3-visualization-msgs python3-diagnostic-msgs python3-diagnostic-updater \
+	python3-dynamic-reconfigure libdynamic-reconfigure-config-init-mutex-dev python3-tf2-ros \
+	ros-std-msgs ros-geometry-msgs ros-nav-msgs ros-sensor-msgs ros-visualization-msgs \
+	ros-diagnostic-msgs
+
+BUILD_INPUTS := CMakeLists.txt package.xml setup.py $(wildcard msg/*.msg cfg/*.cfg)
+PY_SOURCES := src scripts test bench bin/kmdkl-racing
+
+.PHONY: all setup build test lint unit demo models bench clean
+
+all: build
+
+setup: $(STAMPS)/apt $(STAMPS)/venv
+
+$(STAMPS)/apt: Makefile
+	@missing=$$(for p in $(APT_PACKAGES); do \
+		dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null | grep -q '^install ok installed' || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+		echo "Installing Debian packages:" $$missing; \
+		SUDO=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+		$$SUDO apt-get update -q && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -q --no-install-recommends $$missing; \
+	fi
+	@mkdir -p $(STAMPS) && touch $@
+
+$(STAMPS)/venv: requirements.txt $(STAMPS)/apt
+	@[ -x $(PYTHON) ] || /usr/bin/python3 -m venv --system-site-packages $(VENV)
+	$(PYTHON) -m pip install -q --disable-pip-version-check -r requirements.txt
+	@touch $@
+
+build: $(WS)/.built
+
+$(WS)/.built: $(BUILD_INPUTS) $(STAMPS)/venv
+	@mkdir -p $(WS)/src
+	@ln -sfn $(ROOT) $(WS)/src/kmdkl_racing
+	cd $(WS) && catkin_make -DPYTHON_EXECUTABLE=$(PYTHON) -DCATKIN_ENABLE_TESTING=ON \
+		-DCMAKE_BUILD_TYPE=Release > $(WS)/build.log 2>&1 || { tail -40 $(WS)/build.log; exit 1; }
+	@touch $@
+
+lint: build
+	$(ENV) vermin --target=3.8- --violations --no-tips --eval-annotations --backport dataclasses $(PY_SOURCES)
+	$(ENV) catkin_lint --strict -W1 --ignore missing_python_setup_dep $(ROOT)
+
+unit: build
+	$(ENV) python -m pytest
+
+test: lint unit
+
+demo: build
+	$(ENV) kmdkl-racing demo --out out/demo
+
+models: build
+	$(ENV) kmdkl-racing make-models --out config/models
+
+bench: build
+	$(ENV) python bench/mpcc.py && python bench/predict.py && python bench/estimator.py
+
+clean:
+	rm -rf $(WS) $(STAMPS) out

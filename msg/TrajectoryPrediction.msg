@@ -1,0 +1,23 @@
+# A predicted (or planned) trajectory of one car over N steps: steps 1..N after header.stamp.
+# A predictor publishes the opponent's distribution; an MPCC publishes its open-loop plan
+# with all covariances zero.
+std_msgs/Header header   # stamp: time of the state the prediction starts from (step 0)
+string predictor         # predictor name ("kmdkl", "dkl", "gpr", "dnn", "cav", "nmpc", "mpcc"...);
+                         # a fallback is named "<configured>->cav"
+float64 dt               # s, time between steps
+
+# Per-step mean, N entries each
+float64[] s              # m, progress along the centreline, wrapped to [0, lap length)
+float64[] e_lat          # m, lateral offset (positive to the left)
+float64[] e_psi          # rad, heading relative to the centreline tangent
+float64[] v_lon          # m/s, longitudinal velocity
+float64[] x              # m, map-frame position
+float64[] y              # m
+float64[] psi            # rad, map-frame heading
+
+# Per-step uncertainty
+float64[] xy_covariance  # m^2, N row-major 2x2 blocks of the (x, y) covariance (4 N entries)
+float64[] s_variance     # m^2, variance of s per step
+float64[] e_lat_variance # m^2, variance of e_lat per step
+
+float64 computation_time # s, wall time spent producing this prediction

@@ -1,0 +1,14 @@
+"""catkin_python_setup() entry: installs the ROS-free core library in src/kmdkl_racing."""
+from setuptools import setup
+from catkin_pkg.python_setup import generate_distutils_setup
+
+setup(**generate_distutils_setup(packages=[
+    "kmdkl_racing",
+    "kmdkl_racing.control",
+    "kmdkl_racing.data",
+    "kmdkl_racing.estimation",
+    "kmdkl_racing.evaluation",
+    "kmdkl_racing.prediction",
+    "kmdkl_racing.ros",
+    "kmdkl_racing.sim",
+], package_dir={"": "src"}))

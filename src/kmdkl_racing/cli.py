@@ -1,0 +1,42 @@
+"""`kmdkl-racing`: the command line of the project.
+
+Each subcommand lives next to the code it drives, in a module with `add_arguments(parser)`
+and `run(args) -> int`; this file only lists them and imports just the chosen one, so the
+command starts fast.
+"""
+import argparse
+import importlib
+import sys
+from typing import List, Optional
+
+from .errors import InputError
+
+COMMANDS = {
+    # name: (module, one-line help)
+}
+
+
+def build_parser(argv: List[str]) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="kmdkl-racing", description=__doc__.splitlines()[0])
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    subparsers.required = True
+    chosen = argv[0] if argv else None
+    for name, (module_name, help_text) in COMMANDS.items():
+        sub = subparsers.add_parser(name, help=help_text, description=help_text)
+        sub.set_defaults(module=module_name)
+        if name == chosen:
+            importlib.import_module(module_name).add_arguments(sub)
+    return parser
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
+    args = parser.parse_args(argv)
+    module = importlib.import_module(args.module)
+    try:
+        return int(module.run(args) or 0)
+    except InputError as error:
+        parser.exit(2, "kmdkl-racing %s: error: %s\n" % (args.command, error))
+    except KeyboardInterrupt:
+        parser.exit(130, "kmdkl-racing %s: interrupted\n" % args.command)

@@ -1,0 +1,144 @@
+"""The predictor interface shared by the simulator, the experiment and the ROS node.
+
+A predictor gets an `InteractionHistory` (the last M Frenet states of both cars, the OV's
+current Cartesian state, the EV's planned future) and returns a `TrajectoryDistribution`
+over steps 1..N: per-step mean and covariance in Frenet and Cartesian coordinates.
+"""
+import abc
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from ..track import Track, wrap_angle
+
+
+@dataclass
+class InteractionHistory:
+    """Everything a predictor may look at, at time `stamp`.
+
+    ev_frenet, ov_frenet: (M, 4) [s, e_lat, e_psi, v_lon], oldest first, spaced by the
+        predictor's dt, the last row being now. Shorter histories are allowed; learned
+        predictors then report `ready() == False` and the caller falls back to CAV.
+    ov_state: (6,) the OV's current Cartesian state [x, y, psi, v_lon, v_lat, w_z].
+    ev_plan: (N, 4) the EV's planned Frenet states at steps 1..N (the MPCC's previous
+        open-loop solution, re-timed to now with `align_plan`).
+    ov_plan: (N, 4) the OV's own open-loop MPCC plan (privileged, NMPC(GT) only).
+    """
+
+    stamp: float
+    ev_frenet: np.ndarray
+    ov_frenet: np.ndarray
+    ov_state: np.ndarray
+    ev_plan: Optional[np.ndarray] = None
+    ov_plan: Optional[np.ndarray] = None
+
+
+@dataclass
+class TrajectoryDistribution:
+    """The OV's predicted distribution at steps 1..N after `stamp`.
+
+    frenet_mean (N, 4) with s wrapped to the lap; frenet_cov (N, 4, 4); xy_mean (N, 2);
+    psi (N,); xy_cov (N, 2, 2) in m^2 (variances, not standard deviations); samples
+    (Q, N, 4) when the predictor is sample-based.
+    """
+
+    predictor: str
+    stamp: float
+    dt: float
+    frenet_mean: np.ndarray
+    frenet_cov: np.ndarray
+    xy_mean: np.ndarray
+    psi: np.ndarray
+    xy_cov: np.ndarray
+    computation_time: float = 0.0
+    samples: Optional[np.ndarray] = None
+
+    @property
+    def horizon(self) -> int:
+        return self.frenet_mean.shape[0]
+
+
+class Predictor(abc.ABC):
+    """Predicts the OV's trajectory distribution from the interaction history."""
+
+    name = "predictor"
+
+    def __init__(self, track: Track, horizon: int = 12, dt: float = 0.1):
+        self.track = track
+        self.horizon = int(horizon)
+        self.dt = float(dt)
+
+    @property
+    def history_length(self) -> int:
+        """Steps of history the predictor needs (1: only the current state)."""
+        return 1
+
+    def ready(self, history: InteractionHistory) -> bool:
+        return len(history.ov_frenet) >= self.history_length and len(history.ev_frenet) >= self.history_length
+
+    @abc.abstractmethod
+    def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
+        """The distribution at steps 1..N; `computation_time` is filled in by the caller's clock."""
+
+
+def distribution_from_samples(track: Track, name: str, stamp: float, dt: float, samples) -> TrajectoryDistribution:
+    """Mean and covariance of sampled Frenet trajectories by eq. (5), in Frenet and Cartesian.
+
+    samples: (Q, N, 4). The s coordinate is averaged relative to the first sample's s, so a
+    spread across the lap line does not average to the middle of the track. The Cartesian
+    covariance comes from the samples mapped through the track (no linearisation).
+    """
+    samples = np.asarray(samples, dtype=float)
+    q = samples.shape[0]
+    if q < 2:
+        raise ValueError("need at least two samples for a covariance, got %d" % q)
+    reference = samples[0, :, 0]
+    relative = samples.copy()
+    relative[..., 0] = reference + track.gap(samples[..., 0], reference)
+    mean = relative.mean(axis=0)
+    centred = relative - mean
+    frenet_cov = np.einsum("qni,qnj->nij", centred, centred) / (q - 1)
+    x, y, psi = track.to_cartesian(samples[..., 0], samples[..., 1], samples[..., 2])
+    xy = np.stack([x, y], axis=-1)
+    xy_mean = xy.mean(axis=0)
+    xy_centred = xy - xy_mean
+    xy_cov = np.einsum("qni,qnj->nij", xy_centred, xy_centred) / (q - 1)
+    psi_mean = np.arctan2(np.sin(psi).mean(axis=0), np.cos(psi).mean(axis=0))
+    mean[:, 0] = track.wrap(mean[:, 0])
+    return TrajectoryDistribution(name, stamp, dt, mean, frenet_cov, xy_mean, psi_mean, xy_cov, samples=samples)
+
+
+def distribution_with_fixed_circle(track: Track, name: str, stamp: float, dt: float, frenet_mean,
+                                   sigma: float) -> TrajectoryDistribution:
+    """A deterministic trajectory with the fixed circular uncertainty the paper gives CAV and NMPC."""
+    mean = np.asarray(frenet_mean, dtype=float).copy()
+    mean[:, 0] = track.wrap(mean[:, 0])
+    n = mean.shape[0]
+    x, y, psi = track.to_cartesian(mean[:, 0], mean[:, 1], mean[:, 2])
+    variance = sigma ** 2
+    frenet_cov = np.tile(np.diag([variance, variance, 0.0, 0.0]), (n, 1, 1))
+    xy_cov = np.tile(variance * np.eye(2), (n, 1, 1))
+    return TrajectoryDistribution(name, stamp, dt, mean, frenet_cov, np.column_stack([x, y]), psi, xy_cov)
+
+
+def align_plan(track: Track, plan_stamp: float, plan_dt: float, plan_frenet, stamp: float,
+               horizon: int, dt: float) -> np.ndarray:
+    """Re-time a planned Frenet trajectory to steps 1..horizon after `stamp`.
+
+    plan_frenet (P, 4) holds the plan's states at plan_stamp + plan_dt * (0..P-1). The plan
+    is linearly interpolated (s unwrapped), and continued at its last speed past its end.
+    """
+    plan = np.asarray(plan_frenet, dtype=float)
+    s = plan[0, 0] + np.concatenate([[0.0], np.cumsum(track.gap(plan[1:, 0], plan[:-1, 0]))])
+    plan_times = plan_stamp + plan_dt * np.arange(plan.shape[0])
+    times = stamp + dt * np.arange(1, horizon + 1)
+    out = np.empty((horizon, 4))
+    columns = [s, plan[:, 1], np.unwrap(plan[:, 2]), plan[:, 3]]
+    for i, column in enumerate(columns):
+        out[:, i] = np.interp(times, plan_times, column)
+    beyond = times > plan_times[-1]
+    out[beyond, 0] = s[-1] + (times[beyond] - plan_times[-1]) * max(plan[-1, 3], 0.0)
+    out[:, 0] = track.wrap(out[:, 0])
+    out[:, 2] = wrap_angle(out[:, 2])
+    return out

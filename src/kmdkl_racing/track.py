@@ -1,0 +1,286 @@
+"""Track geometry: a closed centreline of straights and circular arcs, and the Frenet frame.
+
+The centreline is piecewise-constant curvature, so every quantity has a closed form. The
+per-segment pose formula (`_segment_pose`) is written once against a small math backend and
+evaluated with numpy (simulator, features, plots) and with CasADi (MPCC), so the two
+cannot drift apart.
+"""
+import math
+from dataclasses import dataclass
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+import yaml
+
+from .errors import InputError
+
+CLOSURE_POSITION_TOLERANCE = 0.01  # m
+CLOSURE_HEADING_TOLERANCE = 0.01  # rad
+
+
+class TrackError(InputError):
+    """A track description that cannot be used, with the reason in the message."""
+
+
+def wrap_angle(angle):
+    """Wrap angles into [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One piece of centreline: a straight (curvature 0) or an arc of constant curvature."""
+
+    length: float
+    curvature: float
+    s_start: float
+    x0: float
+    y0: float
+    heading0: float
+
+    @property
+    def s_end(self) -> float:
+        return self.s_start + self.length
+
+
+def _segment_pose(segment: Segment, ds, sin, cos):
+    """Centreline pose `ds` metres into `segment`; `sin`/`cos` pick numpy or CasADi."""
+    k = segment.curvature
+    c0, s0 = math.cos(segment.heading0), math.sin(segment.heading0)
+    if k == 0.0:
+        along, across = ds, 0.0 * ds
+    else:
+        along, across = sin(k * ds) / k, (1.0 - cos(k * ds)) / k
+    x = segment.x0 + c0 * along - s0 * across
+    y = segment.y0 + s0 * along + c0 * across
+    heading = segment.heading0 + k * ds
+    return x, y, heading
+
+
+class Track:
+    """A closed race track of constant width around a centreline of straights and arcs.
+
+    All numeric methods take scalars or numpy arrays and broadcast. `s` is progress along the
+    centreline, `e_lat` the signed lateral offset (positive to the left), `e_psi` the heading
+    relative to the centreline tangent.
+    """
+
+    def __init__(self, name: str, width: float, segments: Sequence[Tuple[float, Optional[float]]],
+                 start: Tuple[float, float, float] = (0.0, 0.0, 0.0)):
+        self.name = name
+        self.width = float(width)
+        built: List[Segment] = []
+        x, y, heading = (float(v) for v in start)
+        s = 0.0
+        for length, radius in segments:
+            curvature = 0.0 if radius is None else 1.0 / float(radius)
+            segment = Segment(float(length), curvature, s, x, y, heading)
+            built.append(segment)
+            x, y, heading = _segment_pose(segment, segment.length, math.sin, math.cos)
+            s += segment.length
+        self.segments: Tuple[Segment, ...] = tuple(built)
+        self.length = s
+        self._check_closed(start, (x, y, heading))
+        self._s_starts = np.array([seg.s_start for seg in self.segments])
+        self._curvatures = np.array([seg.curvature for seg in self.segments])
+
+    def _check_closed(self, start, end) -> None:
+        gap = math.hypot(end[0] - start[0], end[1] - start[1])
+        turn = float(wrap_angle(end[2] - start[2]))
+        if gap > CLOSURE_POSITION_TOLERANCE or abs(turn) > CLOSURE_HEADING_TOLERANCE:
+            raise TrackError(
+                "track '%s' does not close into a loop: the last segment ends %.4f m and %.4f rad "
+                "away from the start (tolerances %.2f m, %.2f rad)"
+                % (self.name, gap, turn, CLOSURE_POSITION_TOLERANCE, CLOSURE_HEADING_TOLERANCE))
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_yaml(cls, path) -> "Track":
+        """Load a track from the YAML schema documented in config/tracks/l_shape.yaml."""
+        try:
+            with open(path) as handle:
+                data = yaml.safe_load(handle)
+        except OSError as error:
+            raise TrackError("cannot read track file %s: %s" % (path, error)) from error
+        except yaml.YAMLError as error:
+            raise TrackError("track file %s is not valid YAML: %s" % (path, error)) from error
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<dict>") -> "Track":
+        """Validate a parsed track description; every problem names the field at fault."""
+        if not isinstance(data, dict):
+            raise TrackError("%s: a track must be a mapping with name, width and segments" % source)
+        unknown = set(data) - {"name", "width", "segments", "start"}
+        if unknown:
+            raise TrackError("%s: unknown track field(s) %s" % (source, sorted(unknown)))
+        name = str(data.get("name", "track"))
+        width = _positive_number(data.get("width"), "%s: width" % source)
+        raw_segments = data.get("segments")
+        if not isinstance(raw_segments, list) or not raw_segments:
+            raise TrackError("%s: segments must be a non-empty list" % source)
+        segments = []
+        for index, raw in enumerate(raw_segments):
+            where = "%s: segment %d" % (source, index)
+            if not isinstance(raw, dict):
+                raise TrackError("%s must be a mapping like {length: 2.3} or {length: 3.14, radius: 1.0}"
+                                 % where)
+            unknown = set(raw) - {"length", "radius"}
+            if unknown:
+                raise TrackError("%s has unknown field(s) %s" % (where, sorted(unknown)))
+            length = _positive_number(raw.get("length"), "%s length" % where)
+            radius = raw.get("radius")
+            if radius is not None:
+                radius = _number(radius, "%s radius" % where)
+                if radius == 0.0:
+                    raise TrackError("%s radius must be non-zero (omit it for a straight)" % where)
+                if abs(radius) <= width / 2.0:
+                    raise TrackError("%s radius %.3f m is not larger than half the track width %.3f m"
+                                     % (where, abs(radius), width / 2.0))
+            segments.append((length, radius))
+        start = data.get("start", {}) or {}
+        if not isinstance(start, dict) or set(start) - {"x", "y", "heading"}:
+            raise TrackError("%s: start must be a mapping with x, y, heading" % source)
+        start_pose = tuple(_number(start.get(key, 0.0), "%s: start %s" % (source, key))
+                           for key in ("x", "y", "heading"))
+        return cls(name, width, segments, start_pose)
+
+    # ------------------------------------------------------------------ progress helpers
+    def wrap(self, s):
+        """Wrap progress into [0, length)."""
+        wrapped = np.mod(s, self.length)
+        return np.where(wrapped >= self.length, 0.0, wrapped)
+
+    def gap(self, s_a, s_b):
+        """s_a - s_b wrapped into [-length/2, length/2): how far a is ahead of b."""
+        half = self.length / 2.0
+        return np.mod(np.asarray(s_a) - np.asarray(s_b) + half, self.length) - half
+
+    def _segment_index(self, s_wrapped):
+        index = np.searchsorted(self._s_starts, s_wrapped, side="right") - 1
+        return np.clip(index, 0, len(self.segments) - 1)
+
+    def curvature(self, s):
+        """Signed curvature eta(s): 1/radius on arcs (positive turning left), 0 on straights."""
+        return self._curvatures[self._segment_index(self.wrap(s))]
+
+    # ------------------------------------------------------------------ Frenet frame
+    def centerline(self, s):
+        """Centreline position and tangent heading at progress s: (x, y, heading)."""
+        s = self.wrap(np.asarray(s, dtype=float))
+        index = self._segment_index(s)
+        x = np.empty_like(s)
+        y = np.empty_like(s)
+        heading = np.empty_like(s)
+        for i, segment in enumerate(self.segments):
+            mask = index == i
+            if np.any(mask):
+                x[mask], y[mask], heading[mask] = _segment_pose(
+                    segment, s[mask] - segment.s_start, np.sin, np.cos)
+        return x, y, wrap_angle(heading)
+
+    def to_cartesian(self, s, e_lat, e_psi):
+        """Frenet (s, e_lat, e_psi) to Cartesian (x, y, psi)."""
+        s, e_lat, e_psi = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (s, e_lat, e_psi)))
+        xc, yc, heading = self.centerline(s)
+        x = xc - e_lat * np.sin(heading)
+        y = yc + e_lat * np.cos(heading)
+        return x, y, wrap_angle(heading + e_psi)
+
+    def to_frenet(self, x, y, psi, near_s=None):
+        """Cartesian (x, y, psi) to Frenet (s, e_lat, e_psi) by projection onto the nearest segment.
+
+        Exact inverse of `to_cartesian` for points within the track width (the width is
+        smaller than twice every radius, and no two parts of the L-shape come that close).
+        `near_s` (same shape, optional) keeps the projection within a quarter lap of a
+        known progress, so that points far off the track (an extrapolated prediction) do
+        not jump to a neighbouring part of the track.
+        """
+        x, y, psi = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, psi)))
+        best_distance = np.full(x.shape, np.inf)
+        best_s = np.zeros(x.shape)
+        for segment in self.segments:
+            ds = self._project(segment, x, y)
+            fx, fy, _ = _segment_pose(segment, ds, np.sin, np.cos)
+            distance = np.hypot(x - fx, y - fy)
+            if near_s is not None:
+                far = np.abs(self.gap(segment.s_start + ds, near_s)) > self.length / 4.0
+                distance = np.where(far, distance + self.length, distance)
+            closer = distance < best_distance
+            best_distance = np.where(closer, distance, best_distance)
+            best_s = np.where(closer, segment.s_start + ds, best_s)
+        s = self.wrap(best_s)
+        xc, yc, heading = self.centerline(s)
+        e_lat = -(x - xc) * np.sin(heading) + (y - yc) * np.cos(heading)
+        return s, e_lat, wrap_angle(psi - heading)
+
+    @staticmethod
+    def _project(segment: Segment, x, y):
+        """Distance along `segment` of the foot of the perpendicular from (x, y), clamped."""
+        c0, s0 = math.cos(segment.heading0), math.sin(segment.heading0)
+        dx, dy = x - segment.x0, y - segment.y0
+        k = segment.curvature
+        if k == 0.0:
+            ds = dx * c0 + dy * s0
+        else:
+            # centre of the arc is 1/k along the left normal; measure the swept angle from
+            # the start, centred on the arc's midpoint so both ends clamp correctly.
+            cx, cy = -s0 / k, c0 / k
+            angle = np.arctan2(dy - cy, dx - cx) - math.atan2(-cy, -cx)
+            half_sweep = abs(k) * segment.length / 2.0
+            swept = wrap_angle(math.copysign(1.0, k) * angle - half_sweep) + half_sweep
+            ds = swept / abs(k)
+        return np.clip(ds, 0.0, segment.length)
+
+    # ------------------------------------------------------------------ CasADi geometry
+    def casadi_centerline(self, s):
+        """CasADi expressions (x, y, heading) of the centreline at symbolic progress s.
+
+        Same per-segment formula as `centerline`; s is wrapped into the lap first. The
+        heading is continuous within a lap (it is not wrapped into [-pi, pi)).
+        """
+        import casadi
+
+        s_wrapped = s - self.length * casadi.floor(s / self.length)
+        last = self.segments[-1]
+        pose = _segment_pose(last, s_wrapped - last.s_start, casadi.sin, casadi.cos)
+        for segment in reversed(self.segments[:-1]):
+            here = _segment_pose(segment, s_wrapped - segment.s_start, casadi.sin, casadi.cos)
+            inside = s_wrapped < segment.s_end
+            pose = tuple(casadi.if_else(inside, a, b) for a, b in zip(here, pose))
+        return pose
+
+    def casadi_curvature(self, s):
+        """CasADi expression of the piecewise-constant curvature at symbolic progress s."""
+        import casadi
+
+        s_wrapped = s - self.length * casadi.floor(s / self.length)
+        value = self.segments[-1].curvature
+        for segment in reversed(self.segments[:-1]):
+            value = casadi.if_else(s_wrapped < segment.s_end, segment.curvature, value)
+        return value
+
+    # ------------------------------------------------------------------ drawing helpers
+    def boundaries(self, spacing: float = 0.02) -> Dict[str, np.ndarray]:
+        """Closed polylines (n x 2) of the centreline and the left and right track edges."""
+        s = np.linspace(0.0, self.length, max(int(self.length / spacing), 8) + 1)
+        s[-1] = 0.0
+        half = self.width / 2.0
+        lines = {}
+        for key, offset in (("center", 0.0), ("left", half), ("right", -half)):
+            x, y, _ = self.to_cartesian(s, offset, 0.0)
+            lines[key] = np.column_stack([x, y])
+        return lines
+
+
+def _number(value, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise TrackError("%s must be a finite number, got %r" % (what, value))
+    return float(value)
+
+
+def _positive_number(value, what: str) -> float:
+    number = _number(value, what)
+    if number <= 0.0:
+        raise TrackError("%s must be positive, got %r" % (what, value))
+    return number
