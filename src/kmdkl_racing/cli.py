@@ -13,6 +13,7 @@ from .errors import InputError
 
 COMMANDS = {
     # name: (module, one-line help)
+    "extract-bag": ("kmdkl_racing.data.bag", "turn recorded rosbags into a training dataset"),
 }
 
 
