@@ -3,6 +3,7 @@ project(kmdkl_racing)
 
 find_package(catkin REQUIRED COMPONENTS
   diagnostic_msgs
+  dynamic_reconfigure
   geometry_msgs
   message_generation
   nav_msgs
@@ -20,8 +21,14 @@ add_message_files(FILES
 )
 generate_messages(DEPENDENCIES std_msgs)
 
+generate_dynamic_reconfigure_options(
+  cfg/MPCCNode.cfg
+  cfg/PredictorNode.cfg
+)
+
 catkin_package(CATKIN_DEPENDS
   diagnostic_msgs
+  dynamic_reconfigure
   geometry_msgs
   message_runtime
   nav_msgs
