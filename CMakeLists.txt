@@ -39,6 +39,7 @@ catkin_package(CATKIN_DEPENDS
 
 # ROS nodes (one line each, sorted)
 catkin_install_python(PROGRAMS
+  scripts/ackermann_adapter
   scripts/track_publisher
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 catkin_install_python(PROGRAMS bin/kmdkl-racing
