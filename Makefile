@@ -54,7 +54,7 @@ $(WS)/.built: $(BUILD_INPUTS) $(STAMPS)/venv
 
 lint: build
 	$(ENV) vermin --target=3.8- --violations --no-tips --eval-annotations --backport dataclasses $(PY_SOURCES)
-	$(ENV) catkin_lint --strict -W1 --ignore missing_python_setup_dep $(ROOT)
+	$(ENV) catkin_lint --offline --strict -W1 --ignore missing_python_setup_dep $(ROOT)
 
 unit: build
 	$(ENV) python -m pytest
