@@ -1,0 +1,34 @@
+# Head-to-head simulator (kmdkl_racing.sim): physics, contacts, races, starting positions.
+# The docstrings of kmdkl_racing.sim.world and kmdkl_racing.sim.race explain each setting.
+world:
+  dt: 0.01                  # s, physics step (RK4; the yaw dynamics need <= ~0.03 s)
+  substeps: 1               # RK4 substeps per physics step
+  restitution: 0.3          # car-to-car normal restitution of the contact impulse
+  contact_gap: 0.5          # s without contact that separates two collision episodes
+  # A collision episode is major if any of these is exceeded (otherwise it is minor):
+  major_normal_speed: 0.6   # m/s, approach speed along the contact normal at a contact
+  major_depth: 0.05         # m, penetration depth of the footprints at a contact
+  major_heading_error: 1.0  # rad, |e_psi| that a car reaches within major_window (spun round)
+  major_window: 1.0         # s after the first contact in which a car spun or pushed off the track counts
+
+race:
+  laps: 3                   # the race ends after the EV's laps ...
+  stop_on_major: true       # ... or at the first major collision
+  time_limit_per_lap: 30.0  # s; a race that takes longer than laps x this stops ("time_limit")
+  control_rate: 20.0        # Hz, both cars' MPCC
+  prediction_rate: 10.0     # Hz, the EV's predictor (a whole multiple of the control period)
+  overtake_hold: 1.0        # s the EV must stay ahead after passing for an overtake to count
+  ego_mpcc: mpcc_ego.yaml                   # under config/
+  opponent_mpcc: mpcc_opponent_{policy}.yaml  # under config/, {policy} filled in
+  # Wall-time cap per MPCC solve (s), replacing solver.max_wall_time of the MPCC YAMLs.
+  # Simulated time stands still while a car computes, so a tight wall-time cap would only
+  # make races depend on the machine's load; the iteration cap (solver.max_iter) still
+  # bounds every solve, and the measured solve times are reported. null keeps the YAMLs'.
+  solver_time_limit: 1.0
+
+# Random starting grid (seeded): the OV anywhere on the lap, the EV `gap` m of centreline
+# behind it, each at its own lateral offset, aligned with the track and already moving.
+start:
+  gap: [0.6, 2.5]           # m
+  lateral: [-0.45, 0.45]    # m, e_lat of each car (track half width 0.85 m)
+  speed: [0.8, 1.3]         # m/s, v_lon of each car

@@ -1,0 +1,90 @@
+"""`kmdkl-racing race`: one head-to-head race, written as DIR/result.json, DIR/log.npz and DIR/race.png."""
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..track import Track
+from .race import RaceConfig, RaceOutcome, Racer
+
+RESULT_FILE, LOG_FILE, PLOT_FILE = "result.json", "log.npz", "race.png"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--policy", default="aggressive", help="OV policy: aggressive, passive or cooperative")
+    parser.add_argument("--predictor", default="cav", help="the EV's predictor (see prediction.registry)")
+    parser.add_argument("--model-dir", help="directory of a learned predictor's model")
+    parser.add_argument("--laps", type=int, help="EV laps to race (default: config/sim.yaml)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the starting grid")
+    parser.add_argument("--track", help="track YAML (default: config/tracks/l_shape.yaml)")
+    parser.add_argument("--config", help="simulator YAML (default: config/sim.yaml)")
+    parser.add_argument("--max-duration", type=float, help="stop the race after this many simulated seconds")
+    parser.add_argument("--continue-after-major", action="store_true",
+                        help="keep racing after a major collision instead of ending the race")
+    parser.add_argument("--out", required=True, help="output directory")
+
+
+def config_from_args(args) -> RaceConfig:
+    """The RaceConfig of the race/generate command line (every flag validated)."""
+    overrides = {"policy": args.policy, "seed": args.seed}
+    if getattr(args, "predictor", None):
+        overrides["predictor"] = args.predictor
+    if getattr(args, "model_dir", None):
+        overrides["predictor_options"] = {"model_dir": args.model_dir}
+    if args.laps is not None:
+        overrides["laps"] = args.laps
+    if args.track:
+        Track.from_yaml(args.track)
+        overrides["track_path"] = str(Path(args.track).resolve())
+    if getattr(args, "max_duration", None) is not None:
+        overrides["max_duration"] = args.max_duration
+    if getattr(args, "continue_after_major", False):
+        overrides["stop_on_major"] = False
+    return RaceConfig.from_yaml(args.config, **overrides)
+
+
+def writable_directory(path) -> Path:
+    """Create `path` if needed and check that files can be written there (InputError if not)."""
+    directory = Path(path)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        probe = directory / ".write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as error:
+        raise InputError("cannot write to output directory %s: %s" % (directory, error)) from error
+    return directory
+
+
+def write_outputs(outcome: RaceOutcome, track: Track, directory) -> Path:
+    """result.json, log.npz (every array of the race log) and race.png in `directory`."""
+    from .plot import plot_race
+
+    directory = writable_directory(directory)
+    with open(directory / RESULT_FILE, "w") as handle:
+        json.dump(outcome.result, handle, indent=1, sort_keys=True)
+    np.savez_compressed(directory / LOG_FILE, **outcome.log)
+    plot_race(track, outcome.log, outcome.result, directory / PLOT_FILE)
+    return directory
+
+
+def summary_line(result: dict) -> str:
+    solve = result["solve_time_ms"]
+    return ("%s vs %s OV (seed %d): %d/%d laps in %.1f s (%s), %d overtake(s), %d minor / %d major collision(s), "
+            "EV left track: %s, EV solve p50/p99/max %.1f/%.1f/%.1f ms"
+            % (result["predictor"], result["policy"], result["seed"], result["laps_completed"], result["laps"],
+               result["duration_s"], result["end_reason"], result["overtakes"], result["collisions_minor"],
+               result["collisions_major"], result["ev_left_track"], solve["p50"] or 0.0, solve["p99"] or 0.0,
+               solve["max"] or 0.0))
+
+
+def run(args) -> int:
+    config = config_from_args(args)
+    out = writable_directory(args.out)
+    racer = Racer()
+    outcome = racer.run(config)
+    write_outputs(outcome, racer.track(config), out)
+    print(summary_line(outcome.result))
+    print("wrote %s" % ", ".join(str(out / name) for name in (RESULT_FILE, LOG_FILE, PLOT_FILE)))
+    return 0
