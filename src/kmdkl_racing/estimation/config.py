@@ -1,0 +1,91 @@
+"""Settings of the state estimator (config/estimator.yaml): noise it assumes, timing, gating, smoother."""
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Optional
+
+import yaml
+
+from ..errors import InputError
+from ..paths import config_path
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Every number the estimator uses; the YAML file documents each one."""
+
+    # pose source (Cartographer)
+    pose_position_sigma: float = 0.015
+    pose_heading_sigma: float = 0.01
+    pose_huber_k: float = 3.0
+    # IMU
+    imu_rate: float = 100.0
+    accel_sigma: float = 0.1
+    gyro_sigma: float = 0.01
+    accel_bias_sigma: float = 0.1
+    gyro_bias_sigma: float = 0.02
+    accel_bias_walk: float = 0.005
+    gyro_bias_walk: float = 0.0005
+    # wheel speed
+    wheel_sigma: float = 0.03
+    wheel_compensation_accel: float = 0.5
+    # motion model
+    kinematic_position_sigma: float = 0.002
+    kinematic_heading_sigma: float = 0.005
+    velocity_process_sigma: float = 0.02
+    yaw_rate_mean_sigma: float = 0.02
+    yaw_accel_sigma: float = 3.0
+    no_imu_accel_sigma: float = 3.0
+    initial_speed_sigma: float = 1.0
+    initial_lateral_speed_sigma: float = 0.3
+    initial_yaw_rate_sigma: float = 1.0
+    # timing
+    lag: float = 0.5
+    node_period: float = 0.025
+    min_node_interval: float = 0.005
+    max_pose_gap: float = 0.1
+    max_wait: float = 0.05
+    max_extrapolation: float = 0.5
+    time_jump_reset: float = 1.0
+    pose_timeout: float = 0.2
+    imu_timeout: float = 0.05
+    wheel_timeout: float = 0.1
+    # pose jumps
+    gate_chi2: float = 16.27
+    relocalise_after: float = 0.5
+
+    @classmethod
+    def from_dict(cls, data: Optional[dict], where: str = "estimator") -> "EstimatorConfig":
+        data = {} if data is None else data
+        if not isinstance(data, dict):
+            raise InputError("%s must be a mapping, got %r" % (where, data))
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise InputError("%s: unknown key(s) %s; known: %s" % (where, unknown, sorted(known)))
+        values = {}
+        for key, value in data.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise InputError("%s: %s must be a finite number >= 0, got %r" % (where, key, value))
+            values[key] = float(value)
+        config = cls(**values)
+        for key in ("pose_position_sigma", "pose_heading_sigma", "accel_sigma", "gyro_sigma", "wheel_sigma",
+                    "imu_rate", "lag", "node_period", "kinematic_position_sigma", "kinematic_heading_sigma",
+                    "yaw_accel_sigma", "no_imu_accel_sigma", "gate_chi2"):
+            if getattr(config, key) <= 0.0:
+                raise InputError("%s: %s must be positive" % (where, key))
+        if config.lag < 4.0 * config.node_period:
+            raise InputError("%s: lag (%.3f s) must span at least 4 node periods" % (where, config.lag))
+        return config
+
+    @classmethod
+    def from_yaml(cls, path=None) -> "EstimatorConfig":
+        path = path or config_path("estimator.yaml")
+        try:
+            with open(path) as handle:
+                data = yaml.safe_load(handle)
+        except (OSError, yaml.YAMLError) as error:
+            raise InputError("cannot read estimator config %s: %s" % (path, error)) from error
+        return cls.from_dict(data, str(path))
+
+    def to_dict(self) -> dict:
+        return asdict(self)

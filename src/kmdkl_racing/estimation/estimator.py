@@ -1,0 +1,569 @@
+"""The car's state estimator: a GTSAM fixed-lag smoother over pose, IMU and wheel-speed readings.
+
+ROS-free: the ROS node feeds readings (`add_pose`, `add_imu`, `add_wheel`, float64 stamps),
+calls `update(now)` and publishes `predict(now)`.
+
+Graph. A state node S = [x, y, psi, v_lon, v_lat, w_z, b_ax, b_ay, b_gz] (see `factors`) is
+created at every pose stamp, and every `node_period` from the IMU/wheel data alone while no
+pose comes (dead reckoning). Consecutive nodes are joined by the motion factor
+(kinematics, the integrated IMU or a velocity random walk when the IMU was silent, the bias
+random walk). A pose reading is a prior on x, y, psi of its node with a Huber-robust noise
+model; a wheel speed is a prior on v_lon of the nearest node, moved to the node's time with
+the measured acceleration. The smoother is gtsam.IncrementalFixedLagSmoother (iSAM2
+underneath) with a window of `lag` s; older nodes are marginalised.
+
+Timing. Readings are buffered by stamp. A pose becomes a node once the IMU has covered its
+stamp (or after `max_wait`, or at once while the IMU is silent), so a late pose (the
+localisation's latency) meets the IMU data it needs. Readings that arrive after their node
+was made: a pose is attached to the nearest node inside the window (motion-compensated,
+noise inflated), a wheel speed likewise; an IMU reading older than the newest node is
+dropped and counted. Anything older than the window is dropped and counted. A stamp that
+goes back by more than `time_jump_reset` s (a bag loop, a restarted simulation) resets the
+estimator.
+
+Pose jumps (a relocalisation of Cartographer). Each pose is gated on the Mahalanobis
+distance of its innovation against the predicted pose (chi-square `gate_chi2`, 3 dof);
+gated poses are left out and counted. If every pose is gated for `relocalise_after` s, the
+jump is taken to be real: the smoother restarts at the new pose, velocity and bias kept.
+Below the gate the Huber loss down-weights outliers.
+
+Output. `latest()` is the newest smoothed node; `predict(t)` integrates the IMU readings
+after it up to t (the rate the node publishes at) and grows the covariance; past
+`max_extrapolation` it returns None. The 6x6 covariance is the joint marginal of [x, y, psi,
+v_lon, v_lat, w_z] (x, y in the map frame). `health(now)` reports per-sensor rates,
+silence, late and invalid readings, gated jumps and relocalisations for diagnostics.
+
+Linearisation and cost. The motion and wheel factors are linearised once, when they are
+added (`factors.MotionModel.linearize`), at the propagated value of the new node, and enter
+the graph as gtsam.LinearContainerFactor, so iSAM2 never calls back into Python. The pose
+priors are built-in PriorFactorVector with the Huber model, weighted at the same point (by
+the innovation). iSAM2's relinearisation is off: it could not change the linear factors and
+a relinearisation re-eliminates the whole window (~5 ms); an update costs ~0.2-0.4 ms.
+"""
+import bisect
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Deque, Dict, List, Optional
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import S
+
+from .config import EstimatorConfig
+from .factors import STATE_DIM, MotionModel, SampledSignal, propagate, wrap
+from .measurements import ImuMeasurement, PoseMeasurement, WheelSpeedMeasurement
+
+SENSORS = ("pose", "imu", "wheel")
+_LOOSE_SIGMA = 1e3  # the components a partial prior leaves free
+_RATE_WINDOW = 1.0  # s of stamps over which a sensor's rate is measured
+_V_LON = 3
+_BIAS = slice(6, 9)
+
+
+@dataclass
+class EstimatedState:
+    """The state of the car at `stamp` with its covariance."""
+
+    stamp: float
+    state: np.ndarray          # (6,) [x, y, psi, v_lon, v_lat, w_z], psi in [-pi, pi)
+    covariance: np.ndarray     # (6, 6), x/y in the map frame
+    bias: np.ndarray           # (3,) IMU bias [b_ax, b_ay, b_gz]
+    extrapolated: float = 0.0  # s predicted past the newest smoothed node
+
+
+@dataclass
+class SensorHealth:
+    name: str
+    received: int = 0
+    invalid: int = 0
+    late: int = 0
+    rate: float = 0.0
+    age: float = math.inf      # s since the newest stamp
+    silent: bool = True
+
+
+@dataclass
+class EstimatorHealth:
+    """What the diagnostics report; `problems` is empty when everything is fine."""
+
+    initialized: bool
+    sensors: Dict[str, SensorHealth]
+    nodes: int
+    gated_poses: int
+    last_gated_stamp: Optional[float]
+    relocalisations: int
+    resets: int
+    smoother_failures: int
+    last_update_ms: float
+    state_age: float
+    problems: List[str] = field(default_factory=list)
+
+
+@dataclass
+class _Node:
+    index: int
+    stamp: float
+    value: np.ndarray   # (9,) the value the node was created with
+
+
+@dataclass
+class _SensorLog:
+    received: int = 0
+    invalid: int = 0
+    late: int = 0
+    newest: float = -math.inf
+    recent: Deque[float] = field(default_factory=lambda: deque(maxlen=400))
+
+
+def _state6(value: np.ndarray) -> np.ndarray:
+    state = np.array(value[:6], dtype=float)
+    state[2] = wrap(state[2])
+    return state
+
+
+class StateEstimator:
+    """Estimates [x, y, psi, v_lon, v_lat, w_z] with covariance from pose, IMU and wheel speed."""
+
+    def __init__(self, config: EstimatorConfig = EstimatorConfig()):
+        self.config = config
+        c = config
+        self._pose_sigmas = np.full(STATE_DIM, _LOOSE_SIGMA)
+        self._pose_sigmas[:3] = (c.pose_position_sigma, c.pose_position_sigma, c.pose_heading_sigma)
+        self._pose_variance = np.diag(self._pose_sigmas[:3] ** 2)
+        self._imu_period = 1.0 / c.imu_rate
+        self._initial_bias_variance = np.array([c.accel_bias_sigma, c.accel_bias_sigma, c.gyro_bias_sigma]) ** 2
+        self._logs = {name: _SensorLog() for name in SENSORS}
+        self.gated_poses = 0
+        self.last_gated_stamp: Optional[float] = None
+        self.relocalisations = 0
+        self.resets = 0
+        self.smoother_failures = 0
+        self.last_update_ms = 0.0
+        self._clear()
+
+    # ------------------------------------------------------------------ state
+    def _clear(self) -> None:
+        self._smoother = None
+        self._nodes: Deque[_Node] = deque()
+        self._next_index = 0
+        self._imu = SampledSignal()
+        self._wheel = SampledSignal()
+        self._pending_poses: List[PoseMeasurement] = []
+        self._late_poses: List[PoseMeasurement] = []
+        self._pending_wheel: List[WheelSpeedMeasurement] = []
+        self._latest: Optional[EstimatedState] = None
+        self._latest_value: Optional[np.ndarray] = None
+        self._latest_cov: Optional[np.ndarray] = None
+        self._smoothed_index = -1
+        self._gate_streak_start: Optional[float] = None
+        self._last_gated_pose: Optional[PoseMeasurement] = None
+        self._newest_stamp = -math.inf
+        self._now = -math.inf
+
+    def reset(self) -> None:
+        """Forget everything but the counters; the next pose starts a new estimate."""
+        self._clear()
+        self.resets += 1
+
+    @property
+    def initialized(self) -> bool:
+        return self._latest is not None
+
+    # ------------------------------------------------------------------ inputs
+    def _accept(self, name: str, stamp: float, finite: bool) -> bool:
+        log = self._logs[name]
+        if not finite:
+            log.invalid += 1
+            return False
+        if stamp < self._newest_stamp - self.config.time_jump_reset:
+            self.reset()
+        log.received += 1
+        log.newest = max(log.newest, stamp)
+        log.recent.append(stamp)
+        self._newest_stamp = max(self._newest_stamp, stamp)
+        return True
+
+    def add_pose(self, reading: PoseMeasurement) -> bool:
+        """Buffer a pose; False (and counted invalid) when it has a NaN/inf."""
+        if not self._accept("pose", reading.stamp, reading.is_finite()):
+            return False
+        stamps = [p.stamp for p in self._pending_poses]
+        self._pending_poses.insert(bisect.bisect_right(stamps, reading.stamp), reading)
+        return True
+
+    def add_imu(self, reading: ImuMeasurement) -> bool:
+        """Buffer an IMU reading; one older than the newest node is counted late and dropped."""
+        if not self._accept("imu", reading.stamp, reading.is_finite()):
+            return False
+        if self._nodes and reading.stamp < self._nodes[-1].stamp:
+            self._logs["imu"].late += 1
+            return False
+        self._imu.add(reading.stamp, (reading.accel_x, reading.accel_y, reading.yaw_rate))
+        return True
+
+    def add_wheel(self, reading: WheelSpeedMeasurement) -> bool:
+        """Buffer a wheel speed (attached to its nearest node at the next update)."""
+        if not self._accept("wheel", reading.stamp, reading.is_finite()):
+            return False
+        self._wheel.add(reading.stamp, (reading.speed,))
+        self._pending_wheel.append(reading)
+        return True
+
+    def _alive(self, name: str, now: float) -> bool:
+        timeout = {"pose": self.config.pose_timeout, "imu": self.config.imu_timeout,
+                   "wheel": self.config.wheel_timeout}[name]
+        return now - self._logs[name].newest <= timeout
+
+    # ------------------------------------------------------------------ the update
+    def update(self, now: Optional[float] = None) -> bool:
+        """Turn buffered readings into factors and run one smoother update; True if it ran.
+
+        `now` is the current time on the readings' clock (ROS time); without it the newest
+        stamp is used.
+        """
+        self._now = max(self._now, self._newest_stamp if now is None else float(now))
+        now = self._now
+        started = time.perf_counter()
+        if self._smoother is None:
+            if not self._pending_poses:
+                return False
+            self._initialise_at_pose(self._pending_poses.pop(0))
+        graph = gtsam.NonlinearFactorGraph()
+        values = gtsam.Values()
+        stamps = {}
+        self._add_pose_nodes(now, graph, values, stamps)
+        self._add_dead_reckoning_nodes(now, graph, values, stamps)
+        self._attach_late_poses(graph)
+        self._attach_wheel(graph)
+        ran = False
+        if graph.size() > 0:
+            ran = self._run_smoother(graph, values, stamps)
+        self._relocalise_if_jumped()
+        self._prune()
+        if ran:
+            self.last_update_ms = (time.perf_counter() - started) * 1e3
+        return ran
+
+    def _initialise_at_pose(self, pose: PoseMeasurement) -> None:
+        """Start at a pose, the velocity from the newest wheel speed and gyro reading when they are live."""
+        c = self.config
+        value = np.zeros(STATE_DIM)
+        value[:3] = (pose.x, pose.y, pose.psi)
+        if len(self._wheel) and self._alive("wheel", pose.stamp):
+            value[3] = self._wheel.at(pose.stamp)[0]
+        if len(self._imu) and self._alive("imu", pose.stamp):
+            value[5] = self._imu.at(pose.stamp)[2]
+        variance = np.concatenate([np.diag(self._pose_variance),
+                                   [c.initial_speed_sigma ** 2, c.initial_lateral_speed_sigma ** 2,
+                                    c.initial_yaw_rate_sigma ** 2], self._initial_bias_variance])
+        self._start(pose.stamp, value, np.diag(variance))
+
+    def _start(self, stamp: float, value: np.ndarray, covariance: np.ndarray) -> None:
+        """A new smoother with one node at `stamp` and a Gaussian prior on it."""
+        c = self.config
+        params = gtsam.ISAM2Params()
+        params.enableRelinearization = False
+        self._smoother = gtsam.IncrementalFixedLagSmoother(c.lag, params)
+        self._nodes.clear()
+        self._late_poses = []
+        self._gate_streak_start = None
+        node = _Node(self._next_index, stamp, np.array(value, dtype=float))
+        self._next_index += 1
+        self._nodes.append(node)
+        graph = gtsam.NonlinearFactorGraph()
+        graph.add(gtsam.PriorFactorVector(S(node.index), node.value, gtsam.noiseModel.Gaussian.Covariance(covariance)))
+        values = gtsam.Values()
+        values.insert(S(node.index), node.value)
+        self._run_smoother(graph, values, {S(node.index): stamp})
+
+    def _newest_value(self) -> np.ndarray:
+        """The newest node's smoothed value, or its created value while it is not smoothed yet."""
+        node = self._nodes[-1]
+        if self._latest is not None and self._latest.stamp == node.stamp:
+            return self._latest_value
+        return node.value
+
+    def _new_node(self, stamp: float, now: float, graph, values, stamps) -> _Node:
+        """A node at `stamp` after the newest one, joined to it by the motion factor."""
+        c = self.config
+        previous = self._nodes[-1]
+        start_value = self._newest_value()
+        duration = stamp - previous.stamp
+        imu_covers = (self._imu.newest >= stamp - c.imu_timeout
+                      and self._imu.count_between(previous.stamp - c.imu_timeout, stamp) > 0)
+        imu = self._imu if imu_covers else None
+        wheel = self._wheel.at(stamp)[0] if len(self._wheel) and self._alive("wheel", now) else None
+        node = _Node(self._next_index, stamp, propagate(start_value, previous.stamp, stamp, imu, wheel))
+        self._next_index += 1
+        root = math.sqrt(duration)
+        sigmas = [c.kinematic_position_sigma * root] * 2 + [c.kinematic_heading_sigma * root]
+        if imu_covers:
+            integral = self._imu.integral(previous.stamp, stamp)
+            model = MotionModel(duration, integral[:2], integral[2])
+            accel_var = (c.accel_sigma ** 2 * self._imu_period + c.velocity_process_sigma ** 2) * duration
+            gyro_var = c.gyro_sigma ** 2 * self._imu_period / duration + c.yaw_rate_mean_sigma ** 2 * duration
+            sigmas += [math.sqrt(accel_var)] * 2 + [math.sqrt(gyro_var), c.yaw_accel_sigma * root]
+        else:
+            model = MotionModel(duration)
+            sigmas += [c.no_imu_accel_sigma * root] * 2 + [c.yaw_accel_sigma * root]
+        sigmas += [c.accel_bias_walk * root] * 2 + [c.gyro_bias_walk * root]
+        error, jacobian_a, jacobian_b = model.linearize(start_value, node.value)
+        factor = gtsam.JacobianFactor(S(previous.index), jacobian_a, S(node.index), jacobian_b, -error,
+                                      gtsam.noiseModel.Diagonal.Sigmas(np.array(sigmas)))
+        point = gtsam.Values()
+        point.insert(S(previous.index), start_value)
+        point.insert(S(node.index), node.value)
+        graph.add(gtsam.LinearContainerFactor(factor, point))
+        values.insert(S(node.index), node.value)
+        stamps[S(node.index)] = stamp
+        self._nodes.append(node)
+        return node
+
+    def _pose_prior(self, node: _Node, pose: PoseMeasurement, at_value: np.ndarray, extra_variance: float = 0.0):
+        """A robust prior on the node's x, y, psi (psi unwrapped next to the node's heading)."""
+        target = np.array(at_value, dtype=float)
+        target[:3] = (pose.x, pose.y, at_value[2] + wrap(pose.psi - at_value[2]))
+        sigmas = self._pose_sigmas.copy()
+        sigmas[:3] = np.sqrt(sigmas[:3] ** 2 + extra_variance)
+        noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(self.config.pose_huber_k),
+                                               gtsam.noiseModel.Diagonal.Sigmas(sigmas))
+        return gtsam.PriorFactorVector(S(node.index), target, noise)
+
+    def _add_pose_nodes(self, now: float, graph, values, stamps) -> None:
+        c = self.config
+        imu_alive = self._alive("imu", now)
+        while self._pending_poses:
+            pose = self._pending_poses[0]
+            if pose.stamp <= self._nodes[-1].stamp + c.min_node_interval:
+                self._late_poses.append(self._pending_poses.pop(0))
+                continue
+            if imu_alive and self._imu.newest < pose.stamp and now - pose.stamp < c.max_wait:
+                break
+            self._pending_poses.pop(0)
+            node = self._new_node(pose.stamp, now, graph, values, stamps)
+            horizon = pose.stamp - self._latest.stamp if self._latest is not None else 0.0
+            if self._passes_gate(pose, node.value, horizon):
+                graph.add(self._pose_prior(node, pose, node.value))
+
+    def _add_dead_reckoning_nodes(self, now: float, graph, values, stamps) -> None:
+        """Nodes every node_period from IMU/wheel data while no pose has come for max_pose_gap."""
+        c = self.config
+        horizon = -math.inf
+        if self._alive("imu", now):
+            horizon = self._imu.newest
+        elif self._alive("wheel", now):
+            horizon = self._wheel.newest
+        if self._pending_poses and self._pending_poses[0].stamp < horizon:
+            return
+        while horizon - self._nodes[-1].stamp >= c.max_pose_gap:
+            self._new_node(self._nodes[-1].stamp + c.node_period, now, graph, values, stamps)
+
+    def _predicted_covariance(self, tau: float, imu: bool = True) -> np.ndarray:
+        """Covariance (6x6) of the newest smoothed state carried `tau` s ahead at constant body twist."""
+        c = self.config
+        covariance = self._latest.covariance
+        if tau <= 0.0:
+            return covariance.copy()
+        _, _, psi, v_lon, v_lat, _ = self._latest.state
+        cos, sin = math.cos(psi), math.sin(psi)
+        jacobian = np.eye(6)
+        jacobian[0, 2:5] = (-(sin * v_lon + cos * v_lat) * tau, cos * tau, -sin * tau)
+        jacobian[1, 2:5] = ((cos * v_lon - sin * v_lat) * tau, sin * tau, cos * tau)
+        jacobian[2, 5] = tau
+        accel = c.velocity_process_sigma if imu else c.no_imu_accel_sigma
+        process = np.array([c.kinematic_position_sigma, c.kinematic_position_sigma, c.kinematic_heading_sigma,
+                            accel, accel, c.yaw_accel_sigma]) ** 2 * tau
+        return jacobian @ covariance @ jacobian.T + np.diag(process)
+
+    def _passes_gate(self, pose: PoseMeasurement, predicted: np.ndarray, horizon: float) -> bool:
+        """Chi-square test of the pose innovation against a pose predicted `horizon` s past the
+        newest smoothed state; keeps the streak of gated poses for relocalisation."""
+        innovation = np.array([pose.x - predicted[0], pose.y - predicted[1], wrap(pose.psi - predicted[2])])
+        covariance = self._pose_variance.copy()
+        if self._latest is not None:
+            covariance += self._predicted_covariance(horizon)[:3, :3]
+        distance = float(innovation @ np.linalg.solve(covariance, innovation))
+        if distance <= self.config.gate_chi2:
+            self._gate_streak_start = None
+            return True
+        self.gated_poses += 1
+        self.last_gated_stamp = pose.stamp
+        if self._gate_streak_start is None:
+            self._gate_streak_start = pose.stamp
+        self._last_gated_pose = pose
+        return False
+
+    def _relocalise_if_jumped(self) -> None:
+        """After relocalise_after s of only gated poses, restart at the newest (jumped) pose."""
+        start = self._gate_streak_start
+        if start is None or self._latest is None or self._last_gated_pose.stamp - start < self.config.relocalise_after:
+            return
+        pose = self._last_gated_pose
+        self.relocalisations += 1
+        value = propagate(self._latest_value, self._latest.stamp, pose.stamp, self._imu)
+        value[:3] = (pose.x, pose.y, pose.psi)
+        covariance = self._latest_cov.copy()
+        covariance[:3, :] = covariance[:, :3] = 0.0
+        covariance[:3, :3] = self._pose_variance
+        covariance[3:6, 3:6] += np.diag([self.config.velocity_process_sigma] * 3) ** 2
+        self._pending_poses = [p for p in self._pending_poses if p.stamp > pose.stamp]
+        self._pending_wheel = [w for w in self._pending_wheel if w.stamp > pose.stamp]
+        self._start(pose.stamp, value, covariance)
+
+    def _window_start(self) -> float:
+        """Oldest stamp a late reading may still be attached at (two node periods inside the lag)."""
+        return self._nodes[-1].stamp - self.config.lag + 2.0 * self.config.node_period
+
+    def _nearest_node(self, stamp: float) -> Optional[_Node]:
+        if stamp < self._window_start():
+            return None
+        best = min(reversed(self._nodes), key=lambda node: abs(node.stamp - stamp))
+        return best if best.stamp >= self._window_start() else None
+
+    def _node_value(self, node: _Node) -> np.ndarray:
+        """Smoothed value of a node, or its created value if it joins the smoother in this update."""
+        if node.index > self._smoothed_index:
+            return node.value
+        return np.asarray(self._smoother.calculateEstimateVector(S(node.index)), dtype=float)
+
+    def _attach_late_poses(self, graph) -> None:
+        """Late poses become priors on their nearest node, moved along its velocity to its time."""
+        for pose in self._late_poses:
+            node = self._nearest_node(pose.stamp)
+            if node is None:
+                self._logs["pose"].late += 1
+                continue
+            value = self._node_value(node)
+            offset = node.stamp - pose.stamp
+            v_lon, v_lat, w_z = value[3:6]
+            heading = pose.psi + 0.5 * w_z * offset
+            moved = PoseMeasurement(node.stamp,
+                                    pose.x + (math.cos(heading) * v_lon - math.sin(heading) * v_lat) * offset,
+                                    pose.y + (math.sin(heading) * v_lon + math.cos(heading) * v_lat) * offset,
+                                    pose.psi + w_z * offset)
+            if self._passes_gate(moved, value, abs(offset)):
+                speed_variance = max(self._latest.covariance[3, 3], self._latest.covariance[4, 4])
+                graph.add(self._pose_prior(node, moved, value, speed_variance * offset ** 2))
+        self._late_poses = []
+
+    def _attach_wheel(self, graph) -> None:
+        """Wheel speeds up to the newest node become v_lon priors on their nearest node."""
+        c = self.config
+        newest = self._nodes[-1].stamp
+        keep = []
+        selector = np.zeros((1, STATE_DIM))
+        selector[0, _V_LON] = 1.0
+        for reading in self._pending_wheel:
+            if reading.stamp > newest:
+                keep.append(reading)
+                continue
+            node = self._nearest_node(reading.stamp)
+            if node is None:
+                self._logs["wheel"].late += 1
+                continue
+            value = self._node_value(node)
+            offset = node.stamp - reading.stamp
+            speed = reading.speed
+            if len(self._imu) and offset != 0.0:
+                accel_x = self._imu.at(reading.stamp)[0] - value[6]
+                speed += (accel_x + value[4] * value[5]) * offset
+            sigma = math.hypot(c.wheel_sigma, c.wheel_compensation_accel * offset)
+            factor = gtsam.JacobianFactor(S(node.index), selector, np.array([speed - value[_V_LON]]),
+                                          gtsam.noiseModel.Diagonal.Sigmas(np.array([sigma])))
+            point = gtsam.Values()
+            point.insert(S(node.index), value)
+            graph.add(gtsam.LinearContainerFactor(factor, point))
+        self._pending_wheel = keep
+
+    def _run_smoother(self, graph, values, stamps) -> bool:
+        timestamps = gtsam.FixedLagSmootherKeyTimestampMap()
+        for key, stamp in stamps.items():
+            timestamps.insert((key, stamp))
+        try:
+            self._smoother.update(graph, values, timestamps)
+            self._read_latest()
+        except RuntimeError:
+            self.smoother_failures += 1
+            self._restart_after_failure()
+            return False
+        self._drop_marginalised_nodes()
+        return True
+
+    def _restart_after_failure(self) -> None:
+        """A smoother that threw (an indeterminant system) restarts from the last good estimate."""
+        if self._latest is None:
+            self._clear()
+            return
+        covariance = self._latest_cov + np.eye(STATE_DIM) * 1e-6
+        self._start(self._latest.stamp, self._latest_value, covariance)
+
+    def _read_latest(self) -> None:
+        node = self._nodes[-1]
+        self._smoothed_index = node.index
+        value = np.asarray(self._smoother.calculateEstimateVector(S(node.index)), dtype=float)
+        covariance = np.asarray(self._smoother.marginalCovariance(S(node.index)), dtype=float)
+        self._latest_value = value
+        self._latest_cov = covariance
+        self._latest = EstimatedState(node.stamp, _state6(value), covariance[:6, :6].copy(), value[_BIAS].copy())
+
+    def _drop_marginalised_nodes(self) -> None:
+        oldest = self._nodes[-1].stamp - self.config.lag
+        while len(self._nodes) > 1 and self._nodes[0].stamp < oldest:
+            self._nodes.popleft()
+
+    def _prune(self) -> None:
+        if not self._nodes:
+            return
+        start = self._nodes[-1].stamp - self.config.lag - 2.0 * self.config.node_period
+        self._imu.drop_before(start)
+        self._wheel.drop_before(start)
+
+    # ------------------------------------------------------------------ outputs
+    def latest(self) -> Optional[EstimatedState]:
+        """The newest smoothed node (None before the first pose)."""
+        return self._latest
+
+    def predict(self, stamp: float) -> Optional[EstimatedState]:
+        """The state at `stamp`, predicted from the newest smoothed node with the IMU readings since.
+
+        A stamp before that node gives the node itself; None before the first pose and
+        more than max_extrapolation s after the newest node.
+        """
+        latest = self._latest
+        if latest is None:
+            return None
+        ahead = stamp - latest.stamp
+        if ahead > self.config.max_extrapolation:
+            return None
+        if ahead <= 0.0:
+            return latest
+        imu = self._imu if self._alive("imu", stamp) and self._imu.newest > latest.stamp else None
+        wheel = self._wheel.at(stamp)[0] if imu is None and len(self._wheel) and self._alive("wheel", stamp) else None
+        value = propagate(self._latest_value, latest.stamp, stamp, imu, wheel)
+        covariance = self._predicted_covariance(ahead, imu is not None)
+        return EstimatedState(stamp, _state6(value), covariance, latest.bias, ahead)
+
+    def health(self, now: float) -> EstimatorHealth:
+        sensors = {}
+        problems = []
+        for name in SENSORS:
+            log = self._logs[name]
+            recent = sum(1 for t in log.recent if now - _RATE_WINDOW < t <= now)
+            silent = not self._alive(name, now)
+            sensors[name] = SensorHealth(name, log.received, log.invalid, log.late, recent / _RATE_WINDOW,
+                                         now - log.newest, silent)
+            if silent:
+                problems.append("%s silent" % name if log.received else "no %s yet" % name)
+        latest = self._latest
+        state_age = now - latest.stamp if latest is not None else math.inf
+        if latest is None:
+            problems.append("waiting for the first pose")
+        elif state_age > self.config.max_extrapolation:
+            problems.append("estimate stale (%.2f s old)" % state_age)
+        if self._gate_streak_start is not None:
+            problems.append("pose jump: poses gated since %.2f s" % self._gate_streak_start)
+        return EstimatorHealth(latest is not None, sensors, len(self._nodes), self.gated_poses,
+                               self.last_gated_stamp, self.relocalisations, self.resets, self.smoother_failures,
+                               self.last_update_ms, state_age, problems)

@@ -1,0 +1,212 @@
+"""The motion-model factor between two consecutive state nodes and the IMU integration it is built from.
+
+A state node is one 9-vector S = [x, y, psi, v_lon, v_lat, w_z, b_ax, b_ay, b_gz]: map-frame
+pose (psi unwrapped, continuous along the drive), body-frame velocity and yaw rate, IMU bias.
+
+Between nodes a and b (T = t_b - t_a apart, vm = (v_a + v_b) / 2) the residual is
+
+    kinematics:  R(psi_m)^T (p_b - p_a) - T vm[0:2]        psi_m = (psi_a + psi_b) / 2
+                 psi_b - psi_a - T vm_w
+    IMU:         v_lon_b - v_lon_a - (A_x - b_ax T) - T vm_lat vm_w     (A = integral of the accel)
+                 v_lat_b - v_lat_a - (A_y - b_ay T) + T vm_lon vm_w
+                 vm_w + b_gz - Omega / T                                 (Omega = integral of the gyro)
+                 w_b - w_a                                               (yaw acceleration, a random walk)
+    bias:        b_b - b_a                                               (bias random walk)
+
+and without IMU readings (a silent IMU) the three IMU rows become a random walk of the
+velocity. The midpoint rotation is exact for a constant body twist up to a factor
+sinc(dpsi/2), 1 - 1e-4 at the largest yaw rate over one node period.
+
+The estimator linearises this residual once, when the factor is added (`linearize`), and
+hands GTSAM the Jacobian factor: every factor in the graph is then evaluated in C++ (a
+Python CustomFactor costs ~10x the whole update). The linearisation point is the previous
+node's smoothed value and the new node's propagated value, ~1 cm / 0.01 rad from the
+final estimate, where the dropped second-order terms are ~1e-6 m.
+"""
+import bisect
+import math
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+STATE_DIM = 9
+MOTION_ROWS_IMU = 10
+MOTION_ROWS_NO_IMU = 9
+
+
+def wrap(angle: float) -> float:
+    return (angle + math.pi) % TWO_PI - math.pi
+
+
+class SampledSignal:
+    """Time-sorted samples of a vector signal, read as the piecewise-linear curve through them.
+
+    Late samples are inserted in order; outside the sampled span the curve holds the end value.
+    """
+
+    def __init__(self):
+        self.times: List[float] = []
+        self.values: List[Tuple[float, ...]] = []
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def add(self, stamp: float, value: Sequence[float]) -> None:
+        if not self.times or stamp >= self.times[-1]:
+            self.times.append(stamp)
+            self.values.append(tuple(value))
+            return
+        index = bisect.bisect_right(self.times, stamp)
+        self.times.insert(index, stamp)
+        self.values.insert(index, tuple(value))
+
+    def drop_before(self, stamp: float) -> None:
+        """Forget samples older than `stamp`, keeping the last one before it for interpolation."""
+        index = bisect.bisect_left(self.times, stamp) - 1
+        if index > 0:
+            del self.times[:index]
+            del self.values[:index]
+
+    @property
+    def newest(self) -> float:
+        return self.times[-1] if self.times else -math.inf
+
+    def at(self, stamp: float) -> np.ndarray:
+        times = self.times
+        index = bisect.bisect_right(times, stamp)
+        if index == 0:
+            return np.array(self.values[0])
+        if index == len(times):
+            return np.array(self.values[-1])
+        t0, t1 = times[index - 1], times[index]
+        weight = (stamp - t0) / (t1 - t0)
+        v0, v1 = self.values[index - 1], self.values[index]
+        return np.array([a + weight * (b - a) for a, b in zip(v0, v1)])
+
+    def count_between(self, t0: float, t1: float) -> int:
+        return bisect.bisect_right(self.times, t1) - bisect.bisect_left(self.times, t0)
+
+    def breakpoints(self, t0: float, t1: float) -> Tuple[List[float], List[np.ndarray]]:
+        """The curve's knots on [t0, t1]: both ends plus every sample strictly inside."""
+        lo = bisect.bisect_right(self.times, t0)
+        hi = bisect.bisect_left(self.times, t1)
+        times = [t0] + self.times[lo:hi] + [t1]
+        values = [self.at(t0)] + [np.array(v) for v in self.values[lo:hi]] + [self.at(t1)]
+        return times, values
+
+    def integral(self, t0: float, t1: float) -> np.ndarray:
+        """Integral of the piecewise-linear curve over [t0, t1] (exact trapezoid over its knots)."""
+        times, values = self.breakpoints(t0, t1)
+        total = np.zeros(len(values[0]))
+        for k in range(len(times) - 1):
+            total += (times[k + 1] - times[k]) * 0.5 * (values[k] + values[k + 1])
+        return total
+
+
+class MotionModel:
+    """The residual between two nodes over `duration` s, with the IMU integrals when the IMU covered it."""
+
+    def __init__(self, duration: float, accel_integral: Optional[Sequence[float]] = None,
+                 gyro_integral: Optional[float] = None):
+        self.duration = float(duration)
+        self.has_imu = accel_integral is not None
+        self.accel_x = float(accel_integral[0]) if self.has_imu else 0.0
+        self.accel_y = float(accel_integral[1]) if self.has_imu else 0.0
+        self.gyro_mean = float(gyro_integral) / self.duration if self.has_imu else 0.0
+
+    @property
+    def rows(self) -> int:
+        return MOTION_ROWS_IMU if self.has_imu else MOTION_ROWS_NO_IMU
+
+    def residual(self, state_a: Sequence[float], state_b: Sequence[float]) -> np.ndarray:
+        return self._evaluate(state_a, state_b, False)[0]
+
+    def linearize(self, state_a: Sequence[float], state_b: Sequence[float]):
+        """(residual, d residual / d state_a, d residual / d state_b) at the given states."""
+        return self._evaluate(state_a, state_b, True)
+
+    def _evaluate(self, state_a, state_b, with_jacobians: bool):
+        xa, ya, tha, vla, vta, wa, bxa, bya, bga = (float(v) for v in state_a)
+        xb, yb, thb, vlb, vtb, wb, bxb, byb, bgb = (float(v) for v in state_b)
+        T = self.duration
+        thm = 0.5 * (tha + thb)
+        c, s = math.cos(thm), math.sin(thm)
+        dx, dy = xb - xa, yb - ya
+        bx = c * dx + s * dy
+        by = -s * dx + c * dy
+        vl, vt, w = 0.5 * (vla + vlb), 0.5 * (vta + vtb), 0.5 * (wa + wb)
+        rows = [bx - T * vl, by - T * vt, thb - tha - T * w]
+        if self.has_imu:
+            rows += [vlb - vla - (self.accel_x - bxa * T) - T * vt * w,
+                     vtb - vta - (self.accel_y - bya * T) + T * vl * w,
+                     w + bga - self.gyro_mean,
+                     wb - wa]
+        else:
+            rows += [vlb - vla, vtb - vta, wb - wa]
+        rows += [bxb - bxa, byb - bya, bgb - bga]
+        error = np.array(rows)
+        if not with_jacobians:
+            return error, None, None
+        n = self.rows
+        h = 0.5 * T
+        ja = np.zeros((n, STATE_DIM))
+        jb = np.zeros((n, STATE_DIM))
+        # kinematics: d(R_m^T d)/dp_a = -R_m^T, d/dp_b = R_m^T, d/dpsi = 0.5 [by, -bx] for either end
+        ja[0, :3] = (-c, -s, 0.5 * by)
+        ja[1, :3] = (s, -c, -0.5 * bx)
+        jb[0, :3] = (c, s, 0.5 * by)
+        jb[1, :3] = (-s, c, -0.5 * bx)
+        ja[2, 2], jb[2, 2] = -1.0, 1.0
+        for j in (ja, jb):
+            j[0, 3] = j[1, 4] = j[2, 5] = -h
+        if self.has_imu:
+            ja[3, 3:6] = (-1.0, -h * w, -h * vt)
+            jb[3, 3:6] = (1.0, -h * w, -h * vt)
+            ja[4, 3:6] = (h * w, -1.0, h * vl)
+            jb[4, 3:6] = (h * w, 1.0, h * vl)
+            ja[5, 5] = jb[5, 5] = 0.5
+            ja[6, 5], jb[6, 5] = -1.0, 1.0
+            ja[3, 6] = ja[4, 7] = T
+            ja[5, 8] = 1.0
+            first_bias_row = 7
+        else:
+            for row in range(3, 6):
+                ja[row, row], jb[row, row] = -1.0, 1.0
+            first_bias_row = 6
+        for k in range(3):
+            ja[first_bias_row + k, 6 + k], jb[first_bias_row + k, 6 + k] = -1.0, 1.0
+        return error, ja, jb
+
+
+def propagate(state: Sequence[float], t0: float, t1: float, imu: Optional[SampledSignal],
+              wheel_speed: Optional[float] = None) -> np.ndarray:
+    """The state at t1 from the state at t0, integrating the bias-corrected IMU over its knots.
+
+    Without IMU the body velocity is held (v_lon replaced by `wheel_speed` when given). Used
+    for the new node's linearisation point and for the prediction published between updates.
+    """
+    out = np.array(state, dtype=float)
+    if t1 <= t0:
+        return out
+    x, y, psi, v_lon, v_lat, w_z = (float(v) for v in out[:6])
+    bias = out[6:9]
+    if imu is None or len(imu) == 0:
+        if wheel_speed is not None:
+            v_lon = float(wheel_speed)
+        times, readings = [t0, t1], None
+    else:
+        times, readings = imu.breakpoints(t0, t1)
+    for k in range(len(times) - 1):
+        dt = times[k + 1] - times[k]
+        if readings is not None:
+            reading = 0.5 * (readings[k] + readings[k + 1]) - bias
+            accel_x, accel_y, w_z = float(reading[0]), float(reading[1]), float(reading[2])
+        mid = psi + 0.5 * w_z * dt
+        x += (math.cos(mid) * v_lon - math.sin(mid) * v_lat) * dt
+        y += (math.sin(mid) * v_lon + math.cos(mid) * v_lat) * dt
+        psi += w_z * dt
+        if readings is not None:
+            v_lon, v_lat = v_lon + (accel_x + v_lat * w_z) * dt, v_lat + (accel_y - v_lon * w_z) * dt
+    out[:6] = (x, y, psi, v_lon, v_lat, w_z)
+    return out

@@ -1,0 +1,48 @@
+"""The sensor readings the state estimator consumes, as the car's drivers (or the simulator) give them.
+
+Stamps are float64 seconds (the sample time of the reading, not its arrival time). The ROS
+nodes convert PoseStamped / Imu / Odometry into these, the simulator's sensor models
+(`kmdkl_racing.sim.sensors`) produce them directly.
+"""
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class PoseMeasurement:
+    """A map-frame pose from the localisation (Cartographer): position of the centre of gravity, heading."""
+
+    stamp: float
+    x: float
+    y: float
+    psi: float
+
+    def is_finite(self) -> bool:
+        return all(math.isfinite(v) for v in (self.stamp, self.x, self.y, self.psi))
+
+
+@dataclass(frozen=True)
+class ImuMeasurement:
+    """Body-frame specific force (m/s^2, x forward, y left) and yaw rate (rad/s, counter-clockwise).
+
+    For a car in the plane: accel_x = dv_lon/dt - v_lat w_z and accel_y = dv_lat/dt + v_lon w_z.
+    """
+
+    stamp: float
+    accel_x: float
+    accel_y: float
+    yaw_rate: float
+
+    def is_finite(self) -> bool:
+        return all(math.isfinite(v) for v in (self.stamp, self.accel_x, self.accel_y, self.yaw_rate))
+
+
+@dataclass(frozen=True)
+class WheelSpeedMeasurement:
+    """Longitudinal speed from the wheel encoder / VESC (m/s, negative when reversing)."""
+
+    stamp: float
+    speed: float
+
+    def is_finite(self) -> bool:
+        return math.isfinite(self.stamp) and math.isfinite(self.speed)
