@@ -9,6 +9,8 @@ from ..errors import InputError
 from ..track import Track
 from .base import Predictor
 from .cav import ConstantVelocityPredictor
+from .nmpc import OpponentPlanPredictor
+from .predictor_config import predictor_options
 
 
 def _cav(track: Track, options: dict) -> Predictor:
@@ -16,8 +18,33 @@ def _cav(track: Track, options: dict) -> Predictor:
                                      sigma=options.get("fixed_sigma", 0.1))
 
 
+def _configured(name: str, options: dict) -> dict:
+    """config/predictor.yaml's options for `name`, overridden by those given in code."""
+    merged = predictor_options(name)
+    merged.update(options)
+    return merged
+
+
+def _nmpc(track: Track, options: dict) -> Predictor:
+    options = _configured("nmpc", options)
+    return OpponentPlanPredictor(track, horizon=options["horizon"], dt=options["dt"], sigma=options["fixed_sigma"])
+
+
+def _learned(kind: str) -> Callable[[Track, dict], Predictor]:
+    def factory(track: Track, options: dict) -> Predictor:
+        from .loading import learned_predictor  # torch and gpytorch load only when a learned model is asked for
+
+        return learned_predictor(kind, track, _configured(kind, options))
+    return factory
+
+
 FACTORIES: Dict[str, Callable[[Track, dict], Predictor]] = {
     "cav": _cav,
+    "nmpc": _nmpc,
+    "gpr": _learned("gpr"),
+    "dnn": _learned("dnn"),
+    "dkl": _learned("dkl"),
+    "kmdkl": _learned("kmdkl"),
 }
 
 

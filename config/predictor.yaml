@@ -1,0 +1,69 @@
+# Opponent (OV) trajectory predictors.
+#
+# `common` + `predictors.<name>`: the options `registry.create_predictor(name, track, options)`
+# starts from (`prediction.predictor_config.predictor_options`); options passed in code win.
+# A model_dir here is relative to this config/ directory.
+#
+# `training.<model>`: the settings of `kmdkl-racing train --model <model>`; `training.common`
+# applies to every model. DKL is KM-DKL without L_dist and L_sense, with the same settings.
+
+common:
+  horizon: 12            # N, prediction steps
+  dt: 0.1                # s, one prediction step (= the models' history step)
+  fixed_sigma: 0.1       # m, standard deviation of the circle given to CAV and NMPC(GT)
+  samples: 25            # Q, Monte-Carlo samples of the sampling predictors
+  sample_noise: true     # Algorithm 1 samples y = f + noise (false: the latent f only)
+  seed: 0                # seed of the predictors' random draws
+
+predictors:
+  cav: {}
+  nmpc: {}
+  gpr: {model_dir: models/gpr}
+  dkl: {model_dir: models/dkl}
+  kmdkl: {model_dir: models/kmdkl}
+  dnn: {model_dir: models/dnn}
+
+training:
+  common:
+    seed: 0
+    split_by: race         # race: whole races go to one split (pooled over the datasets and
+                           # policies, no labels); window: independent windows (overlapping
+                           # windows of one race then land in train and test alike)
+    split: [0.7, 0.15, 0.15]   # train, validation, test fractions
+    max_epochs: 300
+    patience: 20           # epochs without a better validation NLL before stopping
+    max_minutes: 8.0       # wall-clock cap of the epoch loop
+    evaluation_windows: 300    # test windows rolled out over the full horizon for the metrics
+
+  kmdkl: &gp_model
+    batch_size: 512        # D, the mini-batch of L_mll and L_dist
+    architecture:
+      history: 10          # M
+      channels: 50         # width of the per-step block
+      latent_dim: 11       # L
+      kernel_sizes: [3, 5, 7, 9]
+      inducing_points: 200
+      nu: 1.5              # Matern smoothness of the GP and of k_phi, k_y (0.5, 1.5 or 2.5)
+      jitter: 1.0e-4       # added to K_ZZ; fixed so float32 and float64 agree
+      output_lengthscale_bounds: [0.01, 1.0]   # k_y's lengthscale interval (normalised y);
+                           # unbounded, L_dist is minimised by l_y, l_phi -> infinity
+    learning_rates: {encoder: 0.003, gp: 0.01, variational: 0.01, likelihood: 0.01, metric: 0.01}
+    encoder_weight_decay: 1.0e-4
+    losses:
+      w1: 2.0              # eq. (3) weight of the latent spread term
+      alpha: 3.0           # eq. (3) threshold of the latent standard deviation
+      w2: 1.0              # eq. (4) weight of L_dist
+      w3: 0.05             # eq. (4) weight of L_sense
+
+  dkl: *gp_model
+
+  gpr: *gp_model          # the encoder settings do not apply: GPR sees the current z_k only
+
+  dnn:
+    batch_size: 256
+    architecture:
+      history: 10
+      hidden: 64
+      horizon: 12
+    learning_rate: 0.001
+    weight_decay: 1.0e-5

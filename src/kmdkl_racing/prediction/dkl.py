@@ -1,0 +1,116 @@
+"""The one-step OV model of KM-DKL, DKL and GPR (paper Sec. IV-B): encoder + variational GP.
+
+`GPDynamicsModel` maps normalised windows (B, M, 10) to a distribution over the normalised
+one-step delta y (B, 4): a GPyTorch `ApproximateGP` with an independent multitask
+variational strategy (one GP per output, each with its own Matern kernel, learned inducing
+points and Cholesky variational distribution) on the encoder's latent, and a
+`MultitaskGaussianLikelihood`. KM-DKL and DKL use the multi-scale causal CNN encoder; GPR
+(Zhu et al.) uses the current z_k itself. KM-DKL also carries the metric kernels k_phi and
+k_y of its training losses (`losses.py`).
+
+Everything needed to rebuild a model lives in its `architecture` dict (saved beside the
+weights); the inducing-point jitter is fixed there so that float32 and float64 copies of a
+model, and the fast predictive of `fast.py`, compute the same thing.
+"""
+from typing import Optional
+
+import gpytorch
+import torch
+from torch import nn
+
+from .encoder import CurrentFeatures, MultiScaleCausalEncoder
+from .features import NUM_FEATURES, NUM_TARGETS
+
+GP_KINDS = ("kmdkl", "dkl", "gpr")
+
+DEFAULT_ARCHITECTURE = {
+    "history": 10,
+    "channels": 50,
+    "latent_dim": 11,
+    "kernel_sizes": [3, 5, 7, 9],
+    "inducing_points": 200,
+    "nu": 1.5,
+    "jitter": 1e-4,
+    "output_lengthscale_bounds": [0.01, 1.0],
+}
+
+
+class IndependentVariationalGP(gpytorch.models.ApproximateGP):
+    """One whitened SVGP per output, batched: Matern kernel with output scale, constant mean."""
+
+    def __init__(self, inducing_points: torch.Tensor, nu: float, jitter: float):
+        num_tasks, num_inducing = inducing_points.shape[:2]
+        batch = torch.Size([num_tasks])
+        distribution = gpytorch.variational.CholeskyVariationalDistribution(num_inducing, batch_shape=batch)
+        base = gpytorch.variational.VariationalStrategy(self, inducing_points, distribution,
+                                                        learn_inducing_locations=True, jitter_val=jitter)
+        super().__init__(gpytorch.variational.IndependentMultitaskVariationalStrategy(base, num_tasks=num_tasks))
+        self.mean_module = gpytorch.means.ConstantMean(batch_shape=batch)
+        self.covar_module = gpytorch.kernels.ScaleKernel(gpytorch.kernels.MaternKernel(nu=nu, batch_shape=batch),
+                                                         batch_shape=batch)
+
+    def forward(self, x):
+        return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
+
+
+class GPDynamicsModel(nn.Module):
+    """Normalised windows -> GP over the normalised one-step delta (kinds: kmdkl, dkl, gpr)."""
+
+    def __init__(self, kind: str, architecture: Optional[dict] = None,
+                 initial_inducing: Optional[torch.Tensor] = None):
+        super().__init__()
+        if kind not in GP_KINDS:
+            raise ValueError("unknown GP model kind %r; expected one of %s" % (kind, GP_KINDS))
+        self.kind = kind
+        self.architecture = dict(DEFAULT_ARCHITECTURE, **(architecture or {}))
+        arch = self.architecture
+        if kind == "gpr":
+            self.encoder = CurrentFeatures(NUM_FEATURES)
+        else:
+            self.encoder = MultiScaleCausalEncoder(NUM_FEATURES, arch["channels"], arch["latent_dim"],
+                                                   arch["kernel_sizes"], arch["history"])
+        latent_dim = self.encoder.latent_dim
+        shape = (NUM_TARGETS, int(arch["inducing_points"]), latent_dim)
+        if initial_inducing is None:
+            initial_inducing = torch.zeros(shape)
+        elif tuple(initial_inducing.shape) != shape:
+            raise ValueError("initial inducing points have shape %s, expected %s"
+                             % (tuple(initial_inducing.shape), shape))
+        self.gp = IndependentVariationalGP(initial_inducing, float(arch["nu"]), float(arch["jitter"]))
+        self.likelihood = gpytorch.likelihoods.MultitaskGaussianLikelihood(num_tasks=NUM_TARGETS)
+        if kind == "kmdkl":
+            bounds = arch.get("output_lengthscale_bounds")
+            constraint = gpytorch.constraints.Interval(*bounds) if bounds else None
+            self.latent_kernel = gpytorch.kernels.MaternKernel(nu=float(arch["nu"]))
+            self.output_kernel = gpytorch.kernels.MaternKernel(nu=float(arch["nu"]), lengthscale_constraint=constraint)
+
+    @property
+    def history_length(self) -> int:
+        """Steps of history the model's input window holds: M for the encoder, 1 for GPR."""
+        return 1 if self.kind == "gpr" else int(self.architecture["history"])
+
+    @property
+    def uses_metric_losses(self) -> bool:
+        return self.kind == "kmdkl"
+
+    def initialise_inducing(self, windows: torch.Tensor) -> None:
+        """Place every output's inducing points at the current encoder's latents of `windows` (m, M, 10)."""
+        strategy = self.gp.variational_strategy.base_variational_strategy
+        with torch.no_grad():
+            latent = self.encoder(windows)
+            if latent.shape != strategy.inducing_points.shape[1:]:
+                raise ValueError("need %d windows to place the inducing points, got %d"
+                                 % (strategy.inducing_points.shape[1], latent.shape[0]))
+            strategy.inducing_points.copy_(latent.unsqueeze(0).expand_as(strategy.inducing_points))
+
+    def forward(self, windows: torch.Tensor):
+        """The latent GP f at the windows: a MultitaskMultivariateNormal over (B, 4)."""
+        return self.gp(self.encoder(windows))
+
+    def predictive(self, windows: torch.Tensor):
+        """The predictive distribution of y (f plus the likelihood's noise)."""
+        return self.likelihood(self(windows))
+
+    def noise_variance(self) -> torch.Tensor:
+        """(4,) observation noise of each output: task noise plus the shared noise."""
+        return self.likelihood.task_noises + self.likelihood.noise

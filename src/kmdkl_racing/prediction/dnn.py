@@ -1,0 +1,99 @@
+"""The DNN baseline (MultiPath++-style, Varadarajan et al. 2022, adapted as in the paper's Sec. V).
+
+Input: the same interaction window z_{k-M+1..k} as DKL. A history encoder (LSTM over the
+window) is context-gated by an encoding of the current step (MultiPath++'s context gating:
+element-wise product of the two), and an MLP head outputs, for each of the N steps, the
+mean and log-variance of the OV's Frenet displacement c(k+n) - c(k) (s wrapped). Trained
+with the Gaussian negative log-likelihood; the predictor samples the per-step Gaussians
+Q times and summarises them by eq. (5), like Algorithm 1's output.
+"""
+from typing import Optional
+
+import numpy as np
+import torch
+from torch import nn
+
+from ..track import Track
+from .base import InteractionHistory, Predictor, TrajectoryDistribution, distribution_from_samples
+from .features import NUM_FEATURES, NUM_TARGETS, FeatureSpec, apply_targets, interaction_features
+from .normalization import Normalization
+
+DEFAULT_ARCHITECTURE = {"history": 10, "hidden": 64, "horizon": 12}
+
+
+class MultiPathDNN(nn.Module):
+    """Normalised windows (B, M, 10) -> normalised displacement mean and log-variance, each (B, N, 4)."""
+
+    def __init__(self, architecture: Optional[dict] = None):
+        super().__init__()
+        self.architecture = dict(DEFAULT_ARCHITECTURE, **(architecture or {}))
+        hidden = int(self.architecture["hidden"])
+        self.horizon = int(self.architecture["horizon"])
+        self.history_encoder = nn.LSTM(NUM_FEATURES, hidden, batch_first=True)
+        self.current_encoder = nn.Sequential(nn.Linear(NUM_FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, hidden))
+        self.head = nn.Sequential(nn.Linear(2 * hidden, 2 * hidden), nn.ReLU(),
+                                  nn.Linear(2 * hidden, 2 * self.horizon * NUM_TARGETS))
+
+    @property
+    def history_length(self) -> int:
+        return int(self.architecture["history"])
+
+    def forward(self, windows: torch.Tensor):
+        _, (state, _) = self.history_encoder(windows)
+        history = state[-1]
+        current = self.current_encoder(windows[:, -1, :])
+        output = self.head(torch.cat([history * current, current], dim=-1))
+        mean, log_variance = output.reshape(-1, 2, self.horizon, NUM_TARGETS).unbind(dim=1)
+        return mean, log_variance
+
+
+def gaussian_nll(mean: torch.Tensor, log_variance: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean over all entries of the Gaussian negative log-likelihood (with the constant)."""
+    return 0.5 * (np.log(2.0 * np.pi) + log_variance + (target - mean) ** 2 * torch.exp(-log_variance)).mean()
+
+
+class DNNPredictor(Predictor):
+    """Samples the DNN's per-step Gaussians Q times; mean and covariance by eq. (5)."""
+
+    name = "dnn"
+
+    def __init__(self, track: Track, model: MultiPathDNN, normalization: Normalization, spec: FeatureSpec,
+                 samples: int = 25, horizon: int = 12, dt: float = 0.1, seed: Optional[int] = 0):
+        super().__init__(track, horizon, dt)
+        if abs(spec.dt - self.dt) > 1e-9:
+            raise ValueError("the model steps %.3f s but the predictor was asked for %.3f s" % (spec.dt, self.dt))
+        if self.horizon > model.horizon:
+            raise ValueError("the DNN predicts %d steps; %d were asked for" % (model.horizon, self.horizon))
+        if samples < 2:
+            raise ValueError("need at least 2 samples for a covariance, got %d" % samples)
+        self.model = model.eval()
+        self.normalization = normalization
+        self.spec = spec
+        self.samples = int(samples)
+        self.rng = np.random.default_rng(seed)
+
+    @property
+    def history_length(self) -> int:
+        return self.model.history_length
+
+    def displacement(self, history: InteractionHistory):
+        """Mean and variance (N, 4) of c(k+n) - c(k) in physical units."""
+        if not self.ready(history):
+            raise ValueError("dnn needs %d steps of history" % self.history_length)
+        length = self.history_length
+        ov = np.asarray(history.ov_frenet, dtype=float)[-length:]
+        ev = np.asarray(history.ev_frenet, dtype=float)[-length:]
+        window = self.normalization.windows(interaction_features(self.track, ov, ev, self.spec.lookahead))
+        with torch.inference_mode():
+            mean, log_variance = self.model(torch.as_tensor(window, dtype=torch.float32).unsqueeze(0))
+        scale = self.normalization.y_std[:self.horizon]
+        mean = mean[0, :self.horizon].double().numpy() * scale + self.normalization.y_mean[:self.horizon]
+        variance = np.exp(log_variance[0, :self.horizon].double().numpy()) * scale ** 2
+        return mean, variance
+
+    def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
+        mean, variance = self.displacement(history)
+        draws = mean + np.sqrt(variance) * self.rng.standard_normal((self.samples,) + mean.shape)
+        ov_now = np.asarray(history.ov_frenet, dtype=float)[-1]
+        samples = apply_targets(self.track, ov_now, draws)
+        return distribution_from_samples(self.track, self.name, history.stamp, self.dt, samples)

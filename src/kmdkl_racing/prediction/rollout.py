@@ -1,0 +1,179 @@
+"""Algorithm 1: sampling-based multi-step prediction with a one-step GP model (KM-DKL, DKL, GPR).
+
+Q sample trajectories start from the OV's current Frenet state and interaction window. At
+each of the N steps ONE batched encoder + GP evaluation gives every sample's one-step
+predictive; a delta y is drawn per sample, added to its state (s wrapped at the lap), and
+the sample's next z is built by `features.interaction_features` from its rolled absolute
+state (so the curvature is looked up at the sample's own s, not at its delta) and the EV's
+planned state at that step. Mean and covariance follow eq. (5) (`base.distribution_from_samples`).
+
+What is sampled: by default the predictive y = f + noise (`sample_noise: true`), as in the
+paper's Algorithm 1, whose variance it describes as epistemic plus aleatoric. In this
+project the likelihood noise is not sensor noise (the datasets hold the simulator's true
+states) but the part of the OV's one-step motion the latent cannot explain, i.e. real
+spread of future positions; leaving it out (`sample_noise: false`, the original code's
+choice) samples only the GP's epistemic uncertainty and gives narrower ellipses.
+
+Without an EV plan in the history the EV is assumed to hold its speed along the track and
+its lateral offset and heading error (a logged warning says so).
+"""
+import logging
+from typing import Optional
+
+import numpy as np
+import torch
+
+from ..track import Track
+from .base import InteractionHistory, Predictor, TrajectoryDistribution, distribution_from_samples
+from .dkl import GPDynamicsModel
+from .fast import DTYPE, FastPredictive
+from .features import NUM_TARGETS, FeatureSpec, apply_targets, interaction_features
+from .normalization import Normalization
+
+LOG = logging.getLogger(__name__)
+
+
+def constant_speed_plan(track: Track, ev_now, horizon: int, dt: float) -> np.ndarray:
+    """The EV's Frenet states at steps 1..horizon if it holds speed, offset and heading error."""
+    ev_now = np.asarray(ev_now, dtype=float)
+    plan = np.tile(ev_now, (horizon, 1))
+    plan[:, 0] = track.wrap(ev_now[0] + max(ev_now[3], 0.0) * dt * np.arange(1, horizon + 1))
+    return plan
+
+
+class _FastEngine:
+    """Q rollouts at once on the precomputed predictive; hidden steps kept in a ring-free buffer."""
+
+    def __init__(self, fast: FastPredictive, normalization: Normalization, count: int, horizon: int):
+        self.fast = fast
+        self.span = fast.receptive_field
+        self.buffer = torch.zeros(count, self.span + horizon, fast.hidden_size, dtype=DTYPE)
+        self.z_mean = torch.as_tensor(normalization.z_mean, dtype=DTYPE)
+        self.z_std = torch.as_tensor(normalization.z_std, dtype=DTYPE)
+        self.step = 0
+
+    def start(self, z_history: np.ndarray) -> None:
+        recent = torch.from_numpy(np.ascontiguousarray(z_history[-self.span:], dtype=float))
+        self.buffer[:, :self.span] = self.fast.hidden((recent - self.z_mean) / self.z_std)
+        self.step = 0
+
+    def predict(self, with_noise: bool):
+        latent = self.fast.latent(self.buffer[:, self.step:self.step + self.span])
+        mean, variance = self.fast.predict(latent)
+        if with_noise:
+            variance = variance + self.fast.noise
+        return mean.numpy(), variance.numpy()
+
+    def push(self, z: np.ndarray) -> None:
+        z = torch.from_numpy(np.ascontiguousarray(z, dtype=float))
+        self.buffer[:, self.span + self.step] = self.fast.hidden((z - self.z_mean) / self.z_std)
+        self.step += 1
+
+
+class _GPyTorchEngine:
+    """The reference: GPyTorch's generic predictive on whole windows (used per sample by the benchmark)."""
+
+    def __init__(self, model: GPDynamicsModel, normalization: Normalization, count: int):
+        self.model = model
+        self.normalization = normalization
+        self.count = count
+        self.dtype = next(model.parameters()).dtype
+        self.windows = None
+
+    def start(self, z_history: np.ndarray) -> None:
+        window = torch.as_tensor(self.normalization.windows(z_history), dtype=self.dtype)
+        self.windows = window.unsqueeze(0).repeat(self.count, 1, 1)
+
+    def predict(self, with_noise: bool):
+        with torch.no_grad():
+            distribution = self.model.predictive(self.windows) if with_noise else self.model(self.windows)
+            return distribution.mean.double().numpy(), distribution.variance.double().numpy()
+
+    def push(self, z: np.ndarray) -> None:
+        new = torch.as_tensor(self.normalization.windows(z), dtype=self.dtype).unsqueeze(1)
+        self.windows = torch.cat([self.windows[:, 1:], new], dim=1)
+
+
+class SampledRolloutPredictor(Predictor):
+    """Algorithm 1 around a trained `GPDynamicsModel` (name: "kmdkl", "dkl" or "gpr")."""
+
+    def __init__(self, track: Track, model: GPDynamicsModel, normalization: Normalization, spec: FeatureSpec,
+                 name: str, samples: int = 25, horizon: int = 12, dt: float = 0.1, sample_noise: bool = True,
+                 seed: Optional[int] = 0):
+        super().__init__(track, horizon, dt)
+        if abs(spec.dt - self.dt) > 1e-9:
+            raise ValueError("the model steps %.3f s but the predictor was asked for %.3f s" % (spec.dt, self.dt))
+        if samples < 2:
+            raise ValueError("Algorithm 1 needs at least 2 samples for a covariance, got %d" % samples)
+        self.name = name
+        self.model = model.eval()
+        self.normalization = normalization
+        self.spec = spec
+        self.samples = int(samples)
+        self.sample_noise = bool(sample_noise)
+        self.rng = np.random.default_rng(seed)
+        self._engine = _FastEngine(FastPredictive(self.model), normalization, self.samples, self.horizon)
+        self._warned_no_plan = False
+
+    @property
+    def history_length(self) -> int:
+        return self.model.history_length
+
+    def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
+        noise = self.rng.standard_normal((self.horizon, self.samples, NUM_TARGETS))
+        samples = self.sample(history, noise)
+        return distribution_from_samples(self.track, self.name, history.stamp, self.dt, samples)
+
+    def sample(self, history: InteractionHistory, standard_normal: np.ndarray, reference: bool = False) -> np.ndarray:
+        """(Q, N, 4) sampled Frenet trajectories for the given standard normal draws (N, Q, 4).
+
+        reference=True runs every sample on its own through GPyTorch's generic predictive
+        (the naive loop the benchmark compares against); the result is the same.
+        """
+        ov_now, z_history, plan = self._inputs(history)
+        count = standard_normal.shape[1]
+        if reference:
+            trajectories = []
+            for index in range(count):
+                engine = _GPyTorchEngine(self.model, self.normalization, 1)
+                trajectories.append(self._rollout(engine, ov_now, z_history, plan, standard_normal[:, index:index + 1]))
+            return np.concatenate(trajectories)
+        if count != self.samples:
+            raise ValueError("draws for %d samples given; this predictor rolls out %d" % (count, self.samples))
+        with torch.inference_mode():
+            return self._rollout(self._engine, ov_now, z_history, plan, standard_normal)
+
+    def _inputs(self, history: InteractionHistory):
+        if not self.ready(history):
+            raise ValueError("%s needs %d steps of history, got %d" % (self.name, self.history_length,
+                                                                       min(len(history.ov_frenet), len(history.ev_frenet))))
+        length = self.history_length
+        ov = np.asarray(history.ov_frenet, dtype=float)[-length:]
+        ev = np.asarray(history.ev_frenet, dtype=float)[-length:]
+        z_history = interaction_features(self.track, ov, ev, self.spec.lookahead)
+        if history.ev_plan is None:
+            if not self._warned_no_plan:
+                LOG.warning("%s: no EV plan given; assuming the EV holds its speed and offset", self.name)
+                self._warned_no_plan = True
+            plan = constant_speed_plan(self.track, ev[-1], self.horizon, self.dt)
+        else:
+            plan = np.asarray(history.ev_plan, dtype=float)
+            if plan.ndim != 2 or plan.shape[1] != 4 or plan.shape[0] < self.horizon - 1:
+                raise ValueError("ev_plan must be (N, 4) with N >= %d, got %s" % (self.horizon - 1, plan.shape))
+        return ov[-1], z_history, plan
+
+    def _rollout(self, engine, ov_now, z_history, plan, standard_normal) -> np.ndarray:
+        count = standard_normal.shape[1]
+        y_mean, y_std = self.normalization.y_mean, self.normalization.y_std
+        state = np.tile(ov_now, (count, 1))
+        trajectories = np.empty((count, self.horizon, 4))
+        engine.start(z_history)
+        for step in range(self.horizon):
+            mean, variance = engine.predict(self.sample_noise)
+            delta = (mean + np.sqrt(variance) * standard_normal[step]) * y_std + y_mean
+            state = apply_targets(self.track, state, delta)
+            trajectories[:, step] = state
+            if step < self.horizon - 1:
+                engine.push(interaction_features(self.track, state, np.broadcast_to(plan[step], state.shape),
+                                                 self.spec.lookahead))
+        return trajectories
