@@ -1,0 +1,49 @@
+# MPCC of the ego vehicle (EV): the paper's eq. (1) with uncertainty-inflated ellipse
+# constraints around the predicted OV. Keys are documented in
+# src/kmdkl_racing/control/config.py; numbers from DESIGN.md where it gives them.
+name: ego
+role: ego
+policy: none            # the EV has no OV policy
+horizon: 12             # N
+dt: 0.1                 # Ts, s
+substeps: 4             # RK4 substeps per step: h = 0.025 s, stable down to ~0.4 m/s (yaw eigenvalue ~ -90/s)
+speed_limit: 1.9        # m/s, bound on v_lon (the paper's EV limit)
+progress_rate_max: 2.5  # m/s, bound on the progress rate v_t (above the speed limit so it never binds first)
+cost:
+  contouring: 5.0       # Qc
+  lag: 500.0            # Ql
+  progress: 200.0       # Q_theta (q_s), per m/s of progress rate at every stage
+  force: 0.0            # R_u on F_xx^2, N^-2
+  steering: 1.0         # R_u on delta^2, rad^-2
+  force_rate: 0.02      # R_d on (dF/dt)^2, (N/s)^-2
+  steering_rate: 0.2    # R_delta on (ddelta/dt)^2, (rad/s)^-2
+track_bounds:
+  margin: 0.15          # m kept between the CG and the edge: half the car's diagonal footprint
+  slack_linear: 2000.0
+  slack_quadratic: 10000.0
+obstacle:
+  enabled: true
+  k_sigma: 2.0          # standard deviations of the predicted OV position added to the ellipse
+  disks: 4              # the EV as four disks along its heading
+  extra_margin: 0.02    # m added to the nominal semi-axes
+  activation_distance: 4.0  # m, constraints only where the OV is this close to the plan
+  slack_linear: 2000.0
+  slack_quadratic: 10000.0
+blocking:
+  weight: 0.0           # the EV does not block
+  range: 3.5
+solver:
+  backend: ipopt        # or fatrop
+  compile: true
+  compiler: gcc
+  compiler_flags: [-O1]
+  max_iter: 40
+  max_wall_time: 0.045  # s
+  tol: 1.0e-4
+  acceptable_tol: 1.0e-2
+  acceptable_iter: 3
+  accept_capped_dynamics_residual: 1.0e-3
+  mu_init: 1.0e-3
+  force_failure: false
+fallback:
+  max_force: 0.0        # N: coast on the previous plan's steering

@@ -1,0 +1,48 @@
+# MPCC of the opponent vehicle (OV), aggressive policy: blocks: pulls its e_lat toward the EV's while the EV is close behind (Zhu et al. 2023).
+# Keys are documented in src/kmdkl_racing/control/config.py; numbers from DESIGN.md.
+name: opponent_aggressive
+role: opponent
+policy: aggressive
+horizon: 12
+dt: 0.1
+substeps: 4
+speed_limit: 1.6        # m/s (the paper's OV limit)
+progress_rate_max: 2.5
+cost:
+  contouring: 10.0
+  lag: 500.0
+  progress: 200.0
+  force: 0.0
+  steering: 1.0
+  force_rate: 0.02
+  steering_rate: 0.2
+track_bounds:
+  margin: 0.15
+  slack_linear: 2000.0
+  slack_quadratic: 10000.0
+obstacle:
+  enabled: true
+  k_sigma: 0.0          # the EV's plan is deterministic
+  disks: 4
+  extra_margin: 0.02
+  activation_distance: 4.0
+  slack_linear: 2000.0
+  slack_quadratic: 10000.0
+blocking:
+  weight: 500.0        # on (e_lat - e_lat_ev)^2 / (1 + gap)^2 while the EV is 0..range m behind
+  range: 3.5            # m
+solver:
+  backend: ipopt
+  compile: true
+  compiler: gcc
+  compiler_flags: [-O1]
+  max_iter: 40
+  max_wall_time: 0.045
+  tol: 1.0e-4
+  acceptable_tol: 1.0e-2
+  acceptable_iter: 3
+  accept_capped_dynamics_residual: 1.0e-3
+  mu_init: 1.0e-3
+  force_failure: false
+fallback:
+  max_force: 0.0

@@ -1,0 +1,254 @@
+"""MPCC configuration: every weight, limit and solver setting, read from config/mpcc_*.yaml.
+
+The YAML files are the single place where numbers live; this module only validates them
+(unknown or missing keys and wrong types are an `InputError` naming the key) and gives
+them names. The split between "structural" settings (they change the compiled solver:
+horizon, step, substeps, disks, backend, compiler flags) and "numeric" settings (weights,
+limits, policy; they are NLP parameters or bounds, so changing them needs no recompile)
+is what `MPCCConfig.structure_key` encodes.
+"""
+from dataclasses import asdict, dataclass, fields
+from typing import Any, Dict, Tuple
+
+import yaml
+
+from ..errors import InputError
+
+ROLES = ("ego", "opponent")
+POLICIES = ("none", "aggressive", "passive", "cooperative")
+BACKENDS = ("ipopt", "fatrop")
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights of the objective of eq. (1).
+
+    contouring, lag: Qc, Ql on the contouring and lag errors (m^-2).
+    progress: q_s (Q_theta), the reward per m/s of progress rate at every stage.
+    force, steering: input-magnitude weights R_u on F_xx^2 (N^-2) and delta^2 (rad^-2).
+    force_rate, steering_rate: input-rate weights R_d, R_delta on ((u_t - u_{t-1}) / Ts)^2,
+        rates in N/s and rad/s so that the weights do not depend on the step length.
+    """
+
+    contouring: float
+    lag: float
+    progress: float
+    force: float
+    steering: float
+    force_rate: float
+    steering_rate: float
+
+
+@dataclass(frozen=True)
+class TrackBoundsConfig:
+    """Soft track bounds |e_lat| <= width/2 - margin; violations cost slack_linear * slack +
+    slack_quadratic * slack^2 (an exact L1 penalty plus a quadratic that keeps it smooth)."""
+
+    margin: float
+    slack_linear: float
+    slack_quadratic: float
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    """Collision constraints against the other car: this car as `disks` disks along its
+    heading, the other car as an ellipse in its heading frame.
+
+    The ellipse's nominal semi-axes circumscribe the other car's footprint (sqrt(2) times
+    the half length and half width) plus `extra_margin`; `k_sigma` standard deviations of
+    the predicted position (along and across the other car's heading) are added to them,
+    and each disk's radius is added so that the constraint is on the disk centres.
+    Constraints are applied only while the other car is within `activation_distance` of
+    this car's planned position at that stage. `enabled: false` drops them (the passive
+    OV ignores the EV).
+    """
+
+    enabled: bool
+    k_sigma: float
+    disks: int
+    extra_margin: float
+    activation_distance: float
+    slack_linear: float
+    slack_quadratic: float
+
+
+@dataclass(frozen=True)
+class BlockingConfig:
+    """The OV's blocking term weight * (e_lat - e_lat_ev)^2 / (1 + gap)^2, active at the
+    stages where the EV is behind the OV by 0 <= gap <= range (m). A positive weight
+    blocks (aggressive), a negative one yields (cooperative), zero disables it."""
+
+    weight: float
+    range: float
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Solver back-end and its limits.
+
+    backend: ipopt (default) or fatrop. compile: generate C code for the NLP functions and
+    compile it with `compiler` and `compiler_flags` (cached, see `control.cache`).
+    max_iter: iteration cap per solve; max_wall_time: time cap per solve (s).
+    tol, acceptable_tol, acceptable_iter: convergence tolerances of the interior point method.
+    accept_capped_dynamics_residual: a solve stopped by the iteration or time cap is still
+        used (status "ok") when its dynamics residual is below this (m, rad, m/s) and the
+        plan is finite; otherwise the fallback is taken.
+    mu_init: initial barrier parameter of a warm-started solve.
+    force_failure: make every solve fail (tests and drills of the fallback path).
+    """
+
+    backend: str
+    compile: bool
+    compiler: str
+    compiler_flags: Tuple[str, ...]
+    max_iter: int
+    max_wall_time: float
+    tol: float
+    acceptable_tol: float
+    acceptable_iter: int
+    accept_capped_dynamics_residual: float
+    mu_init: float
+    force_failure: bool
+
+
+@dataclass(frozen=True)
+class FallbackConfig:
+    """The conservative command used when a solve fails: the steering of the shifted
+    previous plan (without a plan, of a pure-pursuit rollout along the centreline) with
+    the force capped at `max_force` (N; 0 = coast, braking stays allowed)."""
+
+    max_force: float
+
+
+@dataclass(frozen=True)
+class MPCCConfig:
+    """One car's MPCC: its role, OV policy, horizon, limits, weights and solver settings."""
+
+    name: str
+    role: str
+    policy: str
+    horizon: int
+    dt: float
+    substeps: int
+    speed_limit: float
+    progress_rate_max: float
+    cost: CostWeights
+    track_bounds: TrackBoundsConfig
+    obstacle: ObstacleConfig
+    blocking: BlockingConfig
+    solver: SolverConfig
+    fallback: FallbackConfig
+
+    @classmethod
+    def from_yaml(cls, path) -> "MPCCConfig":
+        try:
+            with open(path) as handle:
+                data = yaml.safe_load(handle)
+        except OSError as error:
+            raise InputError("cannot read MPCC config %s: %s" % (path, error)) from error
+        except yaml.YAMLError as error:
+            raise InputError("MPCC config %s is not valid YAML: %s" % (path, error)) from error
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<dict>") -> "MPCCConfig":
+        """Validate a parsed config; every problem names the file and the key at fault."""
+        sections = {"cost": CostWeights, "track_bounds": TrackBoundsConfig, "obstacle": ObstacleConfig,
+                    "blocking": BlockingConfig, "solver": SolverConfig, "fallback": FallbackConfig}
+        values = _typed_fields(cls, data, source, nested=sections)
+        for key, section in sections.items():
+            values[key] = section(**_typed_fields(section, data[key], "%s: %s" % (source, key)))
+        config = cls(**values)
+        config._check(source)
+        return config
+
+    def _check(self, source: str) -> None:
+        def fail(message):
+            raise InputError("%s: %s" % (source, message))
+
+        if self.role not in ROLES:
+            fail("role must be one of %s, got %r" % (ROLES, self.role))
+        if self.policy not in POLICIES:
+            fail("policy must be one of %s, got %r" % (POLICIES, self.policy))
+        if (self.role == "ego") != (self.policy == "none"):
+            fail("the ego car has policy 'none' and an opponent one of aggressive/passive/cooperative")
+        if self.solver.backend not in BACKENDS:
+            fail("solver.backend must be one of %s, got %r" % (BACKENDS, self.solver.backend))
+        positive = {"horizon": self.horizon, "dt": self.dt, "substeps": self.substeps,
+                    "speed_limit": self.speed_limit, "obstacle.disks": self.obstacle.disks,
+                    "solver.max_wall_time": self.solver.max_wall_time, "solver.tol": self.solver.tol,
+                    "solver.mu_init": self.solver.mu_init, "blocking.range": self.blocking.range}
+        for key, value in positive.items():
+            if value <= 0:
+                fail("%s must be positive, got %r" % (key, value))
+        if self.progress_rate_max < self.speed_limit:
+            fail("progress_rate_max (%g) must be at least speed_limit (%g)" % (self.progress_rate_max,
+                                                                                self.speed_limit))
+        non_negative = dict(("cost." + f.name, getattr(self.cost, f.name)) for f in fields(CostWeights))
+        non_negative.update({"track_bounds.margin": self.track_bounds.margin,
+                             "track_bounds.slack_linear": self.track_bounds.slack_linear,
+                             "track_bounds.slack_quadratic": self.track_bounds.slack_quadratic,
+                             "obstacle.k_sigma": self.obstacle.k_sigma,
+                             "obstacle.extra_margin": self.obstacle.extra_margin,
+                             "obstacle.activation_distance": self.obstacle.activation_distance,
+                             "obstacle.slack_linear": self.obstacle.slack_linear,
+                             "obstacle.slack_quadratic": self.obstacle.slack_quadratic,
+                             "solver.max_iter": self.solver.max_iter,
+                             "solver.acceptable_iter": self.solver.acceptable_iter,
+                             "fallback.max_force": self.fallback.max_force})
+        for key, value in non_negative.items():
+            if value < 0:
+                fail("%s must not be negative, got %r" % (key, value))
+
+    def to_dict(self) -> Dict[str, Any]:
+        return asdict(self)
+
+    def structure_key(self) -> Dict[str, Any]:
+        """The settings that change the generated solver (the rest are run-time numbers)."""
+        return {"horizon": self.horizon, "dt": self.dt, "substeps": self.substeps,
+                "disks": self.obstacle.disks, "backend": self.solver.backend,
+                "compiler": self.solver.compiler, "compiler_flags": list(self.solver.compiler_flags)}
+
+
+def _typed_fields(cls, data: Any, source: str, nested: Dict[str, type] = None) -> Dict[str, Any]:
+    """The dataclass fields of `cls` from mapping `data`, each checked against its type."""
+    nested = nested or {}
+    if not isinstance(data, dict):
+        raise InputError("%s must be a mapping with keys %s" % (source, [f.name for f in fields(cls)]))
+    known = [f.name for f in fields(cls)]
+    unknown = sorted(set(data) - set(known))
+    missing = [name for name in known if name not in data]
+    if unknown:
+        raise InputError("%s: unknown key(s) %s; known: %s" % (source, unknown, known))
+    if missing:
+        raise InputError("%s: missing key(s) %s" % (source, missing))
+    values = {}
+    for field in fields(cls):
+        if field.name in nested:
+            continue
+        values[field.name] = _convert(data[field.name], field.type, "%s: %s" % (source, field.name))
+    return values
+
+
+def _convert(value: Any, kind: Any, where: str) -> Any:
+    """Check one YAML value against a field type (bool, int, float, str, Tuple[str, ...])."""
+    if kind in (bool, "bool"):
+        if not isinstance(value, bool):
+            raise InputError("%s must be true or false, got %r" % (where, value))
+        return value
+    if kind in (int, "int"):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError("%s must be an integer, got %r" % (where, value))
+        return value
+    if kind in (float, "float"):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value \
+                or value in (float("inf"), float("-inf")):
+            raise InputError("%s must be a finite number, got %r" % (where, value))
+        return float(value)
+    if kind in (str, "str"):
+        if not isinstance(value, str):
+            raise InputError("%s must be a string, got %r" % (where, value))
+        return value
+    if not isinstance(value, list) or not all(isinstance(item, str) for item in value):
+        raise InputError("%s must be a list of strings, got %r" % (where, value))
+    return tuple(value)

@@ -1,0 +1,459 @@
+"""The MPCC controller: one receding-horizon solve per control tick, never raising.
+
+`MPCCController.solve` turns the car's state (and the other car's predicted distribution)
+into a command and an open-loop plan. Between calls it keeps the previous solution, shifts
+it by the time that has passed (the control loop may run faster than the MPCC step) and
+uses it, primal and dual, as the next initial guess; that is what keeps the interior point
+iterations few. When a solve fails or overruns its caps, the shifted previous plan is
+returned with a conservative command and status "fallback", so the race loop and the ROS
+node always get something safe to apply.
+"""
+import logging
+import time
+from dataclasses import dataclass
+from typing import Dict, Optional
+
+import numpy as np
+
+from ..prediction.base import TrajectoryDistribution, align_plan
+from ..track import Track
+from ..vehicle import NU, NX, VehicleParams
+from .config import MPCCConfig
+from .problem import INPUT_PART, SLACK_PART, VARIABLE_NAMES, WEIGHT_NAMES, MPCCProblem, nominal_semi_axes
+from .solver import build_solvers
+
+LOG = logging.getLogger(__name__)
+
+# Heuristic driver of the cold-start rollout (first call, after reset or a failure without
+# any plan): pure pursuit of the centreline and a first-order speed loop. It only has to
+# give the solver a dynamically consistent trajectory near the track.
+ROLLOUT_LOOKAHEAD_TIME = 0.5   # s of travel to the pure-pursuit target
+ROLLOUT_LOOKAHEAD_MIN = 0.4    # m
+ROLLOUT_SPEED_FRACTION = 0.8   # of the speed limit
+ROLLOUT_SPEED_TIME = 0.5       # s, time constant of the speed loop
+BRAKING_SHARE = 0.8            # of the maximum deceleration assumed when relaxing the speed bound
+
+
+@dataclass
+class MPCCResult:
+    """One solve: the command to apply now and the open-loop plan behind it.
+
+    command (2,) [F_xx, delta], within the input bounds; plan_states (N+1, 6) X_0..X_N;
+    plan_frenet (N+1, 4) [s, e_lat, e_psi, v_lon] of those states (s wrapped);
+    plan_inputs (N, 2); plan_progress (N+1,) the MPCC's progress variables (not wrapped);
+    status "ok" or "fallback" (the reason in `message`); solve_time (s, wall time of the
+    whole solve() call); iterations of the NLP solver; stamp and dt of the plan's step 0.
+    """
+
+    command: np.ndarray
+    plan_states: np.ndarray
+    plan_frenet: np.ndarray
+    plan_inputs: np.ndarray
+    plan_progress: np.ndarray
+    status: str
+    message: str
+    solve_time: float
+    iterations: int
+    stamp: float
+    dt: float
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def as_distribution(self, track: Track, stamp: Optional[float] = None,
+                        dt: Optional[float] = None) -> TrajectoryDistribution:
+        """The plan at steps 1..N after `stamp` (default: the plan's own), zero covariance.
+
+        This is how the EV's plan reaches the OV's MPCC and the predictors. A different
+        stamp or dt re-times the plan by interpolation (`align_plan`).
+        """
+        stamp = self.stamp if stamp is None else float(stamp)
+        dt = self.dt if dt is None else float(dt)
+        horizon = self.plan_frenet.shape[0] - 1
+        if stamp == self.stamp and dt == self.dt:
+            frenet = self.plan_frenet[1:].copy()
+            xy = self.plan_states[1:, :2].copy()
+            psi = self.plan_states[1:, 2].copy()
+        else:
+            frenet = align_plan(track, self.stamp, self.dt, self.plan_frenet, stamp, horizon, dt)
+            x, y, psi = track.to_cartesian(frenet[:, 0], frenet[:, 1], frenet[:, 2])
+            xy = np.column_stack([x, y])
+        return TrajectoryDistribution("mpcc_plan", stamp, dt, frenet, np.zeros((horizon, 4, 4)), xy, psi,
+                                      np.zeros((horizon, 2, 2)))
+
+
+@dataclass
+class _Guess:
+    """A primal (and maybe dual) guess for the next solve, as flat NLP vectors."""
+
+    w: np.ndarray
+    lam_x: Optional[np.ndarray] = None
+    lam_g: Optional[np.ndarray] = None
+
+
+@dataclass
+class _Previous:
+    """What the controller remembers of its last plan."""
+
+    stamp: float
+    state: np.ndarray
+    guess: _Guess
+
+
+def _table(vector: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Stage x slot table of `vector` (NaN where a stage has no such entry)."""
+    table = np.full(index.shape, np.nan)
+    present = index >= 0
+    table[present] = vector[index[present]]
+    return table
+
+
+def _untable(table: np.ndarray, index: np.ndarray, size: int) -> np.ndarray:
+    vector = np.zeros(size)
+    present = index >= 0
+    vector[index[present]] = table[present]
+    return vector
+
+
+def _shift_table(table: np.ndarray, shift: float) -> np.ndarray:
+    """Every column advanced by `shift` stages: linear interpolation between the stages
+    where the column exists, held at its last stage beyond (the caller extends what
+    should be extrapolated)."""
+    shifted = np.full(table.shape, np.nan)
+    present = ~np.isnan(table)
+    for column in range(table.shape[1]):
+        stages = np.flatnonzero(present[:, column])
+        if stages.size:
+            shifted[stages, column] = np.interp(np.clip(stages + shift, stages[0], stages[-1]), stages,
+                                                table[stages, column])
+    return shifted
+
+
+class MPCCController:
+    """MPCC of one car (EV or OV, by `config.role` and `config.policy`); see the module docstring."""
+
+    def __init__(self, track: Track, vehicle_params: VehicleParams, config: MPCCConfig):
+        self.track = track
+        self.params = vehicle_params
+        self.config = config
+        self.problem = MPCCProblem(track, vehicle_params, config.horizon, config.dt, config.substeps,
+                                   config.obstacle.disks)
+        self._warm_solver, self._cold_solver = build_solvers(self.problem, config.solver)
+        self._weights = self._weight_vector()
+        self._lbx, self._ubx = self._base_bounds()
+        self._semi_axes = nominal_semi_axes(vehicle_params)
+        column = {name: i for i, name in enumerate(VARIABLE_NAMES)}
+        self._column = column
+        self.reset()
+
+    # ------------------------------------------------------------------ public API
+    def reset(self) -> None:
+        """Forget the previous plan, input and progress (new race, or the car was moved)."""
+        self._previous: Optional[_Previous] = None
+        self._u_prev = np.zeros(NU)
+
+    def solve(self, state, opponent: Optional[TrajectoryDistribution] = None, stamp: float = 0.0) -> MPCCResult:
+        """Plan from `state` (6,) at time `stamp` (s) given the other car's distribution.
+
+        Never raises: any failure (solver, bad input, internal error) is logged and answered
+        with the fallback.
+        """
+        started = time.perf_counter()
+        try:
+            state = np.asarray(state, dtype=float).reshape(NX)
+        except (TypeError, ValueError) as error:
+            return self._fallback(None, stamp, started, "state is not a 6-vector: %s" % error)
+        if not np.all(np.isfinite(state)):
+            return self._fallback(None, stamp, started, "state is not finite: %s" % state)
+        try:
+            return self._solve(state, opponent, float(stamp), started)
+        except Exception as error:  # the control loop must get a command whatever went wrong
+            LOG.exception("MPCC solve raised; using the fallback")
+            return self._fallback(state, stamp, started, "internal error: %r" % error)
+
+    # ------------------------------------------------------------------ the solve
+    def _solve(self, state: np.ndarray, opponent, stamp: float, started: float) -> MPCCResult:
+        config = self.config
+        guess, s0 = self._initial_guess(state, stamp)
+        parameters = self._parameters(state, s0, guess.w, opponent, stamp)
+        if guess.lam_x is None:
+            self._initial_slacks(guess.w, parameters)
+        if config.solver.force_failure:
+            return self._fallback(state, stamp, started, "forced failure (solver.force_failure)")
+        lbx, ubx = self._bounds(state)
+        solver = self._warm_solver if guess.lam_x is not None else self._cold_solver
+        arguments = dict(x0=guess.w, p=parameters, lbx=lbx, ubx=ubx, lbg=self.problem.lbg, ubg=self.problem.ubg)
+        if guess.lam_x is not None:
+            arguments.update(lam_x0=guess.lam_x, lam_g0=guess.lam_g)
+        output = solver(**arguments)
+        stats = solver.stats()
+        iterations = int(stats.get("iter_count", -1))
+        w = np.asarray(output["x"]).ravel()
+        accepted, message = self._judge(stats, w, parameters)
+        if not accepted:
+            return self._fallback(state, stamp, started, message, iterations)
+        self._previous = _Previous(stamp, state, _Guess(w, np.asarray(output["lam_x"]).ravel(),
+                                                        np.asarray(output["lam_g"]).ravel()))
+        return self._result(state, w, "ok", message, started, iterations, stamp)
+
+    def _judge(self, stats: Dict, w: np.ndarray, parameters: np.ndarray):
+        """Whether to use the solver's answer, and why (the result's message).
+
+        Converged answers are used; so are answers stopped by the iteration or time cap
+        whose dynamics residual is small (a feasible, if suboptimal, plan: what early
+        termination in real-time MPC relies on). Anything else takes the fallback.
+        """
+        status = "%s %s" % (self.config.solver.backend, stats.get("return_status", "unknown"))
+        if not np.all(np.isfinite(w)):
+            return False, "%s: non-finite solution" % status
+        residual = self.problem.dynamics_residual(w, parameters)
+        if stats.get("success", False):
+            return True, status
+        capped = stats.get("unified_return_status") == "SOLVER_RET_LIMITED"
+        if capped and residual <= self.config.solver.accept_capped_dynamics_residual:
+            return True, "%s: capped, iterate used (dynamics residual %.1e)" % (status, residual)
+        return False, "%s (dynamics residual %.1e)" % (status, residual)
+
+    # ------------------------------------------------------------------ guesses
+    def _initial_guess(self, state: np.ndarray, stamp: float):
+        """The shifted previous solution (or a cold rollout), made consistent with the
+        measured state: X_0, s_0 (projected near where the plan expected it), u_{-1}, and
+        s_1..s_N re-integrated from the progress rates."""
+        problem = self.problem
+        elapsed = None if self._previous is None else stamp - self._previous.stamp
+        guess = self._shifted(elapsed)
+        near_s = None
+        if guess is not None:
+            near_s = self.track.wrap(guess.w[problem.index["progress"][0]])
+        s0 = float(self.track.to_frenet(state[0], state[1], state[2], near_s=near_s)[0])
+        if guess is None:
+            guess = self._cold_guess(state, s0)
+        w = guess.w
+        w[problem.state_index[0]] = state
+        rates = w[problem.index["progress_rate"][:-1]]
+        w[problem.index["progress"]] = s0 + np.concatenate([[0.0], np.cumsum(rates) * self.config.dt])
+        w[problem.index["previous_force"][0]], w[problem.index["previous_steering"][0]] = self._u_prev
+        w[problem.index["previous_force"][1:]] = w[problem.index["force"][:-1]]
+        w[problem.index["previous_steering"][1:]] = w[problem.index["steering"][:-1]]
+        return guess, s0
+
+    def _shifted(self, elapsed: Optional[float]) -> Optional[_Guess]:
+        """The previous solution advanced by `elapsed` seconds, or None when there is none or it is stale.
+
+        Stage k of the new guess is the previous one at fractional stage k + elapsed/Ts:
+        states are interpolated at the new stage times (the plan is extended by one model
+        step at its end), inputs become their average over the new step. Duals are
+        shifted the same way, each constraint and bound along its own stages.
+        """
+        previous = self._previous
+        if previous is None or elapsed is None or elapsed < 0.0 or elapsed > self.config.horizon * self.config.dt / 2:
+            return None
+        problem, n = self.problem, self.config.horizon
+        shift = elapsed / self.config.dt
+        table = _table(previous.guess.w, problem.variable_table)
+        extended = np.vstack([table, table[-1:]])
+        states = slice(0, NX)
+        force, steering = self._column["force"], self._column["steering"]
+        extended[-1, states] = problem.model.step(table[-1, states], table[-2, [force, steering]])
+        extended[-1, self._column["progress"]] += self.config.dt * table[-2, self._column["progress_rate"]]
+        for name in ("force", "steering", "progress_rate"):
+            extended[-2:, self._column[name]] = table[-2, self._column[name]]
+        shifted = _shift_table(extended, shift)[:n + 1]
+        for name in INPUT_PART:
+            shifted[n, self._column[name]] = np.nan
+        for name in SLACK_PART:
+            shifted[0, self._column[name]] = np.nan
+        guess = _Guess(_untable(shifted, problem.variable_table, problem.n_variables))
+        if previous.guess.lam_x is not None:
+            guess.lam_x = _untable(_shift_table(_table(previous.guess.lam_x, problem.variable_table), shift),
+                                   problem.variable_table, problem.n_variables)
+            guess.lam_g = _untable(_shift_table(_table(previous.guess.lam_g, problem.constraint_table), shift),
+                                   problem.constraint_table, problem.n_constraints)
+        return guess
+
+    def _cold_guess(self, state: np.ndarray, s0: float) -> _Guess:
+        """A dynamically consistent rollout of a pure-pursuit driver along the centreline."""
+        p, config, problem = self.params, self.config, self.problem
+        n = config.horizon
+        w = np.zeros(problem.n_variables)
+        target_speed = ROLLOUT_SPEED_FRACTION * config.speed_limit
+        x = state.copy()
+        s = s0
+        for k in range(n):
+            speed = max(x[3], 0.0)
+            lookahead = max(ROLLOUT_LOOKAHEAD_MIN, ROLLOUT_LOOKAHEAD_TIME * speed)
+            tx, ty, _ = self.track.centerline(s + lookahead)
+            bearing = np.arctan2(ty - x[1], tx - x[0]) - x[2]
+            distance = np.hypot(tx - x[0], ty - x[1])
+            steering = np.arctan2(2.0 * p.wheelbase * np.sin(bearing), max(distance, 1e-3))
+            force = p.mass * (target_speed - x[3]) / ROLLOUT_SPEED_TIME
+            control = np.array([np.clip(force, -p.max_force, p.max_force),
+                                np.clip(steering, -p.max_steering, p.max_steering)])
+            x = problem.model.step(x, control)
+            s_next = float(self.track.to_frenet(x[0], x[1], x[2], near_s=self.track.wrap(s + speed * config.dt))[0])
+            rate = np.clip(self.track.gap(s_next, self.track.wrap(s)) / config.dt, 0.0, config.progress_rate_max)
+            s = s + rate * config.dt
+            w[problem.input_index[k]] = control
+            w[problem.index["progress_rate"][k]] = rate
+            w[problem.state_index[k + 1]] = x
+        return _Guess(w)
+
+    def _initial_slacks(self, w: np.ndarray, parameters: np.ndarray) -> None:
+        """Slacks that make the guess satisfy the soft constraints (an interior starting point)."""
+        problem = self.problem
+        track_slack = problem.index["track_slack"][1:]
+        obstacle_slack = problem.index["obstacle_slack"][1:]
+        w[track_slack] = 0.0
+        w[obstacle_slack] = 0.0
+        g = _table(np.asarray(problem.constraints(w, parameters)).ravel(), problem.constraint_table)[1:]
+        track = g[:, problem.slots("track")]
+        obstacle = g[:, problem.slots("obstacle")]
+        w[track_slack] = np.maximum(np.maximum(track[:, 0], -track[:, 1]), 0.0)
+        w[obstacle_slack] = np.maximum(np.max(obstacle, axis=1), 0.0)
+
+    # ------------------------------------------------------------------ parameters and bounds
+    def _weight_vector(self) -> np.ndarray:
+        cost, bounds, obstacle = self.config.cost, self.config.track_bounds, self.config.obstacle
+        values = {"contouring": cost.contouring, "lag": cost.lag, "progress": cost.progress,
+                  "force": cost.force, "steering": cost.steering, "force_rate": cost.force_rate,
+                  "steering_rate": cost.steering_rate,
+                  "track_slack_linear": bounds.slack_linear, "track_slack_quadratic": bounds.slack_quadratic,
+                  "obstacle_slack_linear": obstacle.slack_linear,
+                  "obstacle_slack_quadratic": obstacle.slack_quadratic}
+        return np.array([values[name] for name in WEIGHT_NAMES])
+
+    def _base_bounds(self):
+        problem, p, config = self.problem, self.params, self.config
+        lower = np.full(problem.n_variables, -np.inf)
+        upper = np.full(problem.n_variables, np.inf)
+        limits = {"force": (-p.max_force, p.max_force), "steering": (-p.max_steering, p.max_steering),
+                  "progress_rate": (0.0, config.progress_rate_max), "track_slack": (0.0, np.inf),
+                  "obstacle_slack": (0.0, np.inf)}
+        for name, (low, high) in limits.items():
+            index = problem.index[name][problem.index[name] >= 0]
+            lower[index], upper[index] = low, high
+        upper[problem.index["v_lon"][1:]] = config.speed_limit
+        return lower, upper
+
+    def _bounds(self, state: np.ndarray):
+        """Variable bounds; the speed limit is relaxed along a braking ramp when the car is
+        already faster than it (after a push), so the problem stays feasible."""
+        upper = self._ubx
+        speed = state[3]
+        if speed > self.config.speed_limit:
+            upper = upper.copy()
+            braking = BRAKING_SHARE * self.params.max_force / self.params.mass
+            ramp = speed - braking * self.config.dt * np.arange(1, self.config.horizon + 1)
+            upper[self.problem.index["v_lon"][1:]] = np.maximum(self.config.speed_limit, ramp)
+        return self._lbx, upper
+
+    def _parameters(self, state: np.ndarray, s0: float, w: np.ndarray, opponent, stamp: float) -> np.ndarray:
+        problem, config = self.problem, self.config
+        layout = problem.parameters
+        p = np.zeros(layout.size)
+        p[layout["x0"]] = state
+        p[layout["s0"]] = s0
+        p[layout["u_prev"]] = self._u_prev
+        p[layout["weights"]] = self._weights
+        p[layout["bound"]] = self.track.width / 2.0 - config.track_bounds.margin
+        for name, values in self._opponent_stages(w, opponent, stamp).items():
+            p[layout[name]] = np.concatenate([[values[0]], values])
+        return p
+
+    def _opponent_stages(self, w: np.ndarray, opponent, stamp: float) -> Dict[str, np.ndarray]:
+        """Per-stage (1..N) parameters of the collision constraints and the blocking term."""
+        n, config, problem = self.config.horizon, self.config, self.problem
+        stages = {"block_weight": np.zeros(n), "block_e_lat": np.zeros(n), "obstacle_x": np.zeros(n),
+                  "obstacle_y": np.zeros(n), "obstacle_cos": np.ones(n), "obstacle_sin": np.zeros(n),
+                  "obstacle_inv_a2": np.ones(n), "obstacle_inv_b2": np.ones(n),
+                  "obstacle_active": np.zeros(n)}
+        if opponent is None:
+            return stages
+        other = opponent_at_stages(self.track, opponent, stamp, config.dt, n)
+        positions = w[problem.state_index[1:, :2]]
+        own_progress = self.track.wrap(w[problem.index["progress"][1:]])
+        if config.blocking.weight != 0.0:
+            gap = self.track.gap(own_progress, other["s"])
+            behind = (gap >= 0.0) & (gap <= config.blocking.range)
+            stages["block_weight"] = np.where(behind, config.blocking.weight / (1.0 + gap) ** 2, 0.0)
+            stages["block_e_lat"] = other["e_lat"]
+        if config.obstacle.enabled:
+            k, radius = config.obstacle.k_sigma, problem.disk_radius
+            a = self._semi_axes[0] + config.obstacle.extra_margin + radius + k * np.sqrt(other["var_along"])
+            b = self._semi_axes[1] + config.obstacle.extra_margin + radius + k * np.sqrt(other["var_across"])
+            distance = np.hypot(positions[:, 0] - other["x"], positions[:, 1] - other["y"])
+            stages.update(obstacle_x=other["x"], obstacle_y=other["y"], obstacle_cos=np.cos(other["psi"]),
+                          obstacle_sin=np.sin(other["psi"]), obstacle_inv_a2=1.0 / a ** 2,
+                          obstacle_inv_b2=1.0 / b ** 2,
+                          obstacle_active=(distance <= config.obstacle.activation_distance).astype(float))
+        return stages
+
+    # ------------------------------------------------------------------ results
+    def _result(self, state, w, status, message, started, iterations, stamp) -> MPCCResult:
+        problem = self.problem
+        states = w[problem.state_index]
+        states[0] = state
+        inputs = w[problem.input_index]
+        progress = w[problem.index["progress"]]
+        s, e_lat, e_psi = self.track.to_frenet(states[:, 0], states[:, 1], states[:, 2],
+                                               near_s=self.track.wrap(progress))
+        frenet = np.column_stack([s, e_lat, e_psi, states[:, 3]])
+        command = np.array([np.clip(inputs[0, 0], -self.params.max_force, self.params.max_force),
+                            np.clip(inputs[0, 1], -self.params.max_steering, self.params.max_steering)])
+        if status != "ok":
+            command[0] = min(command[0], self.config.fallback.max_force)
+        self._u_prev = command.copy()
+        return MPCCResult(command, states, frenet, inputs, progress, status, message,
+                          time.perf_counter() - started, iterations, stamp, self.config.dt)
+
+    def _fallback(self, state: Optional[np.ndarray], stamp: float, started: float, reason: str,
+                  iterations: int = 0) -> MPCCResult:
+        """The shifted previous plan with a conservative command (or a rollout without a plan)."""
+        LOG.warning("MPCC %s fallback at t=%.3f: %s", self.config.name, stamp, reason)
+        if state is None:
+            state = self._previous.state if self._previous is not None else np.zeros(NX)
+        guess, _ = self._initial_guess(state, stamp)
+        self._previous = _Previous(stamp, state, _Guess(guess.w))
+        return self._result(state, guess.w, "fallback", reason, started, iterations, stamp)
+
+
+def _interpolate(times: np.ndarray, source_times: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Linear interpolation in time with linear extrapolation beyond both ends."""
+    if source_times.size == 1:
+        return np.full(times.shape, values[0])
+    inside = np.interp(times, source_times, values)
+    first_slope = (values[1] - values[0]) / (source_times[1] - source_times[0])
+    last_slope = (values[-1] - values[-2]) / (source_times[-1] - source_times[-2])
+    before = times < source_times[0]
+    after = times > source_times[-1]
+    inside[before] = values[0] + first_slope * (times[before] - source_times[0])
+    inside[after] = values[-1] + last_slope * (times[after] - source_times[-1])
+    return inside
+
+
+def opponent_at_stages(track: Track, opponent: TrajectoryDistribution, stamp: float, dt: float,
+                       horizon: int) -> Dict[str, np.ndarray]:
+    """The other car's predicted pose and position variances at stamp + dt * (1..horizon).
+
+    Returns x, y, psi, s (wrapped), e_lat and the position variances along and across the
+    other car's heading (m^2: the xy covariance rotated into its heading frame). Poses are
+    interpolated (extrapolated linearly past the prediction's ends), covariances
+    interpolated and held constant beyond.
+    """
+    source = opponent.stamp + opponent.dt * np.arange(1, opponent.horizon + 1)
+    times = stamp + dt * np.arange(1, horizon + 1)
+    s_raw = opponent.frenet_mean[:, 0]
+    s_unwrapped = s_raw[0] + np.concatenate([[0.0], np.cumsum(track.gap(s_raw[1:], s_raw[:-1]))])
+    psi = _interpolate(times, source, np.unwrap(opponent.psi))
+    cov = np.stack([np.interp(times, source, opponent.xy_cov[:, i, j]) for i, j in ((0, 0), (0, 1), (1, 1))])
+    cos_psi, sin_psi = np.cos(psi), np.sin(psi)
+    var_along = cos_psi ** 2 * cov[0] + 2.0 * cos_psi * sin_psi * cov[1] + sin_psi ** 2 * cov[2]
+    var_across = sin_psi ** 2 * cov[0] - 2.0 * cos_psi * sin_psi * cov[1] + cos_psi ** 2 * cov[2]
+    return {"x": _interpolate(times, source, opponent.xy_mean[:, 0]),
+            "y": _interpolate(times, source, opponent.xy_mean[:, 1]),
+            "psi": psi,
+            "s": track.wrap(_interpolate(times, source, s_unwrapped)),
+            "e_lat": _interpolate(times, source, opponent.frenet_mean[:, 1]),
+            "var_along": np.maximum(var_along, 0.0),
+            "var_across": np.maximum(var_across, 0.0)}

@@ -1,0 +1,118 @@
+"""Build the CasADi NLP solver of an `MPCCProblem`: generated C code, compiled once, cached.
+
+Two solver instances are made from the same compiled library: a *warm* one that starts
+from the given primal and dual guess (Ipopt's warm_start_init_point, a small initial
+barrier parameter) and a *cold* one with Ipopt's default start, for the first call after
+a reset or a failure, when no dual guess exists.
+"""
+import os
+import platform
+import sys
+from pathlib import Path
+from typing import Dict, Tuple
+
+import casadi as ca
+
+from . import problem as problem_module
+from .cache import compiled_library
+from .config import SolverConfig
+from .problem import MPCCProblem
+
+LIBRARY_NAME = "mpcc_nlp"
+# The functions an nlpsol loads from a compiled library (what generate_dependencies emits).
+NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
+
+
+def _ipopt_options(config: SolverConfig, warm: bool) -> Dict:
+    options = {
+        "print_time": False,
+        "error_on_fail": False,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.linear_solver": "mumps",
+        "ipopt.max_iter": int(config.max_iter),
+        "ipopt.max_wall_time": float(config.max_wall_time),
+        "ipopt.tol": float(config.tol),
+        "ipopt.acceptable_tol": float(config.acceptable_tol),
+        "ipopt.acceptable_iter": int(config.acceptable_iter),
+        "ipopt.mu_strategy": "adaptive",
+        "ipopt.nlp_scaling_method": "none",
+    }
+    if warm:
+        options.update({
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.mu_init": float(config.mu_init),
+            "ipopt.warm_start_bound_push": 1e-6,
+            "ipopt.warm_start_slack_bound_push": 1e-6,
+            "ipopt.warm_start_mult_bound_push": 1e-6,
+        })
+    return options
+
+
+def _fatrop_options(config: SolverConfig, problem: MPCCProblem, warm: bool) -> Dict:
+    """fatrop (1.1) through CasADi takes no time cap and no dual warm start: the warm
+    instance differs only by the smaller initial barrier parameter."""
+    equality = [bool(lower == upper) for lower, upper in zip(problem.lbg, problem.ubg)]
+    fatrop = {"print_level": 0, "max_iter": int(config.max_iter), "tol": float(config.tol),
+              "acceptable_iter": int(config.acceptable_iter)}
+    if warm:
+        fatrop.update({"mu_init": float(config.mu_init), "bound_push": 1e-6})
+    return {"print_time": False, "error_on_fail": False, "structure_detection": "auto",
+            "equality": equality, "fatrop": fatrop}
+
+
+def solver_options(config: SolverConfig, problem: MPCCProblem, warm: bool) -> Dict:
+    if config.backend == "fatrop":
+        return _fatrop_options(config, problem, warm)
+    return _ipopt_options(config, warm)
+
+
+def structure_description(problem: MPCCProblem, config: SolverConfig) -> Dict:
+    """Everything the generated code depends on: hashed into the cache directory name."""
+    return {
+        "formulation": Path(problem_module.__file__).read_text(),
+        "casadi": ca.__version__,
+        "python": "%d.%d" % sys.version_info[:2],
+        "machine": platform.machine(),
+        "backend": config.backend,
+        "horizon": problem.horizon,
+        "dt": problem.dt,
+        "substeps": problem.model.substeps,
+        "disks": problem.disks,
+        "vehicle": problem.params.to_dict(),
+        "track": {"width": problem.track.width,
+                  "segments": [[seg.length, seg.curvature, seg.x0, seg.y0, seg.heading0]
+                               for seg in problem.track.segments]},
+    }
+
+
+def build_solvers(problem: MPCCProblem, config: SolverConfig) -> Tuple[ca.Function, ca.Function]:
+    """(warm, cold) solver Functions; compiled from generated C when `config.compile`.
+
+    The NLP's derivatives are the problem's stage-assembled functions: given to Ipopt as
+    options when interpreted, and written under the names the solver loads into the
+    compiled library. (Interpreted fatrop takes no such options and differentiates the
+    NLP itself: slower, same answers.)
+    """
+    backend = config.backend
+    derivatives = problem.derivative_functions(backend)
+    if not config.compile:
+        extra = {}
+        if backend == "ipopt":
+            extra = {"jac_g": derivatives["nlp_jac_g"], "grad_f": derivatives["nlp_grad_f"],
+                     "hess_lag": derivatives["nlp_hess_l"]}
+        return tuple(ca.nlpsol(name, backend, problem.nlp, dict(solver_options(config, problem, warm), **extra))
+                     for name, warm in (("mpcc_warm", True), ("mpcc_cold", False)))
+
+    def write_source(directory: Path) -> None:
+        generator = ca.nlpsol(LIBRARY_NAME, backend, problem.nlp, solver_options(config, problem, False))
+        code = ca.CodeGenerator("%s.c" % LIBRARY_NAME, {"with_header": False})
+        for name in NLP_FUNCTIONS:
+            code.add(derivatives[name] if name in derivatives else generator.get_function(name))
+        code.add(generator.oracle())
+        code.generate(str(directory) + os.sep)
+
+    library = compiled_library(LIBRARY_NAME, structure_description(problem, config), write_source,
+                               config.compiler, config.compiler_flags)
+    return tuple(ca.nlpsol(name, backend, str(library), solver_options(config, problem, warm))
+                 for name, warm in (("mpcc_warm", True), ("mpcc_cold", False)))
