@@ -17,9 +17,9 @@ stamp (or after `max_wait`, or at once while the IMU is silent), so a late pose 
 localisation's latency) meets the IMU data it needs. Readings that arrive after their node
 was made: a pose is attached to the nearest node inside the window (motion-compensated,
 noise inflated), a wheel speed likewise; an IMU reading older than the newest node is
-dropped and counted. Anything older than the window is dropped and counted. A stamp that
-goes back by more than `time_jump_reset` s (a bag loop, a restarted simulation) resets the
-estimator.
+dropped and counted. Anything older than the window is dropped and counted. When
+TIME_JUMP_READINGS readings in a row are more than `time_jump_reset` s older than the newest
+one, the clock went back (a bag loop, a restarted simulation) and the estimator resets.
 
 Pose jumps (a relocalisation of Cartographer). Each pose is gated on the Mahalanobis
 distance of its innovation against the predicted pose (chi-square `gate_chi2`, 3 dof);
@@ -58,6 +58,7 @@ from .measurements import ImuMeasurement, PoseMeasurement, WheelSpeedMeasurement
 SENSORS = ("pose", "imu", "wheel")
 _LOOSE_SIGMA = 1e3  # the components a partial prior leaves free
 _RATE_WINDOW = 1.0  # s of stamps over which a sensor's rate is measured
+TIME_JUMP_READINGS = 3  # consecutive readings from before newest - time_jump_reset that reset the estimator
 _V_LON = 3
 _BIAS = slice(6, 9)
 
@@ -161,6 +162,7 @@ class StateEstimator:
         self._last_gated_pose: Optional[PoseMeasurement] = None
         self._newest_stamp = -math.inf
         self._now = -math.inf
+        self._backward_streak = 0
 
     def reset(self) -> None:
         """Forget everything but the counters; the next pose starts a new estimate."""
@@ -173,12 +175,21 @@ class StateEstimator:
 
     # ------------------------------------------------------------------ inputs
     def _accept(self, name: str, stamp: float, finite: bool) -> bool:
+        """Count a reading; False for a NaN, or a stray reading from far in the past.
+
+        `TIME_JUMP_READINGS` readings in a row that far back mean the clock jumped back: reset.
+        """
         log = self._logs[name]
         if not finite:
             log.invalid += 1
             return False
         if stamp < self._newest_stamp - self.config.time_jump_reset:
+            self._backward_streak += 1
+            if self._backward_streak < TIME_JUMP_READINGS:
+                log.late += 1
+                return False
             self.reset()
+        self._backward_streak = 0
         log.received += 1
         log.newest = max(log.newest, stamp)
         log.recent.append(stamp)
@@ -226,10 +237,12 @@ class StateEstimator:
         self._now = max(self._now, self._newest_stamp if now is None else float(now))
         now = self._now
         started = time.perf_counter()
+        ran = False
         if self._smoother is None:
             if not self._pending_poses:
                 return False
             self._initialise_at_pose(self._pending_poses.pop(0))
+            ran = True
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         stamps = {}
@@ -237,9 +250,8 @@ class StateEstimator:
         self._add_dead_reckoning_nodes(now, graph, values, stamps)
         self._attach_late_poses(graph)
         self._attach_wheel(graph)
-        ran = False
         if graph.size() > 0:
-            ran = self._run_smoother(graph, values, stamps)
+            ran = self._run_smoother(graph, values, stamps) or ran
         self._relocalise_if_jumped()
         self._prune()
         if ran:
