@@ -1,0 +1,106 @@
+"""Training windows plus the states around them, and the train/validation/test split.
+
+The windows (z, y) come from `data.dataset.load_windows`, the one loader. Multi-step
+training (the DNN) and the full-horizon test metrics also need each window's Frenet
+states: the history of both cars and the next N steps. `load_training_data` reads them from
+the same race files with the same indexing as `features.training_windows` and checks that
+they reproduce load_windows' targets, so the two cannot drift apart silently.
+"""
+from dataclasses import dataclass
+from typing import Sequence, Tuple
+
+import numpy as np
+
+from ..data.dataset import DatasetError, load_windows, read_dataset
+from ..track import Track
+from .features import FeatureSpec, one_step_targets
+
+
+@dataclass
+class TrainingData:
+    """K windows: z (K, M, 10), y (K, 4), race_ids (K,), and per window the Frenet states
+    ov_history, ev_history (K, M, 4) (oldest first, the last row being now), ov_state (K, 6)
+    (the OV's Cartesian state now), ov_future, ev_future (K, N, 4) (steps 1..N; NaN past the
+    end of the race) and has_future (K,) (all N future steps exist)."""
+
+    z: np.ndarray
+    y: np.ndarray
+    race_ids: np.ndarray
+    ov_history: np.ndarray
+    ev_history: np.ndarray
+    ov_state: np.ndarray
+    ov_future: np.ndarray
+    ev_future: np.ndarray
+    has_future: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.y)
+
+    def future_displacement(self, track: Track) -> np.ndarray:
+        """(K, N, 4) c_ov(k+n) - c_ov(k) (s wrapped, e_psi wrapped): the DNN's targets."""
+        return one_step_targets(track, self.ov_history[:, -1:, :], self.ov_future)
+
+
+def _race_states(race, spec: FeatureSpec, stride: int, horizon: int):
+    ov, ev = race.arrays["ov_frenet"].astype(float), race.arrays["ev_frenet"].astype(float)
+    length = len(ov)
+    last = np.arange((spec.history - 1) * stride, length - stride)
+    past = last[:, None] + stride * (np.arange(spec.history) - (spec.history - 1))[None, :]
+    future = last[:, None] + stride * np.arange(1, horizon + 1)[None, :]
+    has_future = future[:, -1] < length
+    clipped = np.minimum(future, length - 1)
+    ov_future, ev_future = ov[clipped], ev[clipped]
+    beyond = future >= length
+    ov_future[beyond] = np.nan
+    ev_future[beyond] = np.nan
+    return ov[past], ev[past], race.arrays["ov_state"][last].astype(float), ov_future, ev_future, has_future
+
+
+def load_training_data(directories: Sequence, track: Track, spec: FeatureSpec, horizon: int) -> TrainingData:
+    """All windows of the datasets with their states (see `TrainingData`)."""
+    z, y, race_ids = load_windows(directories, track, spec)
+    parts = []
+    for directory in directories:
+        metadata, races = read_dataset(directory)
+        stride = int(round(spec.dt / metadata["dt"]))
+        parts.extend(_race_states(race, spec, stride, horizon) for race in races)
+    ov_history, ev_history, ov_state, ov_future, ev_future, has_future = (np.concatenate(arrays) for arrays in zip(*parts))
+    if len(ov_history) != len(y):
+        raise DatasetError("the datasets %s yield %d windows but %d state histories" % (list(directories), len(y),
+                                                                                         len(ov_history)))
+    # every window has its next step (training_windows stops one step before the end)
+    if not np.allclose(one_step_targets(track, ov_history[:, -1], ov_future[:, 0]), y, atol=1e-4):
+        raise DatasetError("the states read from %s do not reproduce load_windows' targets" % list(directories))
+    return TrainingData(z, y, race_ids, ov_history, ev_history, ov_state, ov_future, ev_future, has_future)
+
+
+def split_indices(race_ids: np.ndarray, fractions: Sequence[float], seed: int,
+                  by: str = "race") -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Random train/validation/test index arrays, pooled over all datasets (no policy labels).
+
+    by="race" assigns whole races to a split (each split gets at least one race), so that
+    overlapping windows of one race never sit on both sides; by="window" draws windows.
+    """
+    fractions = np.asarray(fractions, dtype=float)
+    if fractions.shape != (3,) or np.any(fractions <= 0.0):
+        raise ValueError("split must be three positive fractions (train, validation, test), got %s"
+                         % (fractions.tolist(),))
+    fractions = fractions / fractions.sum()
+    rng = np.random.default_rng(seed)
+    if by == "window":
+        order = rng.permutation(len(race_ids))
+        cut = np.round(np.cumsum(fractions)[:2] * len(order)).astype(int)
+        return tuple(np.sort(part) for part in np.split(order, cut))
+    if by != "race":
+        raise ValueError("split_by must be 'race' or 'window', got %r" % by)
+    races = rng.permutation(np.unique(race_ids))
+    if len(races) < 3:
+        raise ValueError("a race-level split needs at least 3 races, the data has %d (use split_by: window)"
+                         % len(races))
+    counts = np.maximum(1, np.round(fractions[1:] * len(races)).astype(int))
+    test_races = races[:counts[1]]
+    validation_races = races[counts[1]:counts[1] + counts[0]]
+    train_races = races[counts[1] + counts[0]:]
+    if len(train_races) == 0:
+        raise ValueError("too few races (%d) to leave any for training" % len(races))
+    return tuple(np.flatnonzero(np.isin(race_ids, part)) for part in (train_races, validation_races, test_races))
