@@ -12,8 +12,10 @@ commands.
 Prediction: the `InteractionHistory` holds the last M = `predictor.history_length` Frenet
 states of both cars spaced by the predictor's dt, `ev_plan` the EV's latest plan and
 `ov_plan` the OV's own latest plan (privileged, for NMPC(GT)), both re-timed with
-`align_plan`. While the predictor is not `ready()` (the first M - 1 prediction steps of a
-race) the CAV predictor stands in, and the log says so (`pred_fallback`).
+`align_plan`. The predictor runs inside `prediction.online.GuardedPredictor`, as in the
+ROS node: while it is not `ready()` (the first M - 1 prediction steps of a race), or if it
+fails, CAV stands in, and the log (`pred_fallback`) and the result
+(`predictor_fallback_reasons`) say so.
 
 Start (seeded by `RaceConfig.seed`, independent of policy and predictor, so every
 predictor meets the same grids): the OV anywhere on the lap, the EV a random centreline
@@ -39,6 +41,7 @@ import yaml
 from ..errors import InputError
 from ..paths import config_path, default_track_path
 from ..prediction.base import InteractionHistory, TrajectoryDistribution, align_plan
+from ..prediction.online import GuardedPredictor
 from ..prediction.registry import create_predictor, predictor_names
 from ..track import Track
 from ..vehicle import VehicleParams
@@ -228,11 +231,11 @@ class Racer:
 
         return self._get(("mpcc", track.name, file_name, config.solver_time_limit), build)
 
-    def _predictor(self, config: RaceConfig, name: str):
+    def _predictor(self, config: RaceConfig) -> GuardedPredictor:
         track = self.track(config)
         options = json.dumps(config.predictor_options, sort_keys=True, default=str)
-        return self._get(("predictor", track.name, name, options),
-                         lambda: create_predictor(name, track, config.predictor_options))
+        return self._get(("predictor", track.name, config.predictor, options), lambda: GuardedPredictor(
+            create_predictor(config.predictor, track, config.predictor_options), track))
 
     # ------------------------------------------------------------------ the race
     def run(self, config: RaceConfig) -> RaceOutcome:
@@ -240,8 +243,7 @@ class Racer:
         wall_start = time.perf_counter()
         track = self.track(config)
         params = self._params()
-        predictor = self._predictor(config, config.predictor)
-        fallback_predictor = self._predictor(config, "cav")
+        predictor = self._predictor(config)
         ev_ctl = self._controller(config, config.ego_mpcc)
         ov_ctl = self._controller(config, config.opponent_mpcc.format(policy=config.policy))
         ev_ctl.reset()
@@ -253,7 +255,7 @@ class Racer:
         recorder = _Recorder()
         overtakes = OvertakeDetector(config.overtake_hold)
         control_dt = 1.0 / config.control_rate
-        history_stride = max(int(round(predictor.dt / control_dt)), 1)
+        history_stride = max(int(round(predictor.predictor.dt / control_dt)), 1)
         max_ticks = int(math.ceil(config.time_limit / control_dt - 1e-9))
         prediction: Optional[TrajectoryDistribution] = None
         ev_last = ov_last = None  # each car's MPCCResult of the previous tick
@@ -268,12 +270,10 @@ class Racer:
                 break
             recorder.add_state(world, now)
             if tick % config.controls_per_prediction == 0:
-                history = self._history(track, recorder, world, predictor, history_stride, now, ev_last, ov_last)
-                used = predictor if predictor.ready(history) else fallback_predictor
-                started = time.perf_counter()
-                prediction = used.predict(history)
-                prediction.computation_time = time.perf_counter() - started
-                recorder.add_prediction(now, prediction, fallback=used is not predictor)
+                history = self._history(track, recorder, world, predictor.predictor, history_stride, now,
+                                        ev_last, ov_last)
+                prediction, fallback_reason = predictor.predict(history)
+                recorder.add_prediction(now, prediction, fallback_reason)
             ev_opponent = prediction
             ov_opponent = None if ev_last is None else ev_last.as_distribution(track)
             ev_result = ev_ctl.solve(world.state(EV), opponent=ev_opponent, stamp=now)
@@ -290,7 +290,7 @@ class Racer:
                 end_reason = "laps"
         log = recorder.arrays(world, overtakes)
         result = self._result(config, world, log, overtakes, end_reason, time.perf_counter() - wall_start,
-                              states, progress)
+                              states, progress, recorder.fallback_reasons)
         return RaceOutcome(result, log)
 
     @staticmethod
@@ -309,7 +309,8 @@ class Racer:
             ov_frenet=np.array([recorder.ov_frenet[i] for i in rows]),
             ov_state=world.state(OV), ev_plan=plan(ev_last), ov_plan=plan(ov_last))
 
-    def _result(self, config, world, log, overtakes, end_reason, wall_time, states, progress) -> dict:
+    @staticmethod
+    def _result(config, world, log, overtakes, end_reason, wall_time, states, progress, fallback_reasons) -> dict:
         episodes = [e.to_dict() for e in world.episodes]
         return {
             "policy": config.policy,
@@ -333,6 +334,7 @@ class Racer:
             "prediction_time_ms": _percentiles_ms(log["pred_time"]),
             "predictions": int(len(log["pred_t"])),
             "predictor_fallbacks": int(np.sum(log["pred_fallback"])),
+            "predictor_fallback_reasons": dict(fallback_reasons),
             "duration_s": float(world.time),
             "wall_time_s": float(wall_time),
             "start": {name: {"progress": float(progress[name]), "state": [float(v) for v in states[name]]}
@@ -354,6 +356,7 @@ class _Recorder:
         self.ov_frenet: List[np.ndarray] = []
         self.rows: Dict[str, list] = {}
         self.predictions: Dict[str, list] = {}
+        self.fallback_reasons: Dict[str, int] = {}
 
     def _append(self, table: Dict[str, list], **values) -> None:
         for key, value in values.items():
@@ -368,9 +371,12 @@ class _Recorder:
                      ev_lap=world.laps(EV), ov_lap=world.laps(OV),
                      prediction_index=len(self.predictions.get("pred_t", [])) - 1)
 
-    def add_prediction(self, now: float, prediction: TrajectoryDistribution, fallback: bool) -> None:
+    def add_prediction(self, now: float, prediction: TrajectoryDistribution, fallback_reason: Optional[str]) -> None:
         self.rows["prediction_index"][-1] = len(self.predictions.get("pred_t", []))
-        self._append(self.predictions, pred_t=now, pred_fallback=fallback, pred_time=prediction.computation_time,
+        if fallback_reason is not None:
+            self.fallback_reasons[fallback_reason] = self.fallback_reasons.get(fallback_reason, 0) + 1
+        self._append(self.predictions, pred_t=now, pred_fallback=fallback_reason is not None,
+                     pred_time=prediction.computation_time,
                      pred_frenet_mean=prediction.frenet_mean, pred_frenet_cov=prediction.frenet_cov,
                      pred_xy_mean=prediction.xy_mean, pred_xy_cov=prediction.xy_cov, pred_psi=prediction.psi)
 
