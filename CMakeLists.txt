@@ -40,6 +40,8 @@ catkin_package(CATKIN_DEPENDS
 # ROS nodes (one line each, sorted)
 catkin_install_python(PROGRAMS
   scripts/ackermann_adapter
+  scripts/mpcc_node
+  scripts/predictor_node
   scripts/track_publisher
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 catkin_install_python(PROGRAMS bin/kmdkl-racing
