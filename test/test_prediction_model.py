@@ -18,8 +18,9 @@ from kmdkl_racing.prediction.rollout import SampledRolloutPredictor, constant_sp
 from kmdkl_racing.prediction.storage import METADATA_FILE, WEIGHTS_FILE, ModelFileError, save_model
 
 SMALL = {"inducing_points": 24, "channels": 12}
-# one-step deltas of a car at ~1.5 m/s: ds 0.15 m, small spread of the others
-NORMALIZATION = Normalization(np.zeros(10), np.ones(10), np.array([0.15, 0.0, 0.0, 0.0]),
+# inputs: a scaling that is not the identity, so that its folding into the fast path is checked;
+# outputs: one-step deltas of a car at ~1.5 m/s (ds 0.15 m), small spread of the others
+NORMALIZATION = Normalization(np.linspace(-1.0, 1.0, 10), np.linspace(0.5, 2.0, 10), np.array([0.15, 0.0, 0.0, 0.0]),
                               np.array([0.01, 0.01, 0.02, 0.02]))
 
 
@@ -58,29 +59,31 @@ def predictor(track, kind="kmdkl", **options):
 # ---------------------------------------------------------------- encoder and fast predictive
 def test_last_step_weights_reproduce_the_multi_scale_convolutions():
     model = random_model().double()
-    fast = FastPredictive(model)
-    windows = torch.randn(5, 10, 10, dtype=torch.float64)
-    hidden = fast.hidden(windows.reshape(50, 10)).reshape(5, 10, -1)
+    fast = FastPredictive(model, NORMALIZATION)
+    windows = np.random.default_rng(0).normal(size=(5, 10, 10))
+    hidden = fast.hidden(torch.as_tensor(windows.reshape(50, 10))).reshape(5, 10, -1)
     fused = fast.latent(hidden[:, 10 - fast.receptive_field:])
-    assert torch.allclose(fused, model.encoder(windows), atol=1e-12)
+    normalised = torch.as_tensor(NORMALIZATION.windows(windows))
+    assert torch.allclose(fused, model.encoder(normalised), atol=1e-12)
     # the oldest step lies outside the largest kernel (9 < M = 10)
-    changed = windows.clone()
+    changed = normalised.clone()
     changed[:, 0] += 5.0
-    assert torch.allclose(model.encoder(changed), model.encoder(windows), atol=1e-12)
+    assert torch.allclose(model.encoder(changed), model.encoder(normalised), atol=1e-12)
 
 
 @pytest.mark.parametrize("kind", ["kmdkl", "gpr"])
 @pytest.mark.parametrize("nu", [0.5, 1.5, 2.5])
 def test_fast_predictive_equals_gpytorch(kind, nu):
     model = random_model(kind, nu)
-    fast = FastPredictive(model)
-    windows = torch.randn(7, 10, 10, dtype=torch.float64)
+    fast = FastPredictive(model, NORMALIZATION)
+    windows = np.random.default_rng(1).normal(size=(7, 10, 10))
     mean, latent_variance = fast.predict_windows(windows)
+    normalised = torch.as_tensor(NORMALIZATION.windows(windows))
     reference = copy.deepcopy(model).double().eval()
     with torch.no_grad():
-        latent = reference(windows)
-        predictive = reference.predictive(windows)
-        single = model.predictive(windows.float())
+        latent = reference(normalised)
+        predictive = reference.predictive(normalised)
+        single = model.predictive(normalised.float())
     assert torch.allclose(mean, latent.mean, atol=1e-10)
     assert torch.allclose(latent_variance, latent.variance, atol=1e-10)
     assert torch.allclose(latent_variance + fast.noise, predictive.variance, atol=1e-10)
@@ -91,20 +94,20 @@ def test_fast_predictive_equals_gpytorch(kind, nu):
 
 def test_fast_predictive_refuses_an_untrained_model():
     with pytest.raises(ValueError, match="never initialised"):
-        FastPredictive(GPDynamicsModel("dkl", SMALL))
+        FastPredictive(GPDynamicsModel("dkl", SMALL), NORMALIZATION)
 
 
 # ---------------------------------------------------------------- Algorithm 1
 @pytest.mark.parametrize("kind", ["kmdkl", "gpr"])
 @pytest.mark.parametrize("sample_noise", [True, False])
-def test_batched_rollout_equals_the_per_sample_gpytorch_loop(track, kind, sample_noise):
+def test_fast_rollout_equals_gpytorch_batched_and_per_sample(track, kind, sample_noise):
     rollout = predictor(track, kind, sample_noise=sample_noise, samples=4, horizon=6)  # the loop is slow
     draws = np.random.default_rng(4).standard_normal((6, 4, 4))
     history = straight_history(track)
     fast = rollout.sample(history, draws)
-    reference = rollout.sample(history, draws, reference=True)
     assert fast.shape == (4, 6, 4)
-    assert np.max(np.abs(fast - reference)) < 1e-5
+    for path in ("gpytorch", "per_sample"):
+        assert np.max(np.abs(fast - rollout.sample(history, draws, path=path))) < 1e-5, path
 
 
 def test_prediction_mean_and_covariance_are_eq_5_of_the_samples(track):

@@ -2,66 +2,67 @@
 
 GPyTorch's generic predictive re-derives the inducing-point terms and builds lazy operators
 on every call. Between predictions nothing about the model changes, so this class solves
-once, in float64:
+once, in float64, per output:
 
-    L L^T = K_ZZ + jitter I,   alpha = L^-T m,   B = L^-T (S - I) L^-1     (per output)
+    L L^T = K_ZZ + jitter I,   alpha = L^-T m,   B = L^-T (S - I) L^-1
 
-after which the whitened variational predictive of a batch of latents x is
+after which the whitened variational predictive at a batch of latents x is
 
     mean(x) = mu + K_xZ alpha,    var_f(x) = k(x, x) + jitter + rowsum((K_xZ B) * K_xZ),
 
 and var_y = var_f + noise. float64 keeps the cancellation in var_f accurate (B has entries
-of order 1/jitter). The encoder is split the same way: the per-step block runs once on each
-new step, and the multi-scale convolutions at the last step are one matmul over a buffer of
-hidden steps (`encoder.MultiScaleCausalEncoder.last_step_weights`). `tests` check both
-against GPyTorch's own predictive.
+of order 1/jitter). Constant factors are folded into the precomputed terms: the input
+normalisation into the first layer, sqrt(2 nu) / lengthscale into the scaled inducing
+points, the output scale into alpha and B. The encoder is split the same way: the
+per-step block runs once on each new step, and the multi-scale convolutions at the last
+step are one matmul over a buffer of hidden steps
+(`encoder.MultiScaleCausalEncoder.last_step_weights`). The tests check all of it against
+GPyTorch's own predictive.
 """
 import copy
 import math
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
 from .dkl import GPDynamicsModel
 from .encoder import MultiScaleCausalEncoder
+from .normalization import Normalization
 
 DTYPE = torch.float64
 MIN_VARIANCE = 1e-10  # gpytorch.settings.min_variance for float64
 
 
-def _matern(distance: torch.Tensor, nu: float) -> torch.Tensor:
-    if nu == 0.5:
-        return torch.exp(-distance)
-    scaled = math.sqrt(2.0 * nu) * distance
-    if nu == 1.5:
-        return (1.0 + scaled) * torch.exp(-scaled)
-    if nu == 2.5:
-        return (1.0 + scaled + scaled * scaled / 3.0) * torch.exp(-scaled)
-    raise ValueError("Matern nu must be 0.5, 1.5 or 2.5, got %r" % nu)
-
-
 class FastPredictive:
-    """Batched one-step predictive of a trained model with every constant term precomputed."""
+    """Batched one-step predictive of a trained model on raw features, every constant term precomputed."""
 
-    def __init__(self, model: GPDynamicsModel):
+    def __init__(self, model: GPDynamicsModel, normalization: Normalization):
         # constraint transforms (softplus) applied in float64 too: copy first, then read
         model = copy.deepcopy(model).to(DTYPE)
         with torch.no_grad():
-            self._init_encoder(model)
+            self._init_encoder(model, normalization)
             self._init_gp(model)
 
-    def _init_encoder(self, model: GPDynamicsModel) -> None:
+    def _init_encoder(self, model: GPDynamicsModel, normalization: Normalization) -> None:
         encoder = model.encoder
         self.receptive_field = encoder.receptive_field
         self.has_block = isinstance(encoder, MultiScaleCausalEncoder)
-        if self.has_block:
-            block = encoder.block
-            self.block = [(layer.weight.detach().T.contiguous(), layer.bias.detach())
-                          for layer in (block.first, block.second, block.residual)]
-            self.latent_weight, self.latent_bias = encoder.last_step_weights(DTYPE)
-            self.hidden_size = encoder.channels
-        else:
+        scale = torch.as_tensor(1.0 / normalization.z_std, dtype=DTYPE)
+        shift = torch.as_tensor(-normalization.z_mean / normalization.z_std, dtype=DTYPE)
+        if not self.has_block:
+            self.z_scale, self.z_shift = scale, shift
             self.hidden_size = encoder.latent_dim
+            return
+        block = encoder.block
+        # (z * scale + shift) @ W^T + b  ==  z @ (scale * W^T) + (shift @ W^T + b)
+        first = torch.cat([block.first.weight, block.residual.weight]).T  # (F, 2C): first layer and residual
+        self.input_weight = (scale[:, None] * first).contiguous()
+        self.input_bias = shift @ first + torch.cat([block.first.bias, block.residual.bias])
+        self.second_weight = block.second.weight.T.contiguous()
+        self.second_bias = block.second.bias.clone()
+        self.hidden_size = encoder.channels
+        self.latent_weight, self.latent_bias = encoder.last_step_weights(DTYPE)
 
     def _init_gp(self, model: GPDynamicsModel) -> None:
         gp = model.gp
@@ -70,39 +71,46 @@ class FastPredictive:
         if not bool(strategy.variational_params_initialized.item()):
             raise ValueError("the model's variational distribution was never initialised (train or load it first)")
         self.nu = float(gp.covar_module.base_kernel.nu)
+        if self.nu not in (0.5, 1.5, 2.5):
+            raise ValueError("Matern nu must be 0.5, 1.5 or 2.5, got %r" % self.nu)
         self.jitter = float(strategy.jitter_val)
-        lengthscale = gp.covar_module.base_kernel.lengthscale.detach().reshape(-1, 1, 1)
-        self.outputscale = gp.covar_module.outputscale.detach().reshape(-1)
-        self.constant_mean = gp.mean_module.constant.detach().reshape(-1)
-        self.lengthscale = lengthscale
-        self.scaled_inducing = strategy.inducing_points.detach() / lengthscale  # (T, m, D)
-        self.inducing_sq_norm = (self.scaled_inducing ** 2).sum(-1).unsqueeze(1)  # (T, 1, m)
-        tasks, count = self.scaled_inducing.shape[:2]
+        outputscale = gp.covar_module.outputscale.reshape(-1, 1, 1)
+        # distances in units of lengthscale / sqrt(2 nu): the Matern forms below take them as is
+        self.input_scale = math.sqrt(2.0 * self.nu) / gp.covar_module.base_kernel.lengthscale.reshape(-1, 1, 1)
+        scaled_inducing = strategy.inducing_points * self.input_scale  # (T, m, D)
+        self.inducing_t = scaled_inducing.transpose(-1, -2).contiguous()  # (T, D, m)
+        self.inducing_sq_norm = (scaled_inducing ** 2).sum(-1).unsqueeze(1)  # (T, 1, m)
+        tasks, count = scaled_inducing.shape[:2]
         eye = torch.eye(count, dtype=DTYPE).expand(tasks, count, count)
-        k_zz = self._kernel(self.scaled_inducing) + self.jitter * eye
-        chol = torch.linalg.cholesky(k_zz)
-        inv_chol = torch.linalg.solve_triangular(chol, eye, upper=False)  # L^-1
-        mean = distribution.variational_mean.detach()
-        root = torch.tril(distribution.chol_variational_covar.detach())
+        k_zz = outputscale * self._matern(scaled_inducing) + self.jitter * eye
+        inv_chol = torch.linalg.solve_triangular(torch.linalg.cholesky(k_zz), eye, upper=False)  # L^-1
+        root = torch.tril(distribution.chol_variational_covar)
         middle = root @ root.transpose(-1, -2) - eye  # S - I
-        self.alpha = (inv_chol.transpose(-1, -2) @ mean.unsqueeze(-1))  # (T, m, 1)
-        self.middle = inv_chol.transpose(-1, -2) @ middle @ inv_chol  # (T, m, m)
-        self.noise = model.noise_variance().detach().reshape(-1)
+        # the kernel values below are the Matern part only; outputscale enters here
+        self.alpha = outputscale * (inv_chol.transpose(-1, -2) @ distribution.variational_mean.unsqueeze(-1))
+        self.middle = outputscale ** 2 * (inv_chol.transpose(-1, -2) @ middle @ inv_chol)
+        self.prior_variance = (outputscale.reshape(-1, 1) + self.jitter)  # k(x, x) + jitter, (T, 1)
+        self.constant_mean = gp.mean_module.constant.reshape(-1, 1)
+        self.noise = model.noise_variance().reshape(-1)
 
-    def _kernel(self, scaled_x: torch.Tensor) -> torch.Tensor:
-        """outputscale * Matern between scaled points (T, B, D) and the scaled inducing points -> (T, B, m)."""
-        squared = torch.baddbmm(self.inducing_sq_norm, scaled_x, self.scaled_inducing.transpose(-1, -2), alpha=-2.0)
-        squared = squared + (scaled_x ** 2).sum(-1, keepdim=True)
-        distance = squared.clamp_min(1e-30).sqrt()
-        return self.outputscale.reshape(-1, 1, 1) * _matern(distance, self.nu)
+    def _matern(self, scaled_x: torch.Tensor) -> torch.Tensor:
+        """Matern correlation between scaled points (T, B, D) and the scaled inducing points -> (T, B, m)."""
+        squared = torch.baddbmm(self.inducing_sq_norm, scaled_x, self.inducing_t, alpha=-2.0)
+        distance = squared.add_((scaled_x * scaled_x).sum(-1, keepdim=True)).clamp_min_(1e-30).sqrt_()
+        decay = distance.neg().exp_()
+        if self.nu == 0.5:
+            return decay
+        if self.nu == 1.5:
+            return decay.mul_(distance.add_(1.0))
+        return decay.mul_(distance.mul(distance).div_(3.0).add_(distance).add_(1.0))
 
     def hidden(self, z: torch.Tensor) -> torch.Tensor:
-        """Per-step block on normalised features (B, 10) -> (B, hidden_size)."""
+        """Per-step block on raw features (B, 10) -> (B, hidden_size); GPR: the normalised features."""
         if not self.has_block:
-            return z
-        (w1, b1), (w2, b2), (wr, br) = self.block
-        inner = F.gelu(torch.addmm(b1, z, w1))
-        return F.gelu(torch.addmm(b2, inner, w2)) + torch.addmm(br, z, wr)
+            return torch.addcmul(self.z_shift, z, self.z_scale)
+        both = torch.addmm(self.input_bias, z, self.input_weight)
+        inner, residual = both[:, :self.hidden_size], both[:, self.hidden_size:]
+        return F.gelu(torch.addmm(self.second_bias, F.gelu(inner), self.second_weight)).add_(residual)
 
     def latent(self, hidden_window: torch.Tensor) -> torch.Tensor:
         """(B, receptive_field, hidden_size) hidden steps, oldest first -> (B, latent_dim)."""
@@ -113,15 +121,14 @@ class FastPredictive:
 
     def predict(self, latent: torch.Tensor):
         """Mean (B, T) and latent variance var_f (B, T) of the normalised outputs."""
-        scaled = latent.unsqueeze(0) / self.lengthscale  # (T, B, D)
-        k_xz = self._kernel(scaled)
-        mean = torch.bmm(k_xz, self.alpha).squeeze(-1) + self.constant_mean.reshape(-1, 1)
-        variance = (torch.bmm(k_xz, self.middle) * k_xz).sum(-1)
-        variance = variance + (self.outputscale + self.jitter).reshape(-1, 1)
-        return mean.T, variance.clamp_min(MIN_VARIANCE).T
+        correlation = self._matern(latent.unsqueeze(0) * self.input_scale)  # (T, B, m)
+        mean = torch.bmm(correlation, self.alpha).squeeze(-1).add_(self.constant_mean)
+        variance = torch.linalg.vecdot(torch.bmm(correlation, self.middle), correlation).add_(self.prior_variance)
+        return mean.T, variance.clamp_min_(MIN_VARIANCE).T
 
-    def predict_windows(self, windows: torch.Tensor):
-        """Mean and var_f for whole normalised windows (B, M, 10), for tests and evaluation."""
+    def predict_windows(self, windows) -> tuple:
+        """Mean and var_f for whole raw windows (B, M, 10), for tests and evaluation."""
+        windows = torch.as_tensor(np.asarray(windows, dtype=float), dtype=DTYPE)
         batch, steps = windows.shape[:2]
-        hidden = self.hidden(windows.to(DTYPE).reshape(batch * steps, -1)).reshape(batch, steps, -1)
+        hidden = self.hidden(windows.reshape(batch * steps, -1)).reshape(batch, steps, -1)
         return self.predict(self.latent(hidden[:, steps - self.receptive_field:, :]))

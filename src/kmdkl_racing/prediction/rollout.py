@@ -42,36 +42,35 @@ def constant_speed_plan(track: Track, ev_now, horizon: int, dt: float) -> np.nda
 
 
 class _FastEngine:
-    """Q rollouts at once on the precomputed predictive; hidden steps kept in a ring-free buffer."""
+    """Q rollouts at once on the precomputed predictive; hidden steps kept in a preallocated buffer."""
 
-    def __init__(self, fast: FastPredictive, normalization: Normalization, count: int, horizon: int):
+    def __init__(self, fast: FastPredictive, count: int, horizon: int):
         self.fast = fast
         self.span = fast.receptive_field
         self.buffer = torch.zeros(count, self.span + horizon, fast.hidden_size, dtype=DTYPE)
-        self.z_mean = torch.as_tensor(normalization.z_mean, dtype=DTYPE)
-        self.z_std = torch.as_tensor(normalization.z_std, dtype=DTYPE)
         self.step = 0
 
     def start(self, z_history: np.ndarray) -> None:
         recent = torch.from_numpy(np.ascontiguousarray(z_history[-self.span:], dtype=float))
-        self.buffer[:, :self.span] = self.fast.hidden((recent - self.z_mean) / self.z_std)
+        self.buffer[:, :self.span] = self.fast.hidden(recent)
         self.step = 0
 
     def predict(self, with_noise: bool):
-        latent = self.fast.latent(self.buffer[:, self.step:self.step + self.span])
-        mean, variance = self.fast.predict(latent)
+        window = self.buffer[:, self.step:self.step + self.span]
+        if self.step == 0:  # every sample still has the same window: evaluate it once
+            window = window[:1]
+        mean, variance = self.fast.predict(self.fast.latent(window))
         if with_noise:
             variance = variance + self.fast.noise
         return mean.numpy(), variance.numpy()
 
     def push(self, z: np.ndarray) -> None:
-        z = torch.from_numpy(np.ascontiguousarray(z, dtype=float))
-        self.buffer[:, self.span + self.step] = self.fast.hidden((z - self.z_mean) / self.z_std)
+        self.buffer[:, self.span + self.step] = self.fast.hidden(torch.from_numpy(np.ascontiguousarray(z, dtype=float)))
         self.step += 1
 
 
 class _GPyTorchEngine:
-    """The reference: GPyTorch's generic predictive on whole windows (used per sample by the benchmark)."""
+    """The reference: GPyTorch's generic predictive on whole windows."""
 
     def __init__(self, model: GPDynamicsModel, normalization: Normalization, count: int):
         self.model = model
@@ -112,7 +111,7 @@ class SampledRolloutPredictor(Predictor):
         self.samples = int(samples)
         self.sample_noise = bool(sample_noise)
         self.rng = np.random.default_rng(seed)
-        self._engine = _FastEngine(FastPredictive(self.model), normalization, self.samples, self.horizon)
+        self._engine = _FastEngine(FastPredictive(self.model, normalization), self.samples, self.horizon)
         self._warned_no_plan = False
 
     @property
@@ -124,20 +123,25 @@ class SampledRolloutPredictor(Predictor):
         samples = self.sample(history, noise)
         return distribution_from_samples(self.track, self.name, history.stamp, self.dt, samples)
 
-    def sample(self, history: InteractionHistory, standard_normal: np.ndarray, reference: bool = False) -> np.ndarray:
+    def sample(self, history: InteractionHistory, standard_normal: np.ndarray, path: str = "fast") -> np.ndarray:
         """(Q, N, 4) sampled Frenet trajectories for the given standard normal draws (N, Q, 4).
 
-        reference=True runs every sample on its own through GPyTorch's generic predictive
-        (the naive loop the benchmark compares against); the result is the same.
+        path "fast" (what `predict` uses) batches the Q samples through the precomputed
+        predictive; "gpytorch" batches them through GPyTorch's generic predictive; and
+        "per_sample" runs each sample on its own through GPyTorch (the naive loop the
+        benchmark compares against). All three give the same trajectories.
         """
         ov_now, z_history, plan = self._inputs(history)
         count = standard_normal.shape[1]
-        if reference:
-            trajectories = []
-            for index in range(count):
-                engine = _GPyTorchEngine(self.model, self.normalization, 1)
-                trajectories.append(self._rollout(engine, ov_now, z_history, plan, standard_normal[:, index:index + 1]))
-            return np.concatenate(trajectories)
+        if path == "per_sample":
+            return np.concatenate([
+                self._rollout(_GPyTorchEngine(self.model, self.normalization, 1), ov_now, z_history, plan,
+                              standard_normal[:, index:index + 1]) for index in range(count)])
+        if path == "gpytorch":
+            return self._rollout(_GPyTorchEngine(self.model, self.normalization, count), ov_now, z_history, plan,
+                                 standard_normal)
+        if path != "fast":
+            raise ValueError("path must be 'fast', 'gpytorch' or 'per_sample', got %r" % path)
         if count != self.samples:
             raise ValueError("draws for %d samples given; this predictor rolls out %d" % (count, self.samples))
         with torch.inference_mode():

@@ -1,0 +1,121 @@
+#!/usr/bin/env python3
+"""Time of one full KM-DKL Algorithm 1 prediction (Q=25 samples, N=12 steps) on one thread.
+
+Calls `predict` of the registry's "kmdkl" predictor (the shipped model in config/models/kmdkl,
+or --model-dir) on interaction histories spread around the track, after a warm-up, and in
+the same run times the same model through GPyTorch's generic predictive, batched over the
+samples and one sample at a time (the naive loop). Without a trained model it times an
+untrained model of the configured size (the cost does not depend on the weights) and says so.
+
+Wall time is what a caller waits; thread CPU time leaves out the time other processes on
+a shared machine take the core. Targets (issue 4): p50 <= 10 ms, p99 <= 15 ms (wall).
+
+    python bench/predict.py [--calls 300] [--naive-calls 3] [--model-dir DIR] [--json]
+"""
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from kmdkl_racing.paths import default_track_path
+from kmdkl_racing.prediction.base import InteractionHistory
+from kmdkl_racing.prediction.dkl import GPDynamicsModel
+from kmdkl_racing.prediction.features import FeatureSpec
+from kmdkl_racing.prediction.normalization import Normalization
+from kmdkl_racing.prediction.predictor_config import predictor_options, training_settings
+from kmdkl_racing.prediction.registry import create_predictor
+from kmdkl_racing.prediction.rollout import SampledRolloutPredictor, constant_speed_plan
+from kmdkl_racing.prediction.storage import METADATA_FILE
+from kmdkl_racing.track import Track
+
+TARGETS_MS = {"p50_ms": 10.0, "p99_ms": 15.0}
+
+
+def histories(track: Track, count: int, steps: int):
+    """OV ahead of the EV at `count` places around the lap, with the EV's constant-speed plan."""
+    result = []
+    for index, s_now in enumerate(np.linspace(0.0, track.length, count, endpoint=False)):
+        t = 0.1 * np.arange(steps)[::-1]
+        offset = 0.3 * np.sin(index)
+        ov = np.column_stack([track.wrap(s_now - 1.5 * t), np.full(steps, offset), np.zeros(steps), np.full(steps, 1.5)])
+        ev = np.column_stack([track.wrap(ov[:, 0] - 1.0), np.full(steps, -offset), np.zeros(steps),
+                              np.full(steps, 1.7)])
+        result.append(InteractionHistory(float(index), ev, ov, np.zeros(6), constant_speed_plan(track, ev[-1], 12, 0.1)))
+    return result
+
+
+def untrained_predictor(track: Track, options: dict) -> SampledRolloutPredictor:
+    model = GPDynamicsModel("kmdkl", training_settings("kmdkl")["architecture"])
+    model.initialise_inducing(torch.randn(int(model.architecture["inducing_points"]), model.history_length, 10))
+    model.train()
+    model(torch.randn(2, model.history_length, 10))  # initialises the variational distribution
+    normalization = Normalization(np.zeros(10), np.ones(10), np.array([0.15, 0.0, 0.0, 0.0]), np.full(4, 0.01))
+    return SampledRolloutPredictor(track, model, normalization, FeatureSpec(), "kmdkl", int(options["samples"]),
+                                   int(options["horizon"]), float(options["dt"]), bool(options["sample_noise"]))
+
+
+def timed(function, arguments):
+    wall, cpu = [], []
+    for argument in arguments:
+        wall_start, cpu_start = time.perf_counter(), time.thread_time()
+        function(argument)
+        cpu.append(time.thread_time() - cpu_start)
+        wall.append(time.perf_counter() - wall_start)
+    return 1e3 * np.array(wall), 1e3 * np.array(cpu)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--calls", type=int, default=300, help="timed predictions (default 300)")
+    parser.add_argument("--naive-calls", type=int, default=3, help="timed per-sample loops (default 3, ~1 s each)")
+    parser.add_argument("--model-dir", help="KM-DKL model directory (default: config/predictor.yaml's)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+
+    track = Track.from_yaml(default_track_path())
+    options = predictor_options("kmdkl")
+    if args.model_dir:
+        options["model_dir"] = args.model_dir
+    trained = (Path(options["model_dir"]) / METADATA_FILE).is_file()
+    predictor = create_predictor("kmdkl", track, options) if trained else untrained_predictor(track, options)
+    cases = histories(track, 50, predictor.history_length)
+    draws = np.random.default_rng(0).standard_normal((predictor.horizon, predictor.samples, 4))
+
+    for history in cases[:20]:
+        predictor.predict(history)
+    calls = [cases[i % len(cases)] for i in range(args.calls)]
+    wall, cpu = timed(predictor.predict, calls)
+    batched, _ = timed(lambda history: predictor.sample(history, draws, path="gpytorch"), cases[:10])
+    naive, _ = timed(lambda history: predictor.sample(history, draws, path="per_sample"), cases[:args.naive_calls])
+
+    figures = {
+        "p50_ms": float(np.percentile(wall, 50)), "p99_ms": float(np.percentile(wall, 99)), "max_ms": float(wall.max()),
+        "cpu_p50_ms": float(np.percentile(cpu, 50)), "cpu_p99_ms": float(np.percentile(cpu, 99)),
+        "gpytorch_batched_p50_ms": float(np.percentile(batched, 50)),
+        "naive_p50_ms": float(np.percentile(naive, 50)),
+        "calls": args.calls, "samples": predictor.samples, "horizon": predictor.horizon,
+        "inducing_points": int(predictor.model.architecture["inducing_points"]),
+        "model": options["model_dir"] if trained else "untrained (no model in %s)" % options["model_dir"],
+        "threads": torch.get_num_threads(),
+    }
+    figures["meets_targets"] = all(figures[key] <= limit for key, limit in TARGETS_MS.items())
+    if args.json:
+        print(json.dumps(figures, sort_keys=True))
+        return 0
+    print("KM-DKL Algorithm 1, Q=%d N=%d, %d inducing points, 1 thread, model: %s"
+          % (figures["samples"], figures["horizon"], figures["inducing_points"], figures["model"]))
+    print("  fast path     wall p50 %6.2f ms  p99 %6.2f ms  max %6.2f ms   (targets p50 <= %.0f, p99 <= %.0f)"
+          % (figures["p50_ms"], figures["p99_ms"], figures["max_ms"], TARGETS_MS["p50_ms"], TARGETS_MS["p99_ms"]))
+    print("                cpu  p50 %6.2f ms  p99 %6.2f ms" % (figures["cpu_p50_ms"], figures["cpu_p99_ms"]))
+    print("  GPyTorch, batched over samples   p50 %8.1f ms" % figures["gpytorch_batched_p50_ms"])
+    print("  GPyTorch, one sample at a time   p50 %8.1f ms  (naive loop)" % figures["naive_p50_ms"])
+    print("  targets met" if figures["meets_targets"] else "  targets NOT met")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
