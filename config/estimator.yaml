@@ -5,7 +5,7 @@
 # --- pose source (Cartographer in the shared map)
 pose_position_sigma: 0.015     # m, per axis, per sample
 pose_heading_sigma: 0.01       # rad, per sample
-pose_huber_k: 3.0              # Huber threshold of the pose prior, in whitened units (3 dof)
+pose_huber_k: 3.0              # Huber threshold on the pose innovation's Mahalanobis distance (3 dof)
 
 # --- IMU (body-frame specific force and yaw rate)
 imu_rate: 100.0                # Hz, nominal; turns the per-sample sigmas into densities
@@ -26,7 +26,9 @@ kinematic_heading_sigma: 0.005   # rad/sqrt(s)
 velocity_process_sigma: 0.02     # m/s/sqrt(s), velocity vs integrated IMU (model error)
 yaw_rate_mean_sigma: 0.02        # rad/s/sqrt(s), mean yaw rate (trapezoid) vs the gyro mean
 yaw_accel_sigma: 3.0             # rad/s/sqrt(s), yaw-rate random walk
-no_imu_accel_sigma: 3.0          # m/s/sqrt(s), velocity random walk while the IMU is silent
+no_imu_accel_sigma: 3.0          # m/s/sqrt(s), v_lon random walk while the IMU is silent
+no_imu_lateral_sigma: 0.3        # m/s, v_lat vs the kinematic bicycle's l_r w_z while the IMU is silent (tyre slip)
+rear_axle_distance: 0.165        # m, centre of gravity to rear axle (l_r, as in config/vehicle.yaml)
 initial_speed_sigma: 1.0         # m/s, prior on v_lon at start (centred on the wheel speed)
 initial_lateral_speed_sigma: 0.3 # m/s
 initial_yaw_rate_sigma: 1.0      # rad/s (centred on the gyro)
@@ -44,5 +46,7 @@ imu_timeout: 0.05        # s
 wheel_timeout: 0.1       # s
 
 # --- pose jumps (relocalisation)
-gate_chi2: 16.27         # chi-square gate of the pose innovation (3 dof, 99.9 %)
+gate_chi2: 16.27         # chi-square gate of the pose innovation (3 dof, 99.9 %) ...
+jump_min_position: 0.1   # m ... for innovations at least this far (or turned by jump_min_heading):
+jump_min_heading: 0.1    # rad   smaller ones go to the Huber-weighted prior
 relocalise_after: 0.5    # s of only gated poses before the jump is accepted and the estimate restarts there

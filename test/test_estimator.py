@@ -136,6 +136,17 @@ def test_without_poses_the_estimate_dead_reckons_within_bounds(track, vehicle_pa
     assert spread[during][-1] > 3.0 * np.median(spread[after])
 
 
+def test_after_a_blackout_of_pose_and_imu_the_estimate_reacquires_at_once(track, vehicle_params):
+    """Wheel speed alone for 1 s: the estimate drifts, and the first pose after it restarts it."""
+    faults = SensorFaults(silences=(Silence("pose", 5.0, 6.0), Silence("imu", 5.0, 6.0)))
+    drive, estimator, record = run_with_faults(track, vehicle_params, faults, duration=9.0)
+    stamps, errors = position_errors(record, drive)
+    assert np.all(np.diff(stamps[(stamps > 5.0) & (stamps < 6.0)]) < 0.011)  # published throughout
+    assert np.max(errors[(stamps > 6.2) & (stamps < 9.0)]) < 0.03
+    health = estimator.health(drive.times[-1])
+    assert health.reacquisitions == 1 and health.relocalisations == 0 and health.gated_poses == 0
+
+
 def test_a_short_pose_jump_is_gated_and_does_not_pull_the_estimate(track, vehicle_params):
     faults = SensorFaults(pose_jumps=(PoseJump(6.0, dx=0.3, dy=-0.2, duration=0.3),))
     drive, estimator, record = run_with_faults(track, vehicle_params, faults)

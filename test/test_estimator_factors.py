@@ -21,7 +21,7 @@ def numerical_jacobians(model, a, b, step=1e-6):
 @pytest.mark.parametrize("with_imu", [True, False])
 def test_analytic_jacobians_match_numerical_ones(with_imu):
     rng = np.random.default_rng(4)
-    model = MotionModel(0.025, [0.03, 0.07], 0.02) if with_imu else MotionModel(0.025)
+    model = MotionModel(0.025, [0.03, 0.07], 0.02) if with_imu else MotionModel(0.025, rear_axle_distance=0.165)
     for _ in range(5):
         a = rng.normal(size=9)
         b = a + rng.normal(scale=0.05, size=9)
@@ -87,6 +87,16 @@ def test_propagation_with_a_perfect_imu_follows_a_constant_twist():
     out = propagate(constant_twist(0.0), 0.0, 0.1, imu)
     np.testing.assert_allclose(out[:3], constant_twist(0.1)[:3], atol=2e-4)
     np.testing.assert_allclose(out[3:6], [v_lon, v_lat, w], atol=2e-3)
+
+
+def test_without_imu_the_lateral_velocity_is_the_kinematic_bicycle_one():
+    model = MotionModel(0.025, rear_axle_distance=0.165)
+    state = np.zeros(9)
+    state[3:6] = (1.5, 0.165 * 1.2, 1.2)
+    assert model.residual(state, state)[4] == pytest.approx(0.0)
+    skidding = state.copy()
+    skidding[4] = 0.5
+    assert model.residual(state, skidding)[4] == pytest.approx(0.5 - 0.165 * 1.2)
 
 
 def test_propagation_without_imu_holds_the_twist_and_takes_the_wheel_speed():

@@ -35,6 +35,8 @@ class EstimatorConfig:
     yaw_rate_mean_sigma: float = 0.02
     yaw_accel_sigma: float = 3.0
     no_imu_accel_sigma: float = 3.0
+    no_imu_lateral_sigma: float = 0.3
+    rear_axle_distance: float = 0.165
     initial_speed_sigma: float = 1.0
     initial_lateral_speed_sigma: float = 0.3
     initial_yaw_rate_sigma: float = 1.0
@@ -51,6 +53,8 @@ class EstimatorConfig:
     wheel_timeout: float = 0.1
     # pose jumps
     gate_chi2: float = 16.27
+    jump_min_position: float = 0.1
+    jump_min_heading: float = 0.1
     relocalise_after: float = 0.5
 
     @classmethod

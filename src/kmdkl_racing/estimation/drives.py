@@ -93,3 +93,64 @@ class OpenLoopProfile:
                 return np.array([segment.force, segment.steering])
             t -= segment.duration
         return np.array([self.segments[-1].force, self.segments[-1].steering])
+
+
+@dataclass(frozen=True)
+class HoldStill:
+    """Brakes the car to a stand and keeps it there (force against v_lon, wheels straight)."""
+
+    params: VehicleParams
+    time_constant: float = 0.2  # s
+
+    def command(self, t: float, state: Sequence[float]) -> np.ndarray:
+        force = -self.params.mass * float(state[3]) / self.time_constant
+        return np.array([np.clip(force, -self.params.max_force, self.params.max_force), 0.0])
+
+
+DRIVES = ("hold", "follow", "profile")
+
+
+def make_drive(kind: str, track: Track, params: VehicleParams, profile=None, max_speed: Optional[float] = None):
+    """The drive of a simulated car without external commands: 'hold', 'follow' or 'profile'."""
+    if kind == "hold":
+        return HoldStill(params)
+    if kind == "follow":
+        if max_speed is None:
+            return CenterlineFollower(track, params)
+        return CenterlineFollower(track, params, max_speed=float(max_speed))
+    if kind == "profile":
+        return OpenLoopProfile.from_list(profile)
+    raise InputError("unknown drive %r; known: %s" % (kind, list(DRIVES)))
+
+
+class CommandArbiter:
+    """A simulated car follows its external command while fresh, else its own drive.
+
+    A command older than `timeout` s, or a safe-stop command, hands the car back to the
+    drive given for that case: `fallback` (what it does before any command) or, after
+    commands have been seen, `HoldStill` (a car whose controller went silent stops).
+    """
+
+    def __init__(self, fallback, params: VehicleParams, timeout: float = 0.25):
+        self.fallback = fallback
+        self.hold = HoldStill(params)
+        self.timeout = float(timeout)
+        self._command: Optional[np.ndarray] = None
+        self._stamp = -math.inf
+        self._safe_stop = False
+
+    def set_command(self, t: float, command, safe_stop: bool = False) -> None:
+        self._command = np.asarray(command, dtype=float)
+        self._stamp = float(t)
+        self._safe_stop = bool(safe_stop)
+
+    @property
+    def source(self) -> str:
+        return "commands" if self._command is not None else "own drive"
+
+    def command(self, t: float, state: Sequence[float]) -> np.ndarray:
+        if self._command is None:
+            return self.fallback.command(t, state)
+        if self._safe_stop or t - self._stamp > self.timeout:
+            return self.hold.command(t, state)
+        return self._command

@@ -7,8 +7,11 @@ Graph. A state node S = [x, y, psi, v_lon, v_lat, w_z, b_ax, b_ay, b_gz] (see `f
 created at every pose stamp, and every `node_period` from the IMU/wheel data alone while no
 pose comes (dead reckoning). Consecutive nodes are joined by the motion factor
 (kinematics, the integrated IMU or a velocity random walk when the IMU was silent, the bias
-random walk). A pose reading is a prior on x, y, psi of its node with a Huber-robust noise
-model; a wheel speed is a prior on v_lon of the nearest node, moved to the node's time with
+random walk). A pose reading is a prior on x, y, psi of its node, down-weighted by the
+Huber weight (gtsam.noiseModel.mEstimator.Huber) of its innovation's Mahalanobis distance
+(prediction and pose noise together: gtsam's robust noise model would whiten by the pose
+noise alone and, after dead reckoning, refuse the very poses that must correct the
+estimate); a wheel speed is a prior on v_lon of the nearest node, moved to the node's time with
 the measured acceleration. The smoother is gtsam.IncrementalFixedLagSmoother (iSAM2
 underneath) with a window of `lag` s; older nodes are marginalised.
 
@@ -21,9 +24,14 @@ dropped and counted. Anything older than the window is dropped and counted. When
 TIME_JUMP_READINGS readings in a row are more than `time_jump_reset` s older than the newest
 one, the clock went back (a bag loop, a restarted simulation) and the estimator resets.
 
-Pose jumps (a relocalisation of Cartographer). Each pose is gated on the Mahalanobis
-distance of its innovation against the predicted pose (chi-square `gate_chi2`, 3 dof);
-gated poses are left out and counted. If every pose is gated for `relocalise_after` s, the
+Pose jumps (a relocalisation of Cartographer). A jump is a pose at least
+`jump_min_position` m (or `jump_min_heading` rad) off the prediction whose Mahalanobis
+distance exceeds the chi-square gate `gate_chi2` (3 dof); it is left out and counted. Poses
+are only judged so while the prediction knows the pose better than that jump size and the
+IMU is alive: after dead reckoning, or on pose and wheel speed alone, the prediction cannot
+tell a jump from its own drift, and gating would starve it of the corrections it needs.
+Such an uncertain estimate that a pose finds a jump-size off has lost track: it restarts at
+that pose ("reacquisition"; its factors were linearised at states that far off). If every pose is gated for `relocalise_after` s, the
 jump is taken to be real: the smoother restarts at the new pose, velocity and bias kept.
 Below the gate the Huber loss down-weights outliers.
 
@@ -35,10 +43,10 @@ silence, late and invalid readings, gated jumps and relocalisations for diagnost
 
 Linearisation and cost. The motion and wheel factors are linearised once, when they are
 added (`factors.MotionModel.linearize`), at the propagated value of the new node, and enter
-the graph as gtsam.LinearContainerFactor, so iSAM2 never calls back into Python. The pose
-priors are built-in PriorFactorVector with the Huber model, weighted at the same point (by
-the innovation). iSAM2's relinearisation is off: it could not change the linear factors and
-a relinearisation re-eliminates the whole window (~5 ms); an update costs ~0.2-0.4 ms.
+the graph as gtsam.LinearContainerFactor, so iSAM2 never calls back into Python; the pose
+priors are built-in PriorFactorVector. iSAM2's relinearisation is off: it could not change
+the linear factors and a relinearisation re-eliminates the whole window (~5 ms); an update
+costs ~0.2-0.4 ms.
 """
 import bisect
 import math
@@ -95,6 +103,7 @@ class EstimatorHealth:
     gated_poses: int
     last_gated_stamp: Optional[float]
     relocalisations: int
+    reacquisitions: int
     resets: int
     smoother_failures: int
     last_update_ms: float
@@ -133,12 +142,14 @@ class StateEstimator:
         self._pose_sigmas = np.full(STATE_DIM, _LOOSE_SIGMA)
         self._pose_sigmas[:3] = (c.pose_position_sigma, c.pose_position_sigma, c.pose_heading_sigma)
         self._pose_variance = np.diag(self._pose_sigmas[:3] ** 2)
+        self._huber = gtsam.noiseModel.mEstimator.Huber.Create(c.pose_huber_k)
         self._imu_period = 1.0 / c.imu_rate
         self._initial_bias_variance = np.array([c.accel_bias_sigma, c.accel_bias_sigma, c.gyro_bias_sigma]) ** 2
         self._logs = {name: _SensorLog() for name in SENSORS}
         self.gated_poses = 0
         self.last_gated_stamp: Optional[float] = None
         self.relocalisations = 0
+        self.reacquisitions = 0
         self.resets = 0
         self.smoother_failures = 0
         self.last_update_ms = 0.0
@@ -243,6 +254,10 @@ class StateEstimator:
                 return False
             self._initialise_at_pose(self._pending_poses.pop(0))
             ran = True
+        elif self._pending_poses and self._lost(self._pending_poses[0]):
+            self.reacquisitions += 1
+            self._restart_at(self._pending_poses.pop(0))
+            ran = True
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         stamps = {}
@@ -318,8 +333,8 @@ class StateEstimator:
             gyro_var = c.gyro_sigma ** 2 * self._imu_period / duration + c.yaw_rate_mean_sigma ** 2 * duration
             sigmas += [math.sqrt(accel_var)] * 2 + [math.sqrt(gyro_var), c.yaw_accel_sigma * root]
         else:
-            model = MotionModel(duration)
-            sigmas += [c.no_imu_accel_sigma * root] * 2 + [c.yaw_accel_sigma * root]
+            model = MotionModel(duration, rear_axle_distance=c.rear_axle_distance)
+            sigmas += [c.no_imu_accel_sigma * root, c.no_imu_lateral_sigma, c.yaw_accel_sigma * root]
         sigmas += [c.accel_bias_walk * root] * 2 + [c.gyro_bias_walk * root]
         error, jacobian_a, jacobian_b = model.linearize(start_value, node.value)
         factor = gtsam.JacobianFactor(S(previous.index), jacobian_a, S(node.index), jacobian_b, -error,
@@ -333,15 +348,15 @@ class StateEstimator:
         self._nodes.append(node)
         return node
 
-    def _pose_prior(self, node: _Node, pose: PoseMeasurement, at_value: np.ndarray, extra_variance: float = 0.0):
-        """A robust prior on the node's x, y, psi (psi unwrapped next to the node's heading)."""
+    def _pose_prior(self, node: _Node, pose: PoseMeasurement, at_value: np.ndarray, weight: float,
+                    extra_variance: float = 0.0):
+        """A prior on the node's x, y, psi (psi unwrapped next to the node's heading), its noise
+        scaled by the Huber weight of the innovation."""
         target = np.array(at_value, dtype=float)
         target[:3] = (pose.x, pose.y, at_value[2] + wrap(pose.psi - at_value[2]))
         sigmas = self._pose_sigmas.copy()
-        sigmas[:3] = np.sqrt(sigmas[:3] ** 2 + extra_variance)
-        noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(self.config.pose_huber_k),
-                                               gtsam.noiseModel.Diagonal.Sigmas(sigmas))
-        return gtsam.PriorFactorVector(S(node.index), target, noise)
+        sigmas[:3] = np.sqrt((sigmas[:3] ** 2 + extra_variance) / weight)
+        return gtsam.PriorFactorVector(S(node.index), target, gtsam.noiseModel.Diagonal.Sigmas(sigmas))
 
     def _add_pose_nodes(self, now: float, graph, values, stamps) -> None:
         c = self.config
@@ -356,8 +371,9 @@ class StateEstimator:
             self._pending_poses.pop(0)
             node = self._new_node(pose.stamp, now, graph, values, stamps)
             horizon = pose.stamp - self._latest.stamp if self._latest is not None else 0.0
-            if self._passes_gate(pose, node.value, horizon):
-                graph.add(self._pose_prior(node, pose, node.value))
+            weight = self._judge_pose(pose, node.value, horizon)
+            if weight is not None:
+                graph.add(self._pose_prior(node, pose, node.value, weight))
 
     def _add_dead_reckoning_nodes(self, now: float, graph, values, stamps) -> None:
         """Nodes every node_period from IMU/wheel data while no pose has come for max_pose_gap."""
@@ -389,31 +405,65 @@ class StateEstimator:
                             accel, accel, c.yaw_accel_sigma]) ** 2 * tau
         return jacobian @ covariance @ jacobian.T + np.diag(process)
 
-    def _passes_gate(self, pose: PoseMeasurement, predicted: np.ndarray, horizon: float) -> bool:
-        """Chi-square test of the pose innovation against a pose predicted `horizon` s past the
-        newest smoothed state; keeps the streak of gated poses for relocalisation."""
+    def _judge_pose(self, pose: PoseMeasurement, predicted: np.ndarray, horizon: float) -> Optional[float]:
+        """None for a pose gated as a jump, else the Huber weight of its innovation.
+
+        The innovation is measured against the pose predicted `horizon` s past the newest
+        smoothed state, with the prediction's covariance plus the pose noise; the streak of
+        gated poses is kept for relocalisation.
+        """
+        c = self.config
+        if self._latest is None:
+            return 1.0
         innovation = np.array([pose.x - predicted[0], pose.y - predicted[1], wrap(pose.psi - predicted[2])])
-        covariance = self._pose_variance.copy()
-        if self._latest is not None:
-            covariance += self._predicted_covariance(horizon)[:3, :3]
-        distance = float(innovation @ np.linalg.solve(covariance, innovation))
-        if distance <= self.config.gate_chi2:
-            self._gate_streak_start = None
-            return True
-        self.gated_poses += 1
-        self.last_gated_stamp = pose.stamp
-        if self._gate_streak_start is None:
-            self._gate_streak_start = pose.stamp
-        self._last_gated_pose = pose
-        return False
+        prediction = self._predicted_covariance(horizon)[:3, :3]
+        distance = math.sqrt(float(innovation @ np.linalg.solve(prediction + self._pose_variance, innovation)))
+        if (self._confident(prediction) and self._large(innovation) and distance ** 2 > c.gate_chi2
+                and self._alive("imu", self._now)):
+            self.gated_poses += 1
+            self.last_gated_stamp = pose.stamp
+            if self._gate_streak_start is None:
+                self._gate_streak_start = pose.stamp
+            self._last_gated_pose = pose
+            return None
+        self._gate_streak_start = None
+        return float(self._huber.weight(distance))
 
     def _relocalise_if_jumped(self) -> None:
         """After relocalise_after s of only gated poses, restart at the newest (jumped) pose."""
         start = self._gate_streak_start
         if start is None or self._latest is None or self._last_gated_pose.stamp - start < self.config.relocalise_after:
             return
-        pose = self._last_gated_pose
         self.relocalisations += 1
+        self._restart_at(self._last_gated_pose)
+
+    def _lost(self, pose: PoseMeasurement) -> bool:
+        """Whether a new pose shows the estimate lost: uncertain (dead reckoning) and the pose far off.
+
+        The factors were linearised at the predicted states; a correction that large would
+        leave them linearised at the wrong headings, so the estimate restarts at the pose.
+        """
+        latest = self._latest
+        if latest is None or pose.stamp <= latest.stamp:
+            return False
+        horizon = pose.stamp - latest.stamp
+        predicted = propagate(self._latest_value, latest.stamp, pose.stamp,
+                              self._imu if self._alive("imu", self._now) else None)
+        innovation = np.array([pose.x - predicted[0], pose.y - predicted[1], wrap(pose.psi - predicted[2])])
+        return not self._confident(self._predicted_covariance(horizon)[:3, :3]) and self._large(innovation)
+
+    def _confident(self, pose_covariance: np.ndarray) -> bool:
+        """Whether a predicted pose is known better than the smallest jump."""
+        c = self.config
+        return (math.sqrt(pose_covariance[0, 0] + pose_covariance[1, 1]) < c.jump_min_position
+                and math.sqrt(pose_covariance[2, 2]) < c.jump_min_heading)
+
+    def _large(self, innovation: np.ndarray) -> bool:
+        c = self.config
+        return math.hypot(innovation[0], innovation[1]) >= c.jump_min_position or abs(innovation[2]) >= c.jump_min_heading
+
+    def _restart_at(self, pose: PoseMeasurement) -> None:
+        """A new smoother at `pose`, velocity and bias carried over from the newest estimate."""
         value = propagate(self._latest_value, self._latest.stamp, pose.stamp, self._imu)
         value[:3] = (pose.x, pose.y, pose.psi)
         covariance = self._latest_cov.copy()
@@ -455,9 +505,10 @@ class StateEstimator:
                                     pose.x + (math.cos(heading) * v_lon - math.sin(heading) * v_lat) * offset,
                                     pose.y + (math.sin(heading) * v_lon + math.cos(heading) * v_lat) * offset,
                                     pose.psi + w_z * offset)
-            if self._passes_gate(moved, value, abs(offset)):
+            weight = self._judge_pose(moved, value, abs(offset))
+            if weight is not None:
                 speed_variance = max(self._latest.covariance[3, 3], self._latest.covariance[4, 4])
-                graph.add(self._pose_prior(node, moved, value, speed_variance * offset ** 2))
+                graph.add(self._pose_prior(node, moved, value, weight, speed_variance * offset ** 2))
         self._late_poses = []
 
     def _attach_wheel(self, graph) -> None:
@@ -577,5 +628,6 @@ class StateEstimator:
         if self._gate_streak_start is not None:
             problems.append("pose jump: poses gated since %.2f s" % self._gate_streak_start)
         return EstimatorHealth(latest is not None, sensors, len(self._nodes), self.gated_poses,
-                               self.last_gated_stamp, self.relocalisations, self.resets, self.smoother_failures,
+                               self.last_gated_stamp, self.relocalisations, self.reacquisitions, self.resets,
+                               self.smoother_failures,
                                self.last_update_ms, state_age, problems)

@@ -13,8 +13,10 @@ Between nodes a and b (T = t_b - t_a apart, vm = (v_a + v_b) / 2) the residual i
                  w_b - w_a                                               (yaw acceleration, a random walk)
     bias:        b_b - b_a                                               (bias random walk)
 
-and without IMU readings (a silent IMU) the three IMU rows become a random walk of the
-velocity. The midpoint rotation is exact for a constant body twist up to a factor
+and without IMU readings (a silent IMU) the three IMU rows become a random walk of v_lon
+and w_z and the kinematic bicycle's lateral velocity at the centre of gravity,
+v_lat_b - l_r w_b (l_r: centre of gravity to rear axle), without which v_lat would be free
+to soak up the pose noise. The midpoint rotation is exact for a constant body twist up to a factor
 sinc(dpsi/2), 1 - 1e-4 at the largest yaw rate over one node period.
 
 The estimator linearises this residual once, when the factor is added (`linearize`), and
@@ -108,8 +110,9 @@ class MotionModel:
     """The residual between two nodes over `duration` s, with the IMU integrals when the IMU covered it."""
 
     def __init__(self, duration: float, accel_integral: Optional[Sequence[float]] = None,
-                 gyro_integral: Optional[float] = None):
+                 gyro_integral: Optional[float] = None, rear_axle_distance: float = 0.0):
         self.duration = float(duration)
+        self.rear_axle_distance = float(rear_axle_distance)
         self.has_imu = accel_integral is not None
         self.accel_x = float(accel_integral[0]) if self.has_imu else 0.0
         self.accel_y = float(accel_integral[1]) if self.has_imu else 0.0
@@ -143,7 +146,7 @@ class MotionModel:
                      w + bga - self.gyro_mean,
                      wb - wa]
         else:
-            rows += [vlb - vla, vtb - vta, wb - wa]
+            rows += [vlb - vla, vtb - self.rear_axle_distance * wb, wb - wa]
         rows += [bxb - bxa, byb - bya, bgb - bga]
         error = np.array(rows)
         if not with_jacobians:
@@ -171,8 +174,9 @@ class MotionModel:
             ja[5, 8] = 1.0
             first_bias_row = 7
         else:
-            for row in range(3, 6):
-                ja[row, row], jb[row, row] = -1.0, 1.0
+            ja[3, 3], jb[3, 3] = -1.0, 1.0
+            jb[4, 4], jb[4, 5] = 1.0, -self.rear_axle_distance
+            ja[5, 5], jb[5, 5] = -1.0, 1.0
             first_bias_row = 6
         for k in range(3):
             ja[first_bias_row + k, 6 + k], jb[first_bias_row + k, 6 + k] = -1.0, 1.0

@@ -162,6 +162,12 @@ class SensorFaults:
                                  % (where, silence.sensor, list(SENSOR_NAMES)))
         return cls(jumps, silences)
 
+    def shifted(self, offset: float) -> "SensorFaults":
+        """The same faults `offset` s later (fault times written relative to a start time)."""
+        return SensorFaults(
+            tuple(PoseJump(j.start + offset, j.dx, j.dy, j.dpsi, j.duration) for j in self.pose_jumps),
+            tuple(Silence(q.sensor, q.start + offset, q.end + offset) for q in self.silences))
+
     def silent(self, sensor: str, t: float) -> bool:
         return any(s.sensor == sensor and s.start <= t < s.end for s in self.silences)
 
@@ -289,3 +295,32 @@ class DeliveryQueue:
 
     def __len__(self) -> int:
         return len(self._heap)
+
+
+class SensorRig:
+    """The sensors of every car in a `sim.world.World`, and the delivery of their readings.
+
+    Call `step()` instead of `world.step()`: it steps the world and samples each car's
+    sensors over the step; `due(now)` returns the readings that have arrived by `now` as
+    (car, measurement), in arrival order. Car i's sensors use seed + i.
+    """
+
+    def __init__(self, world, config: SensorConfig = SensorConfig(), seed: int = 0,
+                 faults: Optional[Dict[str, SensorFaults]] = None):
+        self.world = world
+        faults = faults or {}
+        self.suites = {name: SensorSuite(config, seed=int(seed) + index, faults=faults.get(name, SensorFaults()),
+                                         start_time=world.time)
+                       for index, name in enumerate(world.names)}
+        self.queue = DeliveryQueue()
+
+    def step(self) -> None:
+        before_time = self.world.time
+        before = {name: self.world.state(name) for name in self.suites}
+        self.world.step()
+        for name, suite in self.suites.items():
+            for arrival, reading in suite.observe(before_time, before[name], self.world.time, self.world.state(name)):
+                self.queue.push(arrival, (name, reading))
+
+    def due(self, now: float) -> List[Tuple[str, Measurement]]:
+        return [item for _, item in self.queue.pop_due(now)]
