@@ -13,6 +13,7 @@ from .errors import InputError
 
 COMMANDS = {
     # name: (module, one-line help)
+    "evaluate": ("kmdkl_racing.evaluation.command", "run the paper's experiment in simulation and write a report"),
     "extract-bag": ("kmdkl_racing.data.bag", "turn recorded rosbags into a training dataset"),
     "race": ("kmdkl_racing.sim.race_command", "run one simulated head-to-head race (result.json, log.npz, race.png)"),
     "generate": ("kmdkl_racing.sim.generate", "generate a training dataset from simulated races"),

@@ -73,16 +73,24 @@ def mahalanobis_squared(mean, cov, actual) -> np.ndarray:
     return np.einsum("...i,...i->...", residual, solved)
 
 
-def ellipse_coverage(mean, cov, actual, levels: Sequence[int] = (1, 2)) -> Dict[int, np.ndarray]:
-    """Fraction of actual points inside the predicted k-sigma ellipse, per horizon step.
+def ellipse_counts(mean, cov, actual, levels: Sequence[int] = (1, 2)) -> Tuple[np.ndarray, Dict[int, np.ndarray]]:
+    """Per horizon step: how many actual points there are, and how many lie inside each k-sigma ellipse.
 
     mean, actual: (K, N, 2); cov: (K, N, 2, 2). Rows with NaN (horizon past the race's end)
-    are ignored. Returns {k: (N,) fraction}; compare with NOMINAL_COVERAGE[k].
+    are not counted. Returns (valid (N,), {k: inside (N,)}).
     """
     d2 = mahalanobis_squared(mean, cov, actual)
     valid = np.isfinite(d2)
-    counts = np.maximum(valid.sum(axis=0), 1)
-    return {k: np.where(valid, d2 <= k * k, False).sum(axis=0) / counts for k in levels}
+    return valid.sum(axis=0), {k: np.where(valid, d2 <= k * k, False).sum(axis=0) for k in levels}
+
+
+def ellipse_coverage(mean, cov, actual, levels: Sequence[int] = (1, 2)) -> Dict[int, np.ndarray]:
+    """Fraction of actual points inside the predicted k-sigma ellipse, per horizon step.
+
+    Compare with NOMINAL_COVERAGE[k]; see `ellipse_counts` for the shapes.
+    """
+    valid, inside = ellipse_counts(mean, cov, actual, levels)
+    return {k: inside[k] / np.maximum(valid, 1) for k in levels}
 
 
 def mean_std(values: Iterable[float]) -> Tuple[float, float]:
