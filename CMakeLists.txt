@@ -40,8 +40,11 @@ catkin_package(CATKIN_DEPENDS
 # ROS nodes (one line each, sorted)
 catkin_install_python(PROGRAMS
   scripts/ackermann_adapter
+  scripts/estimator_node
   scripts/mpcc_node
   scripts/predictor_node
+  scripts/sim_node
+  scripts/state_exchange
   scripts/track_publisher
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 catkin_install_python(PROGRAMS bin/kmdkl-racing
