@@ -116,8 +116,8 @@ def test_quick_evaluation_produces_a_complete_report(tmp_path):
     report = (tmp_path / "report.md").read_text()
     for heading in ("## Table I (this simulation)", "## Unseen policy", "## Calibration", "## Snapshots"):
         assert heading in report
-    for name in ("KM-DKL", "DKL", "GPR", "DNN", "CAV", "NMPC(GT)"):
-        assert "| %s |" % name in report.splitlines()[6] + " |" or name in report
+    header = next(line for line in report.splitlines() if line.startswith("| | NMPC(GT)"))
+    assert header.split(" | ")[1:] == ["NMPC(GT)", "CAV", "DNN", "GPR", "DKL", "KM-DKL |"]
     results = json.loads((tmp_path / "results.json").read_text())
     assert set(results["table"]) == {"nmpc", "cav", "dnn", "gpr", "dkl", "kmdkl"}
     assert set(results["unseen"]) == {"dkl", "kmdkl", "gpr", "dnn"}
