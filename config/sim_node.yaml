@@ -1,0 +1,19 @@
+# sim_node (scripts/sim_node): both cars and their sensors. Loaded into the node's private
+# namespace by launch/sim.launch; the physics comes from config/sim.yaml (world section) and
+# the sensor models from config/sensors.yaml.
+cars: [ego, opp]
+start:                       # where each car starts: centre-line progress s (m), offset e_lat (m), speed (m/s)
+  ego: {s: 0.0, e_lat: 0.0, speed: 0.0}
+  opp: {s: 2.0, e_lat: 0.0, speed: 0.0}
+drive:                       # what a car does without /<car>/command: hold | follow | profile
+  ego: hold
+  opp: hold
+profile: {}                  # car -> [{duration: s, force: N, steering: rad}, ...] for drive: profile (repeats)
+max_speed: {}                # car -> m/s of the centre-line follower (drive: follow)
+faults: {}                   # car -> {pose_jumps: [{start, dx, dy, dpsi, duration}], silences: [{sensor, start, end}]}
+seed: 0                      # sensor noise seed (car i uses seed + i)
+frame_id: map
+ground_truth_rate: 100.0     # Hz of /sim/<car>/ground_truth
+command_timeout: 0.25        # s: a car whose commands stop this long is held
+real_time_factor: 1.0        # sim-time seconds per wall second with /use_sim_time (0: as fast as possible)
+start_time: 1.0              # s, the first /clock time with /use_sim_time

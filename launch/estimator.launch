@@ -1,0 +1,38 @@
+<!-- One car's state estimation: the GTSAM estimator and the state exchange with the other car.
+     Included by the car launch files; runs in the car's namespace.
+       /<car>/tracked_pose, /<car>/imu, /<car>/wheel_odom  ->  estimator  ->  /<car>/odom, /<car>/state
+       /<other>/state  ->  state_exchange  ->  /<car>/opponent/state
+     On the real car remap the sensor topics with the *_topic args (e.g. pose_topic:=/tracked_pose). -->
+<launch>
+  <arg name="car" default="ego"/>
+  <arg name="other" default="opp" doc="the other car, whose state this car receives"/>
+  <arg name="config" default="$(find kmdkl_racing)/config/estimator.yaml"/>
+  <arg name="track" default="$(find kmdkl_racing)/config/tracks/l_shape.yaml"/>
+  <arg name="frame_id" default="map"/>
+  <arg name="rate" default="100.0" doc="Hz at which odom and state are published"/>
+  <arg name="pose_topic" default="tracked_pose"/>
+  <arg name="imu_topic" default="imu"/>
+  <arg name="wheel_topic" default="wheel_odom"/>
+  <arg name="stale_after" default="0.25" doc="s without a valid state of the other car before it is stale"/>
+  <arg name="diagnostic_period" default="0.1" doc="s between diagnostics updates"/>
+
+  <group ns="$(arg car)">
+    <node pkg="kmdkl_racing" type="estimator_node" name="estimator" output="screen">
+      <param name="car_id" value="$(arg car)"/>
+      <param name="config" value="$(arg config)"/>
+      <param name="track" value="$(arg track)"/>
+      <param name="frame_id" value="$(arg frame_id)"/>
+      <param name="rate" value="$(arg rate)"/>
+      <param name="diagnostic_period" value="$(arg diagnostic_period)"/>
+      <remap from="tracked_pose" to="$(arg pose_topic)"/>
+      <remap from="imu" to="$(arg imu_topic)"/>
+      <remap from="wheel_odom" to="$(arg wheel_topic)"/>
+    </node>
+    <node pkg="kmdkl_racing" type="state_exchange" name="state_exchange" output="screen">
+      <param name="car_id" value="$(arg car)"/>
+      <param name="other" value="$(arg other)"/>
+      <param name="stale_after" value="$(arg stale_after)"/>
+      <param name="diagnostic_period" value="$(arg diagnostic_period)"/>
+    </node>
+  </group>
+</launch>

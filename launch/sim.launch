@@ -1,0 +1,13 @@
+<!-- The simulator of both cars and their sensors (scripts/sim_node), the clock of the race.
+     Settings in config/sim_node.yaml; override any of them with a <rosparam> in an including file.
+     use_sim_time: the node publishes /clock and every node follows simulated time. -->
+<launch>
+  <arg name="use_sim_time" default="true"/>
+  <arg name="config" default="$(find kmdkl_racing)/config/sim_node.yaml"/>
+  <arg name="seed" default="0"/>
+  <param name="/use_sim_time" value="$(arg use_sim_time)"/>
+  <node pkg="kmdkl_racing" type="sim_node" name="sim" output="screen" required="true">
+    <rosparam command="load" file="$(arg config)"/>
+    <param name="seed" value="$(arg seed)"/>
+  </node>
+</launch>

@@ -1,0 +1,225 @@
+"""Message <-> core conversions shared by every node (no rospy: messages and genpy times only).
+
+Readings (PoseStamped, Imu, Odometry) become `estimation.measurements`; a message that cannot
+be used (a NaN anywhere, a zero-length quaternion) raises `InvalidMessage` with the reason,
+which the node logs before dropping it. Estimates become Odometry and VehicleState;
+VehicleState <-> `CarState`; TrajectoryPrediction <-> `TrajectoryDistribution`; the MPCC's
+result <-> VehicleCommand. Stamps are float64 seconds in the core.
+"""
+import math
+from typing import Sequence
+
+import genpy
+import numpy as np
+from geometry_msgs.msg import PoseStamped, Quaternion
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu
+
+from ..errors import InputError
+from ..estimation.estimator import EstimatedState
+from ..estimation.measurements import ImuMeasurement, PoseMeasurement, WheelSpeedMeasurement
+from ..estimation.vehicle_state import CarState
+from ..msg import TrajectoryPrediction, VehicleCommand, VehicleState
+from ..prediction.base import TrajectoryDistribution
+from ..track import wrap_angle
+from .markers import yaw_quaternion
+
+PLANAR_VARIANCE = 1e-6  # z, roll and pitch of a car on a flat track: known, but not exactly zero
+COMMAND_STATUS = {"ok": VehicleCommand.STATUS_OK, "fallback": VehicleCommand.STATUS_FALLBACK,
+                  "safe_stop": VehicleCommand.STATUS_SAFE_STOP}
+
+
+class InvalidMessage(InputError):
+    """A message whose content cannot be used; the text says why."""
+
+
+def to_time(stamp: float) -> genpy.Time:
+    return genpy.Time.from_sec(float(stamp))
+
+
+def _finite(what: str, *values: float) -> None:
+    if not all(math.isfinite(v) for v in values):
+        raise InvalidMessage("%s has a NaN or infinite value" % what)
+
+
+# ---------------------------------------------------------------------- orientation
+def yaw_from_quaternion(q: Quaternion) -> float:
+    """Heading (rotation about z) of a quaternion of any length > 0, in [-pi, pi)."""
+    _finite("orientation", q.x, q.y, q.z, q.w)
+    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+    if norm < 1e-6:
+        raise InvalidMessage("orientation is a zero quaternion")
+    x, y, z, w = q.x / norm, q.y / norm, q.z / norm, q.w / norm
+    return float(wrap_angle(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))))
+
+
+# ---------------------------------------------------------------------- sensor readings
+def pose_from_msg(msg: PoseStamped) -> PoseMeasurement:
+    p = msg.pose.position
+    _finite("tracked pose position", p.x, p.y)
+    return PoseMeasurement(msg.header.stamp.to_sec(), float(p.x), float(p.y), yaw_from_quaternion(msg.pose.orientation))
+
+
+def pose_to_msg(reading: PoseMeasurement, frame_id: str) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.stamp = to_time(reading.stamp)
+    msg.header.frame_id = frame_id
+    msg.pose.position.x, msg.pose.position.y = reading.x, reading.y
+    msg.pose.orientation = yaw_quaternion(reading.psi)
+    return msg
+
+
+def imu_from_msg(msg: Imu) -> ImuMeasurement:
+    a, w = msg.linear_acceleration, msg.angular_velocity
+    _finite("IMU reading", a.x, a.y, w.z)
+    return ImuMeasurement(msg.header.stamp.to_sec(), float(a.x), float(a.y), float(w.z))
+
+
+def imu_to_msg(reading: ImuMeasurement, frame_id: str, accel_sigma: float, gyro_sigma: float) -> Imu:
+    """An Imu without orientation (orientation_covariance[0] = -1, as REP-145 says)."""
+    msg = Imu()
+    msg.header.stamp = to_time(reading.stamp)
+    msg.header.frame_id = frame_id
+    msg.orientation_covariance[0] = -1.0
+    msg.linear_acceleration.x, msg.linear_acceleration.y = reading.accel_x, reading.accel_y
+    msg.angular_velocity.z = reading.yaw_rate
+    msg.linear_acceleration_covariance = list(np.diag([accel_sigma ** 2] * 3).ravel())
+    msg.angular_velocity_covariance = list(np.diag([gyro_sigma ** 2] * 3).ravel())
+    return msg
+
+
+def wheel_from_msg(msg: Odometry) -> WheelSpeedMeasurement:
+    speed = msg.twist.twist.linear.x
+    _finite("wheel speed", speed)
+    return WheelSpeedMeasurement(msg.header.stamp.to_sec(), float(speed))
+
+
+def wheel_to_msg(reading: WheelSpeedMeasurement, frame_id: str, child_frame_id: str, sigma: float) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp = to_time(reading.stamp)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.orientation.w = 1.0
+    msg.twist.twist.linear.x = reading.speed
+    covariance = np.zeros((6, 6))
+    covariance[0, 0] = sigma ** 2
+    msg.twist.covariance = list(covariance.ravel())
+    return msg
+
+
+# ---------------------------------------------------------------------- estimates
+def odometry_from_estimate(estimate: EstimatedState, frame_id: str, child_frame_id: str) -> Odometry:
+    """Pose in the map frame, twist in the car's frame, both with their covariance blocks."""
+    x, y, psi, v_lon, v_lat, w_z = (float(v) for v in estimate.state)
+    c = estimate.covariance
+    msg = Odometry()
+    msg.header.stamp = to_time(estimate.stamp)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation = yaw_quaternion(psi)
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y = v_lon, v_lat
+    msg.twist.twist.angular.z = w_z
+    msg.pose.covariance = list(_planar_covariance(c[:3, :3]).ravel())
+    msg.twist.covariance = list(_planar_covariance(c[3:, 3:]).ravel())
+    return msg
+
+
+def _planar_covariance(block: np.ndarray) -> np.ndarray:
+    """A 3x3 covariance of (x, y, yaw) as ROS's 6x6 of (x, y, z, roll, pitch, yaw)."""
+    full = np.diag([0.0, 0.0, PLANAR_VARIANCE, PLANAR_VARIANCE, PLANAR_VARIANCE, 0.0])
+    index = [0, 1, 5]
+    full[np.ix_(index, index)] = block
+    return full
+
+
+def car_state_to_msg(state: CarState, frame_id: str) -> VehicleState:
+    msg = VehicleState()
+    msg.header.stamp = to_time(state.stamp)
+    msg.header.frame_id = frame_id
+    msg.car_id = state.car_id
+    msg.x, msg.y, msg.psi, msg.v_lon, msg.v_lat, msg.w_z = (float(v) for v in state.state)
+    msg.s, msg.e_lat, msg.e_psi = float(state.s), float(state.e_lat), float(state.e_psi)
+    msg.lap = int(state.lap)
+    msg.covariance = [float(v) for v in np.asarray(state.covariance, dtype=float).ravel()]
+    return msg
+
+
+def car_state_from_msg(msg: VehicleState) -> CarState:
+    state = np.array([msg.x, msg.y, msg.psi, msg.v_lon, msg.v_lat, msg.w_z], dtype=float)
+    covariance = np.array(msg.covariance, dtype=float)
+    if covariance.size != 36:
+        raise InvalidMessage("VehicleState covariance has %d entries, not 36" % covariance.size)
+    result = CarState(msg.car_id, msg.header.stamp.to_sec(), state, float(msg.s), float(msg.e_lat),
+                      float(msg.e_psi), int(msg.lap), covariance.reshape(6, 6))
+    if not result.is_finite():
+        raise InvalidMessage("VehicleState of %r has a NaN or infinite value" % msg.car_id)
+    return result
+
+
+# ---------------------------------------------------------------------- predictions and plans
+def prediction_to_msg(distribution: TrajectoryDistribution, frame_id: str) -> TrajectoryPrediction:
+    msg = TrajectoryPrediction()
+    msg.header.stamp = to_time(distribution.stamp)
+    msg.header.frame_id = frame_id
+    msg.predictor = distribution.predictor
+    msg.dt = float(distribution.dt)
+    mean = np.asarray(distribution.frenet_mean, dtype=float)
+    msg.s, msg.e_lat, msg.e_psi, msg.v_lon = (list(mean[:, i]) for i in range(4))
+    msg.x = list(np.asarray(distribution.xy_mean, dtype=float)[:, 0])
+    msg.y = list(np.asarray(distribution.xy_mean, dtype=float)[:, 1])
+    msg.psi = list(np.asarray(distribution.psi, dtype=float))
+    msg.xy_covariance = list(np.asarray(distribution.xy_cov, dtype=float).ravel())
+    msg.s_variance = list(np.asarray(distribution.frenet_cov, dtype=float)[:, 0, 0])
+    msg.e_lat_variance = list(np.asarray(distribution.frenet_cov, dtype=float)[:, 1, 1])
+    msg.computation_time = float(distribution.computation_time)
+    return msg
+
+
+def prediction_from_msg(msg: TrajectoryPrediction) -> TrajectoryDistribution:
+    """The distribution; its Frenet covariance holds the variances of s and e_lat (the message's)."""
+    n = len(msg.s)
+    per_step = {"e_lat": msg.e_lat, "e_psi": msg.e_psi, "v_lon": msg.v_lon, "x": msg.x, "y": msg.y,
+                "psi": msg.psi, "s_variance": msg.s_variance, "e_lat_variance": msg.e_lat_variance}
+    for name, values in per_step.items():
+        if len(values) != n:
+            raise InvalidMessage("TrajectoryPrediction %s has %d steps, s has %d" % (name, len(values), n))
+    if len(msg.xy_covariance) != 4 * n:
+        raise InvalidMessage("TrajectoryPrediction xy_covariance has %d entries, not 4 x %d"
+                             % (len(msg.xy_covariance), n))
+    if n == 0:
+        raise InvalidMessage("TrajectoryPrediction has no steps")
+    mean = np.column_stack([msg.s, msg.e_lat, msg.e_psi, msg.v_lon]).astype(float)
+    frenet_cov = np.zeros((n, 4, 4))
+    frenet_cov[:, 0, 0] = msg.s_variance
+    frenet_cov[:, 1, 1] = msg.e_lat_variance
+    xy = np.column_stack([msg.x, msg.y]).astype(float)
+    xy_cov = np.array(msg.xy_covariance, dtype=float).reshape(n, 2, 2)
+    _finite("TrajectoryPrediction", float(np.sum(mean)), float(np.sum(xy)), float(np.sum(xy_cov)),
+            float(np.sum(frenet_cov)), float(np.sum(msg.psi)), msg.dt)
+    return TrajectoryDistribution(msg.predictor, msg.header.stamp.to_sec(), float(msg.dt), mean, frenet_cov, xy,
+                                  np.array(msg.psi, dtype=float), xy_cov, float(msg.computation_time))
+
+
+# ---------------------------------------------------------------------- commands
+def command_to_msg(command: Sequence[float], stamp: float, speed: float = 0.0, status: str = "ok") -> VehicleCommand:
+    """u = [F_xx, delta] with the planned speed one step ahead and the status ("ok", "fallback", "safe_stop")."""
+    if status not in COMMAND_STATUS:
+        raise ValueError("status must be one of %s, got %r" % (sorted(COMMAND_STATUS), status))
+    msg = VehicleCommand()
+    msg.header.stamp = to_time(stamp)
+    msg.force, msg.steering = float(command[0]), float(command[1])
+    msg.speed = float(speed)
+    msg.status = COMMAND_STATUS[status]
+    return msg
+
+
+def mpcc_command_msg(result) -> VehicleCommand:
+    """The VehicleCommand of an MPCC result (control.MPCCResult): its command, the plan's next speed."""
+    return command_to_msg(result.command, result.stamp, float(result.plan_states[1, 3]), result.status)
+
+
+def command_from_msg(msg: VehicleCommand) -> np.ndarray:
+    """u = [F_xx, delta]; a safe-stop command keeps its steering and the caller brakes."""
+    _finite("VehicleCommand", msg.force, msg.steering)
+    return np.array([msg.force, msg.steering], dtype=float)

@@ -1,0 +1,33 @@
+"""The default topic names of the package, in one place.
+
+Per-car topics are relative names: a node started in the car's namespace (`/ego`, `/opp`)
+resolves `state` to `/ego/state`, and a launch file can remap any of them. Nodes that serve
+several cars (the simulator) build absolute names with `car_topic`.
+"""
+
+TRACKED_POSE = "tracked_pose"        # geometry_msgs/PoseStamped, localisation (Cartographer / simulator)
+IMU = "imu"                          # sensor_msgs/Imu
+WHEEL_ODOM = "wheel_odom"            # nav_msgs/Odometry, twist.linear.x = wheel speed
+ODOM = "odom"                        # nav_msgs/Odometry with covariance, from the estimator
+STATE = "state"                      # kmdkl_racing/VehicleState, from the estimator
+OPPONENT_STATE = "opponent/state"    # kmdkl_racing/VehicleState, the other car's checked state
+COMMAND = "command"                  # kmdkl_racing/VehicleCommand, from the MPCC
+GROUND_TRUTH = "/sim/{car}/ground_truth"  # kmdkl_racing/VehicleState, from the simulator
+CARS = ("ego", "opp")
+
+
+def car_topic(car: str, name: str) -> str:
+    """Absolute name of a per-car topic, e.g. car_topic('opp', STATE) == '/opp/state'."""
+    return "/%s/%s" % (car.strip("/"), name)
+
+
+def ground_truth_topic(car: str) -> str:
+    return GROUND_TRUTH.format(car=car.strip("/"))
+
+
+def other_car(car: str) -> str:
+    """The other car of the pair (ego <-> opp)."""
+    car = car.strip("/")
+    if car not in CARS:
+        raise ValueError("car must be one of %s, got %r" % (list(CARS), car))
+    return CARS[1 - CARS.index(car)]
