@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from kmdkl_racing.errors import InputError
 from kmdkl_racing.prediction.base import InteractionHistory
@@ -57,6 +58,18 @@ def predictor(track, kind="kmdkl", **options):
 
 
 # ---------------------------------------------------------------- encoder and fast predictive
+def test_encoder_is_the_average_of_causal_convolutions_at_the_last_step():
+    encoder = random_model().encoder.double()
+    windows = torch.randn(5, 10, 10, dtype=torch.float64)
+    hidden = encoder.block(windows).transpose(1, 2)  # (B, C, M)
+    sequences = [F.conv1d(F.pad(hidden, (k - 1, 0)), conv.weight, conv.bias)  # causal: left padding only
+                 for k, conv in zip(encoder.kernel_sizes, encoder.convs)]
+    assert all(sequence.shape[-1] == 10 for sequence in sequences)
+    expected = torch.stack(sequences).mean(dim=0)[..., -1]
+    assert torch.allclose(encoder(windows), expected, atol=1e-12)
+    assert encoder.kernel_sizes == (3, 5, 7, 9) and encoder(windows).shape == (5, 11)
+
+
 def test_last_step_weights_reproduce_the_multi_scale_convolutions():
     model = random_model().double()
     fast = FastPredictive(model, NORMALIZATION)

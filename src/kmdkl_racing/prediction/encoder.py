@@ -5,9 +5,10 @@ transformed on its own), then parallel causal 1-D convolutions with kernel sizes
 whose outputs are averaged; the latent is the output at the last (current) step.
 
 Because the first block is per-step and only the last output is used, the latent is a fixed
-linear map of the hidden features of the last max(kernel_sizes) steps
-(`MultiScaleCausalEncoder.last_step_weights`): Algorithm 1 uses that to encode a growing
-rollout one new step at a time instead of re-running the whole window.
+linear map of the hidden features of the last max(kernel_sizes) steps: the convolutions are
+evaluated at that step only (`MultiScaleCausalEncoder._last_step_map`), and Algorithm 1 uses
+the same map to encode a growing rollout one new step at a time instead of re-running the
+whole window. With M = 10 and kernels up to 9 the oldest step of the window is not seen.
 """
 from typing import Sequence, Tuple
 
@@ -54,26 +55,33 @@ class MultiScaleCausalEncoder(nn.Module):
         return max(self.kernel_sizes)
 
     def forward(self, windows: torch.Tensor) -> torch.Tensor:
-        hidden = self.block(windows).transpose(1, 2)  # (B, C, M)
-        outputs = [conv(F.pad(hidden, (k - 1, 0)))[..., -1] for k, conv in zip(self.kernel_sizes, self.convs)]
-        return torch.stack(outputs).mean(dim=0)
+        hidden = self.block(windows)[:, -self.receptive_field:, :]  # (B, K, C), the steps the latent sees
+        weight, bias = self._last_step_map()
+        return torch.addmm(bias, hidden.reshape(hidden.shape[0], -1), weight)
 
-    def last_step_weights(self, dtype=torch.float64) -> Tuple[torch.Tensor, torch.Tensor]:
-        """The averaged convolutions at the last step as one linear map, summed in `dtype`.
+    def _last_step_map(self, dtype=None) -> Tuple[torch.Tensor, torch.Tensor]:
+        """The causal convolutions, averaged, evaluated at the last step only: one linear map.
 
-        Returns (weight (K * C, L), bias (L,)) with K = receptive_field, such that
-        latent = hidden[:, -K:, :].reshape(B, K * C) @ weight + bias, hidden being the
-        per-step block's output ordered oldest first.
+        Tap j of a kernel of size k multiplies step (last - (k - 1) + j); the latent is the
+        only output used, so computing the full output sequence (and its backward pass, slow
+        in small convolutions) would be wasted. Returns (weight (K * C, L), bias (L,)) for
+        hidden steps ordered oldest first, K = receptive_field; combined in `dtype` if given.
         """
         span = self.receptive_field
-        weight = torch.zeros(self.latent_dim, span, self.channels, dtype=dtype)
-        bias = torch.zeros(self.latent_dim, dtype=dtype)
-        for k, conv in zip(self.kernel_sizes, self.convs):
-            # conv.weight (L, C, k): tap j multiplies step (last - (k - 1) + j)
-            weight[:, span - k:, :] += conv.weight.detach().to(dtype).permute(0, 2, 1)
-            bias += conv.bias.detach().to(dtype)
-        count = len(self.convs)
-        return (weight / count).reshape(self.latent_dim, span * self.channels).T.contiguous(), bias / count
+        taps = [F.pad(conv.weight.to(dtype), (span - k, 0)) for k, conv in zip(self.kernel_sizes, self.convs)]
+        weight = torch.stack(taps).mean(dim=0).permute(2, 1, 0).reshape(span * self.channels, self.latent_dim)
+        bias = torch.stack([conv.bias.to(dtype) for conv in self.convs]).mean(dim=0)
+        return weight, bias
+
+    def last_step_weights(self, dtype=torch.float64) -> Tuple[torch.Tensor, torch.Tensor]:
+        """`_last_step_map` detached and in `dtype`, for the fast predictive of Algorithm 1.
+
+        latent = hidden[:, -K:, :].reshape(B, K * C) @ weight + bias, with hidden the
+        per-step block's output ordered oldest first.
+        """
+        with torch.no_grad():
+            weight, bias = self._last_step_map(dtype)
+        return weight.contiguous(), bias
 
 
 class CurrentFeatures(nn.Module):

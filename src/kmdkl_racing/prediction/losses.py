@@ -17,11 +17,8 @@ def distance_matching_loss(latent: torch.Tensor, targets: torch.Tensor, latent_k
     if latent.dim() != 2 or targets.dim() != 2 or latent.shape[0] != targets.shape[0]:
         raise ValueError("latent (D, L) and targets (D, n) must have the same D; got %s and %s"
                          % (tuple(latent.shape), tuple(targets.shape)))
-    size = latent.shape[0]
-    latent_gram = latent_kernel(latent, latent).to_dense()
-    output_gram = output_kernel(targets, targets).to_dense()
-    off_diagonal = ~torch.eye(size, dtype=torch.bool, device=latent.device)
-    return (latent_gram - output_gram).abs()[off_diagonal].sum() / size
+    difference = (latent_kernel(latent, latent).to_dense() - output_kernel(targets, targets).to_dense()).abs()
+    return (difference.sum() - difference.diagonal().sum()) / latent.shape[0]
 
 
 def sensitivity_loss(output_lengthscale, latent_lengthscale, latent: torch.Tensor, w1: float,
