@@ -5,10 +5,12 @@ Each received state is checked for
 - its age on arrival, now - stamp (older than `max_age`: "too old"; stamped more than
   `max_future` s ahead of now, a clock problem: "from the future");
 - an impossible jump from the last accepted state: farther than `max_speed` x elapsed +
-  `jump_margin` (rejected: "jump"). A jump that persists for `jump_accept_after` s is a
-  relocalisation of the other car and is accepted.
+  `jump_margin` (rejected: "jump");
 and the stream as a whole is stale once no state has been accepted for `stale_after` s:
-the node then stops republishing (nothing stale reaches the predictor) and says so.
+the node then stops republishing (nothing stale reaches the predictor) and says so. The
+first state after a stale spell is taken wherever it is (it has nothing recent to be
+compared with), so a lasting jump of the other car (its relocalisation) is believed after
+`stale_after` s, during which this car reports the other stale.
 Latency (arrival age) statistics are kept over the last LATENCY_WINDOW accepted states.
 """
 import math
@@ -32,7 +34,6 @@ class ExchangeConfig:
     stale_after: float = 0.3       # s without an accepted state: the other car is stale
     max_speed: float = 5.0         # m/s, faster than any 1/10 car: a bigger jump is impossible
     jump_margin: float = 0.1       # m, added to max_speed x elapsed
-    jump_accept_after: float = 0.5  # s of consistent jumped states before they are believed
 
     @classmethod
     def from_dict(cls, data: Optional[dict], where: str = "state_exchange") -> "ExchangeConfig":
@@ -71,7 +72,6 @@ class ExchangeMonitor:
         self.rejected = {reason: 0 for reason in REASONS}
         self._last: Optional[CarState] = None
         self._last_accepted_at = -math.inf
-        self._jump_since: Optional[float] = None
         self._latencies: Deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._arrivals: Deque[float] = deque(maxlen=LATENCY_WINDOW)
 
@@ -100,15 +100,11 @@ class ExchangeMonitor:
         if age < -c.max_future:
             return "from the future"
         last = self._last
-        if last is not None and now - self._last_accepted_at < c.stale_after:
+        if last is not None and not self.stale(now):
             elapsed = max(state.stamp - last.stamp, 0.0)
             distance = float(np.hypot(state.state[0] - last.state[0], state.state[1] - last.state[1]))
             if distance > c.max_speed * elapsed + c.jump_margin:
-                if self._jump_since is None:
-                    self._jump_since = state.stamp
-                if state.stamp - self._jump_since < c.jump_accept_after:
-                    return "jump"
-        self._jump_since = None
+                return "jump"
         return None
 
     def _accept(self, state: CarState, now: float) -> None:
