@@ -15,6 +15,7 @@ find_package(catkin REQUIRED COMPONENTS
 catkin_python_setup()
 
 add_message_files(FILES
+  Collision.msg
   TrajectoryPrediction.msg
   VehicleCommand.msg
   VehicleState.msg

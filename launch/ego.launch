@@ -1,0 +1,45 @@
+<!-- Everything the ego car (EV) runs: state estimation and exchange, the opponent predictor
+     and the MPCC. On the real car (sim:=false) the MPCC's command also goes to the VESC stack
+     through ackermann_adapter (needs ackermann_msgs); in simulation sim_node takes it.
+       roslaunch kmdkl_racing ego.launch pose_topic:=/tracked_pose predictor:=kmdkl -->
+<launch>
+  <arg name="car" default="ego"/>
+  <arg name="other" default="opp" doc="the opponent car's namespace"/>
+  <arg name="sim" default="false" doc="true: sensors and actuation come from sim_node"/>
+  <arg name="predictor" default="kmdkl" doc="kmdkl, dkl, gpr, dnn, cav or nmpc"/>
+  <arg name="model_dir" default="" doc="model directory (default: config/predictor.yaml's)"/>
+  <arg name="obstacle_k" default="" doc="obstacle ellipse k (standard deviations); default: config/mpcc_ego.yaml's"/>
+  <arg name="track" default="$(find kmdkl_racing)/config/tracks/l_shape.yaml"/>
+  <arg name="pose_topic" default="tracked_pose"/>
+  <arg name="imu_topic" default="imu"/>
+  <arg name="wheel_topic" default="wheel_odom"/>
+  <arg name="drive_topic" default="/vesc/high_level/ackermann_cmd_mux/input/nav_0"
+       doc="AckermannDriveStamped topic of the VESC stack (real car only)"/>
+
+  <include file="$(find kmdkl_racing)/launch/estimator.launch">
+    <arg name="car" value="$(arg car)"/>
+    <arg name="other" value="$(arg other)"/>
+    <arg name="track" value="$(arg track)"/>
+    <arg name="pose_topic" value="$(arg pose_topic)"/>
+    <arg name="imu_topic" value="$(arg imu_topic)"/>
+    <arg name="wheel_topic" value="$(arg wheel_topic)"/>
+  </include>
+
+  <group ns="$(arg car)">
+    <node pkg="kmdkl_racing" type="predictor_node" name="predictor" output="screen">
+      <param name="predictor" value="$(arg predictor)"/>
+      <param name="model_dir" value="$(arg model_dir)"/>
+      <param name="track" value="$(arg track)"/>
+      <!-- the OV's own plan, only for the privileged nmpc predictor -->
+      <remap from="opponent/plan" to="/$(arg other)/plan"/>
+    </node>
+    <node pkg="kmdkl_racing" type="mpcc_node" name="mpcc" output="screen">
+      <param name="role" value="ego"/>
+      <param if="$(eval obstacle_k != '')" name="obstacle_k" value="$(arg obstacle_k)"/>
+      <param name="track" value="$(arg track)"/>
+    </node>
+    <node unless="$(arg sim)" pkg="kmdkl_racing" type="ackermann_adapter" name="ackermann_adapter" output="screen">
+      <remap from="drive" to="$(arg drive_topic)"/>
+    </node>
+  </group>
+</launch>

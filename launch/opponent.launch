@@ -1,0 +1,36 @@
+<!-- Everything the opponent car (OV) runs: state estimation and exchange and its MPCC under a
+     driving policy. The OV reads the EV's plan (/<other>/plan) to block or yield.
+       roslaunch kmdkl_racing opponent.launch policy:=passive -->
+<launch>
+  <arg name="car" default="opp"/>
+  <arg name="other" default="ego" doc="the ego car's namespace"/>
+  <arg name="sim" default="false" doc="true: sensors and actuation come from sim_node"/>
+  <arg name="policy" default="aggressive" doc="aggressive, passive or cooperative"/>
+  <arg name="track" default="$(find kmdkl_racing)/config/tracks/l_shape.yaml"/>
+  <arg name="pose_topic" default="tracked_pose"/>
+  <arg name="imu_topic" default="imu"/>
+  <arg name="wheel_topic" default="wheel_odom"/>
+  <arg name="drive_topic" default="/vesc/high_level/ackermann_cmd_mux/input/nav_0"
+       doc="AckermannDriveStamped topic of the VESC stack (real car only)"/>
+
+  <include file="$(find kmdkl_racing)/launch/estimator.launch">
+    <arg name="car" value="$(arg car)"/>
+    <arg name="other" value="$(arg other)"/>
+    <arg name="track" value="$(arg track)"/>
+    <arg name="pose_topic" value="$(arg pose_topic)"/>
+    <arg name="imu_topic" value="$(arg imu_topic)"/>
+    <arg name="wheel_topic" value="$(arg wheel_topic)"/>
+  </include>
+
+  <group ns="$(arg car)">
+    <node pkg="kmdkl_racing" type="mpcc_node" name="mpcc" output="screen">
+      <param name="role" value="opponent"/>
+      <param name="policy" value="$(arg policy)"/>
+      <param name="track" value="$(arg track)"/>
+      <remap from="opponent/plan" to="/$(arg other)/plan"/>
+    </node>
+    <node unless="$(arg sim)" pkg="kmdkl_racing" type="ackermann_adapter" name="ackermann_adapter" output="screen">
+      <remap from="drive" to="$(arg drive_topic)"/>
+    </node>
+  </group>
+</launch>

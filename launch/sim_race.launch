@@ -1,0 +1,41 @@
+<!-- A simulated head-to-head race on one machine: sim_node (both cars' physics and sensors,
+     the clock), both cars' full stacks (ego.launch, opponent.launch with sim:=true), the track
+     for rviz, and race_monitor, which ends the race after `laps` EV laps or a major collision
+     and writes `out`/result.json and race.png.
+       roslaunch kmdkl_racing sim_race.launch rviz:=true policy:=passive predictor:=kmdkl -->
+<launch>
+  <arg name="predictor" default="kmdkl" doc="the EV's predictor"/>
+  <arg name="policy" default="aggressive" doc="the OV's driving policy"/>
+  <arg name="laps" default="1" doc="the race ends after the EV's laps"/>
+  <arg name="time_limit" default="90" doc="s of simulated time after which the race ends anyway"/>
+  <arg name="out" default="" doc="directory for result.json and race.png (empty: only print)"/>
+  <arg name="seed" default="0" doc="sensor noise seed"/>
+  <arg name="rviz" default="false"/>
+  <arg name="record" default="false" doc="also rosbag record (launch/record.launch)"/>
+  <arg name="bag" default="kmdkl_race" doc="bag path when record:=true"/>
+
+  <include file="$(find kmdkl_racing)/launch/sim.launch">
+    <arg name="seed" value="$(arg seed)"/>
+  </include>
+  <include file="$(find kmdkl_racing)/launch/ego.launch">
+    <arg name="sim" value="true"/>
+    <arg name="predictor" value="$(arg predictor)"/>
+  </include>
+  <include file="$(find kmdkl_racing)/launch/opponent.launch">
+    <arg name="sim" value="true"/>
+    <arg name="policy" value="$(arg policy)"/>
+  </include>
+  <node pkg="kmdkl_racing" type="track_publisher" name="track_publisher"/>
+  <node pkg="kmdkl_racing" type="race_monitor" name="race_monitor" output="screen" required="true">
+    <param name="laps" value="$(arg laps)"/>
+    <param name="time_limit" value="$(arg time_limit)"/>
+    <param name="out" value="$(arg out)"/>
+    <param name="policy" value="$(arg policy)"/>
+    <param name="predictor" value="$(arg predictor)"/>
+    <param name="seed" value="$(arg seed)"/>
+  </node>
+  <include if="$(arg record)" file="$(find kmdkl_racing)/launch/record.launch">
+    <arg name="bag" value="$(arg bag)"/>
+  </include>
+  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find kmdkl_racing)/config/race.rviz"/>
+</launch>

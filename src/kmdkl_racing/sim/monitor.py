@@ -1,0 +1,134 @@
+"""Following a race from the outside (the ROS race): laps, overtakes, collisions, timings.
+
+The headless race knows everything from its own loop; a race run through roslaunch is
+watched by `race_monitor`, which feeds this class the simulator's ground truth, its contact
+episodes and the nodes' plans and predictions, and asks it when the race is over. The
+result has the keys of the headless race's result.json, and `log()` the arrays
+`sim.plot.plot_race` draws.
+"""
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+
+from ..timing import summary_ms
+from ..track import Track
+from .overtake import OvertakeDetector
+
+EV, OV = "ego", "opp"
+
+
+class RaceMonitor:
+    """Accumulates one race's observations; `finished()` says when and why it ended."""
+
+    def __init__(self, track: Track, laps: int, overtake_hold: float = 1.0, stop_on_major: bool = True,
+                 labels: Optional[dict] = None):
+        self.track = track
+        self.laps = int(laps)
+        self.stop_on_major = stop_on_major
+        self.labels = dict(labels or {})
+        self.overtakes = OvertakeDetector(overtake_hold)
+        self.states: Dict[str, List[np.ndarray]] = {EV: [], OV: []}
+        self.stamps: Dict[str, List[float]] = {EV: [], OV: []}
+        self.first_lap: Dict[str, Optional[int]] = {EV: None, OV: None}
+        self.laps_done = {EV: 0, OV: 0}
+        self.latest_s = {EV: None, OV: None}
+        self.left_track = {EV: False, OV: False}
+        self.collisions: Dict[int, dict] = {}
+        self.plan_times: Dict[str, List[float]] = {EV: [], OV: []}
+        self.plan_stamps: Dict[str, List[float]] = {EV: [], OV: []}
+        self.plan_fallbacks = {EV: 0, OV: 0}
+        self.prediction_times: List[float] = []
+        self.prediction_stamps: List[float] = []
+        self.prediction_fallbacks = 0
+        self.start: Optional[float] = None
+        self.now: Optional[float] = None
+
+    def add_truth(self, car: str, stamp: float, state: Sequence[float], s: float, e_lat: float, lap: int) -> None:
+        """A ground-truth sample of one car; the EV's samples also drive the overtake detector."""
+        if car not in self.states:
+            return
+        self.start = stamp if self.start is None else self.start
+        self.now = stamp if self.now is None else max(self.now, stamp)
+        self.states[car].append(np.asarray(state, dtype=float)[:6])
+        self.stamps[car].append(float(stamp))
+        if self.first_lap[car] is None:
+            self.first_lap[car] = int(lap)
+        self.laps_done[car] = int(lap) - self.first_lap[car]
+        self.latest_s[car] = float(s)
+        self.left_track[car] |= abs(e_lat) > self.track.width / 2.0
+        if car == EV and self.latest_s[OV] is not None:
+            self.overtakes.update(stamp, float(self.track.gap(s, self.latest_s[OV])))
+
+    def add_collision(self, episode_id: int, stamp: float, cars: Sequence[str], severity: str,
+                      reasons: Sequence[str], x: float, y: float) -> None:
+        """A contact episode (again when its classification changes: the latest wins)."""
+        self.collisions[int(episode_id)] = {"time": float(stamp), "cars": list(cars), "severity": severity,
+                                            "reasons": list(reasons), "x": float(x), "y": float(y)}
+
+    def add_plan(self, car: str, stamp: float, solve_time: float) -> None:
+        """One MPCC solve of `car` (its published plan)."""
+        if car in self.plan_times:
+            self.plan_times[car].append(float(solve_time))
+            self.plan_stamps[car].append(float(stamp))
+
+    def add_command(self, car: str, fallback: bool) -> None:
+        """One command of `car`; fallbacks (solver failure or safe stop) are counted."""
+        if car in self.plan_fallbacks:
+            self.plan_fallbacks[car] += bool(fallback)
+
+    def add_prediction(self, stamp: float, computation_time: float, fallback: bool) -> None:
+        self.prediction_times.append(float(computation_time))
+        self.prediction_stamps.append(float(stamp))
+        self.prediction_fallbacks += bool(fallback)
+
+    @property
+    def duration(self) -> float:
+        return 0.0 if self.start is None else float(self.now - self.start)
+
+    def count(self, severity: str) -> int:
+        return sum(1 for c in self.collisions.values() if c["severity"] == severity)
+
+    def finished(self) -> Optional[str]:
+        """"laps" once the EV completed its laps, "major_collision" at a major one, else None."""
+        if self.laps_done[EV] >= self.laps:
+            return "laps"
+        if self.stop_on_major and self.count("major"):
+            return "major_collision"
+        return None
+
+    @staticmethod
+    def rate(stamps: Sequence[float]) -> Optional[float]:
+        """Messages per second of (simulated) time over the span of `stamps`."""
+        if len(stamps) < 2 or stamps[-1] <= stamps[0]:
+            return None
+        return (len(stamps) - 1) / (stamps[-1] - stamps[0])
+
+    def result(self, end_reason: str) -> dict:
+        return dict(self.labels,
+                    laps=self.laps, end_reason=end_reason, laps_completed=self.laps_done[EV],
+                    ov_laps_completed=self.laps_done[OV], overtakes=len(self.overtakes.overtakes),
+                    overtake_times=[t - (self.start or 0.0) for t in self.overtakes.overtakes],
+                    collisions_minor=self.count("minor"), collisions_major=self.count("major"),
+                    collisions=list(self.collisions.values()), ev_left_track=self.left_track[EV],
+                    ov_left_track=self.left_track[OV], solve_time_ms=summary_ms(self.plan_times[EV]),
+                    ov_solve_time_ms=summary_ms(self.plan_times[OV]),
+                    ev_fallback_rate=self.plan_fallbacks[EV] / max(len(self.plan_times[EV]), 1),
+                    ov_fallback_rate=self.plan_fallbacks[OV] / max(len(self.plan_times[OV]), 1),
+                    prediction_time_ms=summary_ms(self.prediction_times), predictions=len(self.prediction_times),
+                    predictor_fallbacks=self.prediction_fallbacks,
+                    rates_hz={"ev_plan": self.rate(self.plan_stamps[EV]), "ov_plan": self.rate(self.plan_stamps[OV]),
+                              "prediction": self.rate(self.prediction_stamps)},
+                    duration_s=self.duration)
+
+    def log(self) -> Dict[str, np.ndarray]:
+        """The arrays `sim.plot.plot_race` draws."""
+        ev = np.array(self.states[EV]).reshape(-1, 6)
+        collisions = list(self.collisions.values())
+        overtake_xy = []
+        for time in self.overtakes.overtakes:
+            index = min(int(np.searchsorted(self.stamps[EV], time)), max(len(ev) - 1, 0))
+            overtake_xy.append(ev[index, :2])
+        return {"ev_state": ev, "ov_state": np.array(self.states[OV]).reshape(-1, 6),
+                "collision_xy": np.array([[c["x"], c["y"]] for c in collisions]).reshape(-1, 2),
+                "collision_major": np.array([c["severity"] == "major" for c in collisions], dtype=bool),
+                "overtake_xy": np.array(overtake_xy).reshape(-1, 2)}
