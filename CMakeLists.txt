@@ -44,6 +44,7 @@ catkin_install_python(PROGRAMS
   scripts/estimator_node
   scripts/mpcc_node
   scripts/predictor_node
+  scripts/race_monitor
   scripts/sim_node
   scripts/state_exchange
   scripts/track_publisher
