@@ -19,7 +19,7 @@ from ..errors import InputError
 from ..estimation.estimator import EstimatedState
 from ..estimation.measurements import ImuMeasurement, PoseMeasurement, WheelSpeedMeasurement
 from ..estimation.vehicle_state import CarState
-from ..msg import TrajectoryPrediction, VehicleCommand, VehicleState
+from ..msg import Collision, TrajectoryPrediction, VehicleCommand, VehicleState
 from ..prediction.base import TrajectoryDistribution
 from ..track import wrap_angle
 from .markers import yaw_quaternion
@@ -223,3 +223,19 @@ def command_from_msg(msg: VehicleCommand) -> np.ndarray:
     """u = [F_xx, delta]; a safe-stop command keeps its steering and the caller brakes."""
     _finite("VehicleCommand", msg.force, msg.steering)
     return np.array([msg.force, msg.steering], dtype=float)
+
+
+# ---------------------------------------------------------------------- simulated collisions
+def collision_to_msg(episode_id: int, episode, frame_id: str) -> Collision:
+    """A `sim.world.ContactEpisode` as a Collision message."""
+    msg = Collision()
+    msg.header.stamp = to_time(episode.start_time)
+    msg.header.frame_id = frame_id
+    msg.id = int(episode_id)
+    msg.cars = list(episode.cars)
+    msg.severity = episode.severity
+    msg.reasons = list(episode.reasons)
+    msg.x, msg.y = float(episode.point[0]), float(episode.point[1])
+    msg.max_normal_speed = float(episode.max_normal_speed)
+    msg.max_depth = float(episode.max_depth)
+    return msg

@@ -13,6 +13,7 @@ STATE = "state"                      # kmdkl_racing/VehicleState, from the estim
 OPPONENT_STATE = "opponent/state"    # kmdkl_racing/VehicleState, the other car's checked state
 COMMAND = "command"                  # kmdkl_racing/VehicleCommand, from the MPCC
 GROUND_TRUTH = "/sim/{car}/ground_truth"  # kmdkl_racing/VehicleState, from the simulator
+COLLISIONS = "/sim/collisions"       # kmdkl_racing/Collision, contact episodes in the simulator
 CARS = ("ego", "opp")
 
 
