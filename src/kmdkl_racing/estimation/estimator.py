@@ -127,6 +127,20 @@ class _SensorLog:
     recent: Deque[float] = field(default_factory=lambda: deque(maxlen=400))
 
 
+def _mahalanobis_squared(r, covariance: np.ndarray) -> float:
+    """r^T covariance^-1 r for a 3-vector and a 3x3 symmetric positive definite matrix (Cholesky by hand)."""
+    (a, b, c), (_, d, e), (_, _, f) = covariance.tolist()
+    l11 = math.sqrt(a)
+    l21, l31 = b / l11, c / l11
+    l22 = math.sqrt(d - l21 * l21)
+    l32 = (e - l31 * l21) / l22
+    l33 = math.sqrt(f - l31 * l31 - l32 * l32)
+    y1 = r[0] / l11
+    y2 = (r[1] - l21 * y1) / l22
+    y3 = (r[2] - l31 * y1 - l32 * y2) / l33
+    return y1 * y1 + y2 * y2 + y3 * y3
+
+
 def _state6(value: np.ndarray) -> np.ndarray:
     state = np.array(value[:6], dtype=float)
     state[2] = wrap(state[2])
@@ -143,6 +157,12 @@ class StateEstimator:
         self._pose_sigmas[:3] = (c.pose_position_sigma, c.pose_position_sigma, c.pose_heading_sigma)
         self._pose_variance = np.diag(self._pose_sigmas[:3] ** 2)
         self._huber = gtsam.noiseModel.mEstimator.Huber.Create(c.pose_huber_k)
+        self._jacobian = np.eye(6)
+        process = np.array([c.kinematic_position_sigma, c.kinematic_position_sigma, c.kinematic_heading_sigma,
+                            c.velocity_process_sigma, c.velocity_process_sigma, c.yaw_accel_sigma]) ** 2
+        self._process_imu = process
+        self._process_no_imu = process.copy()
+        self._process_no_imu[3:5] = c.no_imu_accel_sigma ** 2
         self._imu_period = 1.0 / c.imu_rate
         self._initial_bias_variance = np.array([c.accel_bias_sigma, c.accel_bias_sigma, c.gyro_bias_sigma]) ** 2
         self._logs = {name: _SensorLog() for name in SENSORS}
@@ -390,20 +410,18 @@ class StateEstimator:
 
     def _predicted_covariance(self, tau: float, imu: bool = True) -> np.ndarray:
         """Covariance (6x6) of the newest smoothed state carried `tau` s ahead at constant body twist."""
-        c = self.config
         covariance = self._latest.covariance
         if tau <= 0.0:
             return covariance.copy()
         _, _, psi, v_lon, v_lat, _ = self._latest.state
         cos, sin = math.cos(psi), math.sin(psi)
-        jacobian = np.eye(6)
+        jacobian = self._jacobian
         jacobian[0, 2:5] = (-(sin * v_lon + cos * v_lat) * tau, cos * tau, -sin * tau)
         jacobian[1, 2:5] = ((cos * v_lon - sin * v_lat) * tau, sin * tau, cos * tau)
         jacobian[2, 5] = tau
-        accel = c.velocity_process_sigma if imu else c.no_imu_accel_sigma
-        process = np.array([c.kinematic_position_sigma, c.kinematic_position_sigma, c.kinematic_heading_sigma,
-                            accel, accel, c.yaw_accel_sigma]) ** 2 * tau
-        return jacobian @ covariance @ jacobian.T + np.diag(process)
+        predicted = jacobian @ covariance @ jacobian.T
+        predicted.flat[::7] += (self._process_imu if imu else self._process_no_imu) * tau
+        return predicted
 
     def _judge_pose(self, pose: PoseMeasurement, predicted: np.ndarray, horizon: float) -> Optional[float]:
         """None for a pose gated as a jump, else the Huber weight of its innovation.
@@ -415,9 +433,9 @@ class StateEstimator:
         c = self.config
         if self._latest is None:
             return 1.0
-        innovation = np.array([pose.x - predicted[0], pose.y - predicted[1], wrap(pose.psi - predicted[2])])
+        innovation = (pose.x - predicted[0], pose.y - predicted[1], wrap(pose.psi - predicted[2]))
         prediction = self._predicted_covariance(horizon)[:3, :3]
-        distance = math.sqrt(float(innovation @ np.linalg.solve(prediction + self._pose_variance, innovation)))
+        distance = math.sqrt(_mahalanobis_squared(innovation, prediction + self._pose_variance))
         if (self._confident(prediction) and self._large(innovation) and distance ** 2 > c.gate_chi2
                 and self._alive("imu", self._now)):
             self.gated_poses += 1
@@ -444,7 +462,7 @@ class StateEstimator:
         leave them linearised at the wrong headings, so the estimate restarts at the pose.
         """
         latest = self._latest
-        if latest is None or pose.stamp <= latest.stamp:
+        if latest is None or pose.stamp <= latest.stamp or self._confident(latest.covariance[:3, :3]):
             return False
         horizon = pose.stamp - latest.stamp
         predicted = propagate(self._latest_value, latest.stamp, pose.stamp,
@@ -458,7 +476,7 @@ class StateEstimator:
         return (math.sqrt(pose_covariance[0, 0] + pose_covariance[1, 1]) < c.jump_min_position
                 and math.sqrt(pose_covariance[2, 2]) < c.jump_min_heading)
 
-    def _large(self, innovation: np.ndarray) -> bool:
+    def _large(self, innovation) -> bool:
         c = self.config
         return math.hypot(innovation[0], innovation[1]) >= c.jump_min_position or abs(innovation[2]) >= c.jump_min_heading
 
@@ -488,6 +506,8 @@ class StateEstimator:
         """Smoothed value of a node, or its created value if it joins the smoother in this update."""
         if node.index > self._smoothed_index:
             return node.value
+        if node.index == self._smoothed_index:
+            return self._latest_value
         return np.asarray(self._smoother.calculateEstimateVector(S(node.index)), dtype=float)
 
     def _attach_late_poses(self, graph) -> None:

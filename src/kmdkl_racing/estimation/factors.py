@@ -75,35 +75,40 @@ class SampledSignal:
         return self.times[-1] if self.times else -math.inf
 
     def at(self, stamp: float) -> np.ndarray:
+        return np.array(self._value_at(stamp))
+
+    def _value_at(self, stamp: float) -> Tuple[float, ...]:
         times = self.times
         index = bisect.bisect_right(times, stamp)
         if index == 0:
-            return np.array(self.values[0])
+            return self.values[0]
         if index == len(times):
-            return np.array(self.values[-1])
+            return self.values[-1]
         t0, t1 = times[index - 1], times[index]
         weight = (stamp - t0) / (t1 - t0)
         v0, v1 = self.values[index - 1], self.values[index]
-        return np.array([a + weight * (b - a) for a, b in zip(v0, v1)])
+        return tuple(a + weight * (b - a) for a, b in zip(v0, v1))
 
     def count_between(self, t0: float, t1: float) -> int:
         return bisect.bisect_right(self.times, t1) - bisect.bisect_left(self.times, t0)
 
-    def breakpoints(self, t0: float, t1: float) -> Tuple[List[float], List[np.ndarray]]:
+    def breakpoints(self, t0: float, t1: float) -> Tuple[List[float], List[Tuple[float, ...]]]:
         """The curve's knots on [t0, t1]: both ends plus every sample strictly inside."""
         lo = bisect.bisect_right(self.times, t0)
         hi = bisect.bisect_left(self.times, t1)
         times = [t0] + self.times[lo:hi] + [t1]
-        values = [self.at(t0)] + [np.array(v) for v in self.values[lo:hi]] + [self.at(t1)]
+        values = [self._value_at(t0)] + self.values[lo:hi] + [self._value_at(t1)]
         return times, values
 
     def integral(self, t0: float, t1: float) -> np.ndarray:
         """Integral of the piecewise-linear curve over [t0, t1] (exact trapezoid over its knots)."""
         times, values = self.breakpoints(t0, t1)
-        total = np.zeros(len(values[0]))
+        total = [0.0] * len(values[0])
         for k in range(len(times) - 1):
-            total += (times[k + 1] - times[k]) * 0.5 * (values[k] + values[k + 1])
-        return total
+            half_step = 0.5 * (times[k + 1] - times[k])
+            for i, (a, b) in enumerate(zip(values[k], values[k + 1])):
+                total[i] += half_step * (a + b)
+        return np.array(total)
 
 
 class MotionModel:
@@ -194,21 +199,22 @@ def propagate(state: Sequence[float], t0: float, t1: float, imu: Optional[Sample
     if t1 <= t0:
         return out
     x, y, psi, v_lon, v_lat, w_z = (float(v) for v in out[:6])
-    bias = out[6:9]
+    bias_x, bias_y, bias_g = (float(v) for v in out[6:9])
     if imu is None or len(imu) == 0:
         if wheel_speed is not None:
             v_lon = float(wheel_speed)
         times, readings = [t0, t1], None
     else:
         times, readings = imu.breakpoints(t0, t1)
+    cos, sin = math.cos, math.sin
     for k in range(len(times) - 1):
         dt = times[k + 1] - times[k]
         if readings is not None:
-            reading = 0.5 * (readings[k] + readings[k + 1]) - bias
-            accel_x, accel_y, w_z = float(reading[0]), float(reading[1]), float(reading[2])
+            (ax0, ay0, g0), (ax1, ay1, g1) = readings[k], readings[k + 1]
+            accel_x, accel_y, w_z = 0.5 * (ax0 + ax1) - bias_x, 0.5 * (ay0 + ay1) - bias_y, 0.5 * (g0 + g1) - bias_g
         mid = psi + 0.5 * w_z * dt
-        x += (math.cos(mid) * v_lon - math.sin(mid) * v_lat) * dt
-        y += (math.sin(mid) * v_lon + math.cos(mid) * v_lat) * dt
+        x += (cos(mid) * v_lon - sin(mid) * v_lat) * dt
+        y += (sin(mid) * v_lon + cos(mid) * v_lat) * dt
         psi += w_z * dt
         if readings is not None:
             v_lon, v_lat = v_lon + (accel_x + v_lat * w_z) * dt, v_lat + (accel_y - v_lon * w_z) * dt
