@@ -2,7 +2,9 @@
 
 The headless race knows everything from its own loop; a race run through roslaunch is
 watched by `race_monitor`, which feeds this class the simulator's ground truth, its contact
-episodes and the nodes' plans and predictions, and asks it when the race is over. The
+episodes and the nodes' plans and predictions, and asks it when the race is over. The race
+(and its clock) starts when both cars' MPCCs have published a plan: nodes that are still
+loading solvers or models do not eat into the race. The
 result has the keys of the headless race's result.json, and `log()` the arrays
 `sim.plot.plot_race` draws.
 """
@@ -43,9 +45,14 @@ class RaceMonitor:
         self.start: Optional[float] = None
         self.now: Optional[float] = None
 
+    @property
+    def racing(self) -> bool:
+        """The race starts once both MPCCs have planned (until then the simulator holds the cars)."""
+        return all(self.plan_stamps[car] for car in (EV, OV))
+
     def add_truth(self, car: str, stamp: float, state: Sequence[float], s: float, e_lat: float, lap: int) -> None:
         """A ground-truth sample of one car; the EV's samples also drive the overtake detector."""
-        if car not in self.states:
+        if car not in self.states or not self.racing:
             return
         self.start = stamp if self.start is None else self.start
         self.now = stamp if self.now is None else max(self.now, stamp)

@@ -1,0 +1,52 @@
+"""The ROS race's monitor: start on the first plans, laps, overtakes, collisions, rates."""
+import numpy as np
+import pytest
+
+from kmdkl_racing.sim.monitor import EV, OV, RaceMonitor
+
+
+def drive(monitor, track, t0, t1, ev_speed, ov_speed, ev_s0, ov_s0, dt=0.05):
+    for t in np.arange(t0, t1, dt):
+        for car, speed, s0 in ((OV, ov_speed, ov_s0), (EV, ev_speed, ev_s0)):
+            s = s0 + speed * (t - t0)
+            x, y, psi = track.to_cartesian(track.wrap(s), 0.0, 0.0)
+            monitor.add_truth(car, t, [float(x), float(y), float(psi), speed, 0, 0], float(track.wrap(s)), 0.0,
+                              int(s // track.length))
+        if round(t / dt) % 1 == 0:
+            for car in (EV, OV):
+                monitor.add_plan(car, t, 0.01)
+                monitor.add_command(car, False)
+        if round(t / dt) % 2 == 0:
+            monitor.add_prediction(t, 0.004, False)
+
+
+def test_nothing_counts_before_both_cars_plan(track):
+    monitor = RaceMonitor(track, laps=1)
+    monitor.add_truth(EV, 0.0, np.zeros(6), 0.0, 0.0, 0)
+    monitor.add_plan(EV, 0.0, 0.01)
+    monitor.add_truth(EV, 0.1, np.zeros(6), 0.0, 0.0, 0)
+    assert not monitor.racing and monitor.duration == 0.0 and not monitor.states[EV]
+    monitor.add_plan(OV, 0.1, 0.01)
+    assert monitor.racing
+
+
+def test_a_lap_with_an_overtake_and_a_major_collision(track):
+    monitor = RaceMonitor(track, laps=1, labels={"policy": "passive", "predictor": "cav", "seed": 3})
+    monitor.add_plan(EV, 10.0, 0.01)
+    monitor.add_plan(OV, 10.0, 0.01)
+    drive(monitor, track, 10.0, 18.0, 1.8, 1.2, 0.0, 2.0)  # EV catches up 0.6 m/s: passes at t = 13.33
+    assert monitor.finished() is None
+    assert len(monitor.overtakes.overtakes) == 1 and monitor.overtakes.overtakes[0] == pytest.approx(13.35, abs=0.06)
+    drive(monitor, track, 18.0, 22.0, 1.8, 1.2, 8.0 * 1.8, 2.0 + 8.0 * 1.2)
+    assert monitor.finished() == "laps"
+    monitor.add_collision(0, 12.0, ["ego", "opp"], "minor", [], 1.0, 0.0)
+    monitor.add_collision(1, 20.0, ["ego", "opp"], "minor", [], 2.0, 0.0)
+    monitor.add_collision(1, 20.0, ["ego", "opp"], "major", ["depth"], 2.0, 0.0)
+    result = monitor.result(monitor.finished())
+    assert result["collisions_minor"] == 1 and result["collisions_major"] == 1 and result["overtakes"] == 1
+    assert result["laps_completed"] == 1 and result["policy"] == "passive" and not result["ev_left_track"]
+    assert result["rates_hz"]["ev_plan"] == pytest.approx(20.0, rel=0.02)
+    assert result["rates_hz"]["prediction"] == pytest.approx(10.0, rel=0.05)
+    log = monitor.log()
+    assert log["collision_major"].tolist() == [False, True] and log["overtake_xy"].shape == (1, 2)
+    assert RaceMonitor(track, laps=5, stop_on_major=True).finished() is None
