@@ -10,12 +10,14 @@
   <arg name="time_limit" default="90" doc="s of simulated time after which the race ends anyway"/>
   <arg name="out" default="" doc="directory for result.json and race.png (empty: only print)"/>
   <arg name="seed" default="0" doc="sensor noise seed"/>
+  <arg name="real_time_factor" default="" doc="sim-time seconds per wall second; below 1 gives a slow machine time to keep up"/>
   <arg name="rviz" default="false"/>
   <arg name="record" default="false" doc="also rosbag record (launch/record.launch)"/>
   <arg name="bag" default="kmdkl_race" doc="bag path when record:=true"/>
 
   <include file="$(find kmdkl_racing)/launch/sim.launch">
     <arg name="seed" value="$(arg seed)"/>
+    <arg name="real_time_factor" value="$(arg real_time_factor)"/>
   </include>
   <include file="$(find kmdkl_racing)/launch/ego.launch">
     <arg name="sim" value="true"/>
