@@ -62,7 +62,7 @@ unit: build
 test: lint unit
 
 demo: build
-	$(ENV) kmdkl-racing demo --out out/demo
+	$(ENV) kmdkl-racing demo --out $(ROOT)/out/demo
 
 # The default models from scratch: the two training datasets (config/datasets.yaml), then every
 # learned predictor trained on both, pooled (config/predictor.yaml). Long: runs niced.

@@ -13,6 +13,7 @@ from .errors import InputError
 
 COMMANDS = {
     # name: (module, one-line help)
+    "demo": ("kmdkl_racing.sim.demo", "one simulated race through roslaunch (KM-DKL EV vs aggressive OV), with its outcome"),
     "evaluate": ("kmdkl_racing.evaluation.command", "run the paper's experiment in simulation and write a report"),
     "extract-bag": ("kmdkl_racing.data.bag", "turn recorded rosbags into a training dataset"),
     "race": ("kmdkl_racing.sim.race_command", "run one simulated head-to-head race (result.json, log.npz, race.png)"),

@@ -1,0 +1,77 @@
+"""`kmdkl-racing demo`: one simulated race through roslaunch, then its outcome.
+
+Runs launch/sim_race.launch headless (sim_node, both cars' estimators, state exchange, the
+ego's predictor, both MPCCs, race_monitor) for one lap against an aggressive OV with the
+shipped KM-DKL model, keeps roslaunch's output in DIR/roslaunch.log, and prints the
+outcome that race_monitor wrote to DIR/result.json (its plot is DIR/race.png).
+"""
+import json
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+from ..errors import InputError
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
+    parser.add_argument("--predictor", default="kmdkl", help="the EV's predictor (default: kmdkl)")
+    parser.add_argument("--policy", default="aggressive", help="the OV's policy (default: aggressive)")
+    parser.add_argument("--laps", type=int, default=1, help="EV laps (default: 1)")
+    parser.add_argument("--real-time-factor", type=float, default=0.5,
+                        help="simulated seconds per wall second (default 0.5: room for every node on 2 cores)")
+    parser.add_argument("--timeout", type=float, default=900.0, help="wall-clock seconds before giving up")
+
+
+def outcome_lines(result: dict) -> list:
+    """The race's outcome as a few readable lines."""
+    solve, ov_solve, prediction = result["solve_time_ms"], result["ov_solve_time_ms"], result["prediction_time_ms"]
+    fmt = lambda d: "/".join("%.1f" % (d[k] or 0.0) for k in ("p50", "p99", "max"))
+    rates = result.get("rates_hz", {})
+    return [
+        "%s EV vs %s OV: %d/%d lap(s) in %.1f s of simulated time (%s)" % (
+            result["predictor"], result["policy"], result["laps_completed"], result["laps"], result["duration_s"],
+            result["end_reason"]),
+        "overtakes: %d   collisions: %d minor, %d major   EV left the track: %s" % (
+            result["overtakes"], result["collisions_minor"], result["collisions_major"], result["ev_left_track"]),
+        "EV MPCC solve p50/p99/max: %s ms (fallback rate %.1f%%)   OV MPCC: %s ms" % (
+            fmt(solve), 100.0 * result["ev_fallback_rate"], fmt(ov_solve)),
+        "prediction p50/p99/max: %s ms over %d predictions (%d CAV fallbacks)" % (
+            fmt(prediction), result["predictions"], result["predictor_fallbacks"]),
+        "rates (simulated time): EV plan %s Hz, OV plan %s Hz, prediction %s Hz" % tuple(
+            "%.1f" % rates[k] if rates.get(k) else "n/a" for k in ("ev_plan", "ov_plan", "prediction")),
+    ]
+
+
+def run(args) -> int:
+    if shutil.which("roslaunch") is None or "ROS_PACKAGE_PATH" not in os.environ:
+        raise InputError("roslaunch is not available: run `make demo`, or `source env.sh` first")
+    if args.laps < 1 or args.real_time_factor <= 0:
+        raise InputError("--laps and --real-time-factor must be positive")
+    out = Path(args.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    if (out / "result.json").exists():
+        (out / "result.json").unlink()
+    command = ["roslaunch", "kmdkl_racing", "sim_race.launch", "predictor:=%s" % args.predictor,
+               "policy:=%s" % args.policy, "laps:=%d" % args.laps, "out:=%s" % out,
+               "real_time_factor:=%g" % args.real_time_factor]
+    env = dict(os.environ, ROS_HOME=str(out / "ros"))
+    print("running: %s  (log: %s)" % (" ".join(command), out / "roslaunch.log"), flush=True)
+    started = time.perf_counter()
+    with open(out / "roslaunch.log", "w") as log:
+        try:
+            code = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, env=env, timeout=args.timeout).returncode
+        except subprocess.TimeoutExpired:
+            code = None
+    if not (out / "result.json").is_file():
+        tail = (out / "roslaunch.log").read_text(errors="replace").splitlines()[-40:]
+        print("\n".join(tail))
+        raise InputError("the race did not finish (roslaunch %s); see %s" % (
+            "timed out" if code is None else "exited with %s" % code, out / "roslaunch.log"))
+    with open(out / "result.json") as handle:
+        result = json.load(handle)
+    print("\n".join(outcome_lines(result)))
+    print("wall time %.0f s; plot: %s" % (time.perf_counter() - started, out / "race.png"))
+    return 0
