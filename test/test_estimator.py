@@ -214,3 +214,29 @@ def test_a_smaller_window_still_works(clean_drive):
     config = dataclasses.replace(EstimatorConfig(), lag=0.2)
     figures = accuracy(replay(StateEstimator(config), clean_drive.readings), clean_drive)
     assert figures["pos_rmse_m"] < 0.03
+
+
+class FailingSmoother:
+    """Stands in for the GTSAM smoother and throws like an indeterminant system on its next update."""
+
+    def __init__(self, smoother):
+        self.smoother = smoother
+
+    def update(self, *args):
+        raise RuntimeError("Indeterminant linear system detected")
+
+    def __getattr__(self, name):
+        return getattr(self.smoother, name)
+
+
+def test_a_failing_smoother_restarts_from_the_last_estimate(clean_drive):
+    estimator = StateEstimator()
+    readings = clean_drive.readings
+    replay(estimator, readings[:800])
+    before = estimator.latest()
+    estimator._smoother = FailingSmoother(estimator._smoother)
+    record = replay(estimator, readings[800:1600])
+    assert estimator.smoother_failures == 1
+    assert estimator.initialized and estimator.latest().stamp > before.stamp
+    figures = accuracy(record, clean_drive, skip=0.5)
+    assert figures["pos_rmse_m"] < 0.03

@@ -173,6 +173,7 @@ class StateEstimator:
         self.resets = 0
         self.smoother_failures = 0
         self.last_update_ms = 0.0
+        self._restarting = False
         self._clear()
 
     # ------------------------------------------------------------------ state
@@ -567,7 +568,7 @@ class StateEstimator:
         try:
             self._smoother.update(graph, values, timestamps)
             self._read_latest()
-        except RuntimeError:
+        except (RuntimeError, IndexError, ValueError):  # what GTSAM raises for a singular or inconsistent graph
             self.smoother_failures += 1
             self._restart_after_failure()
             return False
@@ -575,12 +576,16 @@ class StateEstimator:
         return True
 
     def _restart_after_failure(self) -> None:
-        """A smoother that threw (an indeterminant system) restarts from the last good estimate."""
-        if self._latest is None:
+        """A smoother that threw (an indeterminant system) restarts from the last good estimate;
+        if even that fails, the estimator starts over at the next pose."""
+        if self._latest is None or self._restarting:
             self._clear()
             return
-        covariance = self._latest_cov + np.eye(STATE_DIM) * 1e-6
-        self._start(self._latest.stamp, self._latest_value, covariance)
+        self._restarting = True
+        try:
+            self._start(self._latest.stamp, self._latest_value, self._latest_cov + np.eye(STATE_DIM) * 1e-6)
+        finally:
+            self._restarting = False
 
     def _read_latest(self) -> None:
         node = self._nodes[-1]
