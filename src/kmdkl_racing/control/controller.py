@@ -19,7 +19,7 @@ from ..prediction.base import TrajectoryDistribution, align_plan
 from ..track import Track
 from ..vehicle import NU, NX, VehicleParams
 from .config import MPCCConfig
-from .problem import INPUT_PART, SLACK_PART, VARIABLE_NAMES, WEIGHT_NAMES, MPCCProblem, nominal_semi_axes
+from .problem import WEIGHT_NAMES, MPCCProblem, nominal_semi_axes
 from .solver import build_solvers
 
 LOG = logging.getLogger(__name__)
@@ -101,33 +101,42 @@ class _Previous:
     guess: _Guess
 
 
-def _table(vector: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """Stage x slot table of `vector` (NaN where a stage has no such entry)."""
-    table = np.full(index.shape, np.nan)
-    present = index >= 0
-    table[present] = vector[index[present]]
-    return table
+class _StageGroups:
+    """The entries of a stages x slots index table (-1 where absent), grouped by the range
+    of stages in which they exist, so that whole trajectories shift in a few array ops."""
+
+    def __init__(self, index: np.ndarray):
+        present = index >= 0
+        ranges = {}
+        for column in range(index.shape[1]):
+            stages = np.flatnonzero(present[:, column])
+            if stages.size:
+                ranges.setdefault((int(stages[0]), int(stages[-1])), []).append(column)
+        self.groups = [index[first:last + 1][:, columns] for (first, last), columns in sorted(ranges.items())]
+
+    def shift(self, vector: np.ndarray, shift: float, beyond: Optional[np.ndarray] = None) -> np.ndarray:
+        """`vector` with every entry advanced by `shift` stages along its own stages.
+
+        Linear interpolation between stages; past an entry's last stage it moves towards
+        `beyond[index of that last entry]` where that is given (not NaN), else it is held.
+        """
+        shifted = np.empty_like(vector)
+        for indices in self.groups:
+            rows = vector[indices]
+            if beyond is not None and not np.any(np.isnan(beyond[indices[-1]])):
+                rows = np.vstack([rows, beyond[indices[-1]]])
+            shifted[indices] = _shift_rows(rows, shift)[:indices.shape[0]]
+        return shifted
 
 
-def _untable(table: np.ndarray, index: np.ndarray, size: int) -> np.ndarray:
-    vector = np.zeros(size)
-    present = index >= 0
-    vector[index[present]] = table[present]
-    return vector
-
-
-def _shift_table(table: np.ndarray, shift: float) -> np.ndarray:
-    """Every column advanced by `shift` stages: linear interpolation between the stages
-    where the column exists, held at its last stage beyond (the caller extends what
-    should be extrapolated)."""
-    shifted = np.full(table.shape, np.nan)
-    present = ~np.isnan(table)
-    for column in range(table.shape[1]):
-        stages = np.flatnonzero(present[:, column])
-        if stages.size:
-            shifted[stages, column] = np.interp(np.clip(stages + shift, stages[0], stages[-1]), stages,
-                                                table[stages, column])
-    return shifted
+def _shift_rows(rows: np.ndarray, shift: float) -> np.ndarray:
+    """rows (stages x columns) advanced by `shift` stages: linear interpolation, held at the end."""
+    last = rows.shape[0] - 1
+    position = np.clip(np.arange(rows.shape[0]) + shift, 0.0, last)
+    low = np.floor(position).astype(int)
+    high = np.minimum(low + 1, last)
+    fraction = (position - low)[:, None]
+    return (1.0 - fraction) * rows[low] + fraction * rows[high]
 
 
 class MPCCController:
@@ -143,8 +152,8 @@ class MPCCController:
         self._weights = self._weight_vector()
         self._lbx, self._ubx = self._base_bounds()
         self._semi_axes = nominal_semi_axes(vehicle_params)
-        column = {name: i for i, name in enumerate(VARIABLE_NAMES)}
-        self._column = column
+        self._variable_groups = _StageGroups(self.problem.variable_table)
+        self._constraint_groups = _StageGroups(self.problem.constraint_table)
         self.reset()
 
     # ------------------------------------------------------------------ public API
@@ -190,14 +199,14 @@ class MPCCController:
         stats = solver.stats()
         iterations = int(stats.get("iter_count", -1))
         w = np.asarray(output["x"]).ravel()
-        accepted, message = self._judge(stats, w, parameters)
+        accepted, message = self._judge(stats, w, np.asarray(output["g"]).ravel())
         if not accepted:
             return self._fallback(state, stamp, started, message, iterations)
         self._previous = _Previous(stamp, state, _Guess(w, np.asarray(output["lam_x"]).ravel(),
                                                         np.asarray(output["lam_g"]).ravel()))
         return self._result(state, w, "ok", message, started, iterations, stamp)
 
-    def _judge(self, stats: Dict, w: np.ndarray, parameters: np.ndarray):
+    def _judge(self, stats: Dict, w: np.ndarray, g: np.ndarray):
         """Whether to use the solver's answer, and why (the result's message).
 
         Converged answers are used; so are answers stopped by the iteration or time cap
@@ -207,7 +216,7 @@ class MPCCController:
         status = "%s %s" % (self.config.solver.backend, stats.get("return_status", "unknown"))
         if not np.all(np.isfinite(w)):
             return False, "%s: non-finite solution" % status
-        residual = self.problem.dynamics_residual(w, parameters)
+        residual = self.problem.dynamics_residual(g)
         if stats.get("success", False):
             return True, status
         capped = stats.get("unified_return_status") == "SOLVER_RET_LIMITED"
@@ -249,28 +258,25 @@ class MPCCController:
         previous = self._previous
         if previous is None or elapsed is None or elapsed < 0.0 or elapsed > self.config.horizon * self.config.dt / 2:
             return None
-        problem, n = self.problem, self.config.horizon
         shift = elapsed / self.config.dt
-        table = _table(previous.guess.w, problem.variable_table)
-        extended = np.vstack([table, table[-1:]])
-        states = slice(0, NX)
-        force, steering = self._column["force"], self._column["steering"]
-        extended[-1, states] = problem.model.step(table[-1, states], table[-2, [force, steering]])
-        extended[-1, self._column["progress"]] += self.config.dt * table[-2, self._column["progress_rate"]]
-        for name in ("force", "steering", "progress_rate"):
-            extended[-2:, self._column[name]] = table[-2, self._column[name]]
-        shifted = _shift_table(extended, shift)[:n + 1]
-        for name in INPUT_PART:
-            shifted[n, self._column[name]] = np.nan
-        for name in SLACK_PART:
-            shifted[0, self._column[name]] = np.nan
-        guess = _Guess(_untable(shifted, problem.variable_table, problem.n_variables))
+        guess = _Guess(self._variable_groups.shift(previous.guess.w, shift, self._beyond_plan(previous.guess.w)))
         if previous.guess.lam_x is not None:
-            guess.lam_x = _untable(_shift_table(_table(previous.guess.lam_x, problem.variable_table), shift),
-                                   problem.variable_table, problem.n_variables)
-            guess.lam_g = _untable(_shift_table(_table(previous.guess.lam_g, problem.constraint_table), shift),
-                                   problem.constraint_table, problem.n_constraints)
+            guess.lam_x = self._variable_groups.shift(previous.guess.lam_x, shift)
+            guess.lam_g = self._constraint_groups.shift(previous.guess.lam_g, shift)
         return guess
+
+    def _beyond_plan(self, w: np.ndarray) -> np.ndarray:
+        """The state one step past the plan's end (inputs held, model stepped), placed at
+        the indices of the last stage's state; NaN elsewhere (those entries are held)."""
+        problem, n = self.problem, self.config.horizon
+        beyond = np.full(w.shape, np.nan)
+        last_input = w[problem.input_index[n - 1]]
+        state = problem.state_index[n]
+        beyond[state] = problem.model.step(w[state], last_input)
+        beyond[problem.index["progress"][n]] = (w[problem.index["progress"][n]]
+                                                + self.config.dt * w[problem.index["progress_rate"][n - 1]])
+        beyond[problem.index["previous_force"][n]], beyond[problem.index["previous_steering"][n]] = last_input
+        return beyond
 
     def _cold_guess(self, state: np.ndarray, s0: float) -> _Guess:
         """A dynamically consistent rollout of a pure-pursuit driver along the centreline."""
@@ -302,15 +308,13 @@ class MPCCController:
     def _initial_slacks(self, w: np.ndarray, parameters: np.ndarray) -> None:
         """Slacks that make the guess satisfy the soft constraints (an interior starting point)."""
         problem = self.problem
-        track_slack = problem.index["track_slack"][1:]
-        obstacle_slack = problem.index["obstacle_slack"][1:]
-        w[track_slack] = 0.0
-        w[obstacle_slack] = 0.0
-        g = _table(np.asarray(problem.constraints(w, parameters)).ravel(), problem.constraint_table)[1:]
-        track = g[:, problem.slots("track")]
-        obstacle = g[:, problem.slots("obstacle")]
-        w[track_slack] = np.maximum(np.maximum(track[:, 0], -track[:, 1]), 0.0)
-        w[obstacle_slack] = np.maximum(np.max(obstacle, axis=1), 0.0)
+        w[problem.index["track_slack"]] = 0.0
+        w[problem.index["obstacle_slack"]] = 0.0
+        g = np.asarray(problem.constraints(w, parameters)).ravel()
+        track = g[problem.constraint_table[:, problem.slots("track")]]
+        obstacle = g[problem.constraint_table[:, problem.slots("obstacle")]]
+        w[problem.index["track_slack"]] = np.maximum(np.maximum(track[:, 0], -track[:, 1]), 0.0)
+        w[problem.index["obstacle_slack"]] = np.maximum(np.max(obstacle, axis=1), 0.0)
 
     # ------------------------------------------------------------------ parameters and bounds
     def _weight_vector(self) -> np.ndarray:

@@ -4,7 +4,7 @@ Stages k = 0..N, each with a state part and a control part, in this order in the
 decision vector:
 
     x_k = [X_k (6), s_k, F_{k-1}, delta_{k-1}]      (car state, progress, previous input)
-    u_k = [F_k, delta_k, v_k]   (k < N)  +  [sigma_k, xi_k]   (k >= 1)
+    u_k = [F_k, delta_k, v_k]   (k < N)  +  [sigma_k, xi_k]
 
 X_k is the car's state, s_k its progress, v_k the progress rate, sigma_k and xi_k the
 slacks of the track bounds and the collision constraints at stage k. Carrying the
@@ -17,9 +17,11 @@ Constraints, in order, for k = 0..N-1 then the terminal stage:
   * gap closing x_{k+1} = [f(X_k, u_k) (symbolic RK4 of `kmdkl_racing.vehicle`),
     s_k + Ts v_k, F_k, delta_k];
   * stage 0: x_0 = [X_0, s_0, u_{-1}] (the measured state, eq. 1b);
-  * stage k >= 1: track bounds  e_c - sigma <= b  and  e_c + sigma >= -b  (b = W/2 - margin),
+  * track bounds  e_c - sigma <= b  and  e_c + sigma >= -b  (b = W/2 - margin),
     collision  active_k (1 - q_i) - xi <= 0  for every disk i, q_i the squared normalised
-    distance of disk centre i from the other car's inflated ellipse.
+    distance of disk centre i from the other car's inflated ellipse. At stage 0 these
+    only bind the slacks (X_0 is fixed); they are there so that stage 0 is a stage like
+    any other and the generated code holds one copy of the RK4 derivatives.
 The contouring error e_c is the signed lateral offset from the centreline point at s_k
 (positive to the left, like the track's e_lat), the lag error e_l the offset along its
 tangent; with s_k a decision variable they approximate the projection (Liniger et al.).
@@ -52,7 +54,7 @@ WEIGHT_NAMES = ("contouring", "lag", "progress", "force", "steering", "force_rat
                 "obstacle_slack_quadratic")
 STAGE_PARAMETERS = ("block_weight", "block_e_lat", "obstacle_x", "obstacle_y", "obstacle_cos",
                     "obstacle_sin", "obstacle_inv_a2", "obstacle_inv_b2", "obstacle_active")
-STAGE_KINDS = ("first", "middle", "last")
+STAGE_KINDS = ("middle", "last")
 
 
 class Layout:
@@ -71,13 +73,12 @@ class Layout:
 
 
 def stage_kind(k: int, horizon: int) -> str:
-    return "first" if k == 0 else ("last" if k == horizon else "middle")
+    return "last" if k == horizon else "middle"
 
 
 def stage_variable_names(kind: str) -> Tuple[str, ...]:
     """The decision variables of a stage of `kind`, in order."""
-    return {"first": STATE_PART + INPUT_PART, "middle": STATE_PART + INPUT_PART + SLACK_PART,
-            "last": STATE_PART + SLACK_PART}[kind]
+    return {"middle": STATE_PART + INPUT_PART + SLACK_PART, "last": STATE_PART + SLACK_PART}[kind]
 
 
 def disk_offsets(params: VehicleParams, disks: int) -> Tuple[np.ndarray, float]:
@@ -117,7 +118,6 @@ class MPCCProblem:
         n = self.horizon
         self.parameters = Layout([("x0", NX), ("s0", 1), ("u_prev", NU), ("weights", len(WEIGHT_NAMES)),
                                   ("bound", 1)] + [(name, n + 1) for name in STAGE_PARAMETERS])
-        self._row_sizes = {"first": NS, "middle": 2 + self.disks, "last": 2 + self.disks}
         self._build_layout()
         self._stage = {kind: self._stage_functions(kind) for kind in STAGE_KINDS}
         self._build()
@@ -146,7 +146,7 @@ class MPCCProblem:
         self._slot_size = sizes
         self.constraint_table = np.full((n + 1, sum(sizes.values())), -1, dtype=int)
         for k in range(n + 1):
-            stage_rows = ([] if k == n else ["gap"]) + (["initial"] if k == 0 else ["track", "obstacle"])
+            stage_rows = ([] if k == n else ["gap"]) + (["initial"] if k == 0 else []) + ["track", "obstacle"]
             for kind in stage_rows:
                 slots = self._slot_offset[kind] + np.arange(sizes[kind])
                 self.constraint_table[k, slots] = len(kinds) + np.arange(sizes[kind])
@@ -160,28 +160,20 @@ class MPCCProblem:
         return slice(start, start + self._slot_size[kind])
 
     # ------------------------------------------------------------------ stage functions
-    def _stage_parameter_size(self, kind: str) -> int:
-        if kind == "first":
-            return NX + 1 + NU + len(WEIGHT_NAMES)
-        return len(WEIGHT_NAMES) + 1 + len(STAGE_PARAMETERS)
-
     def _stage_expressions(self, kind: str, z, q):
         """(next state part, constraint rows, cost) of one stage of `kind` (SX expressions)."""
         dt = self.dt
         x = z[:NS]
-        weights = dict(zip(WEIGHT_NAMES, ca.vertsplit(q[:len(WEIGHT_NAMES)] if kind != "first"
-                                                      else q[NX + 1 + NU:])))
+        weights = dict(zip(WEIGHT_NAMES, ca.vertsplit(q[:len(WEIGHT_NAMES)])))
         cost = 0
         next_state = ca.SX(0, 1)
-        if kind != "last":
+        if kind == "middle":
             control, rate = z[NS:NS + NU], z[NS + NU]
             next_state = ca.vertcat(self.model.discrete(x[:NX], control), x[NX] + dt * rate, control)
             change = (control - x[NX + 1:]) / dt
             cost += (weights["force"] * control[0] ** 2 + weights["steering"] * control[1] ** 2
                      + weights["force_rate"] * change[0] ** 2 + weights["steering_rate"] * change[1] ** 2
                      - weights["progress"] * rate)
-        if kind == "first":
-            return next_state, x - q[:NS], cost
 
         track_slack, obstacle_slack = z[-2], z[-1]
         bound = q[len(WEIGHT_NAMES)]
@@ -215,7 +207,7 @@ class MPCCProblem:
         closing rows x_{k+1} - next are linear in x_{k+1}, so all curvature is in z_k.
         """
         z = ca.SX.sym("z", len(stage_variable_names(kind)))
-        q = ca.SX.sym("q", self._stage_parameter_size(kind))
+        q = ca.SX.sym("q", len(WEIGHT_NAMES) + 1 + len(STAGE_PARAMETERS))
         next_state, rows, cost = self._stage_expressions(kind, z, q)
         lam_f = ca.SX.sym("lam_f")
         lam_next = ca.SX.sym("lam_next", next_state.numel())
@@ -233,8 +225,6 @@ class MPCCProblem:
     # ------------------------------------------------------------------ the NLP
     def _stage_parameters(self, p, k: int):
         par = self.parameters
-        if k == 0:
-            return ca.vertcat(p[par["x0"]], p[par["s0"]], p[par["u_prev"]], p[par["weights"]])
         return ca.vertcat(p[par["weights"]], p[par["bound"]], *[p[par[name]][k] for name in STAGE_PARAMETERS])
 
     def _build(self) -> None:
@@ -243,30 +233,36 @@ class MPCCProblem:
         p = ca.MX.sym("p", self.parameters.size)
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", self.n_constraints)
+        par = self.parameters
         cost, rows, gradients, jacobian_rows, hessians = 0, [], [], [], []
         row = 0
         for k in range(n + 1):
-            kind = stage_kind(k, n)
-            functions = self._stage[kind]
+            functions = self._stage[stage_kind(k, n)]
             start, size = int(self.stage_start[k]), int(self.stage_size[k])
             z, q = w[start:start + size], self._stage_parameters(p, k)
             next_state, stage_rows, stage_cost = functions["value"](z, q)
             jac_next, jac_rows = functions["jacobian"](z, q)
             cost += stage_cost
             gradients.append(functions["gradient"](z, q))
+            blocks = []
             if k < n:
                 rows.append(w[start + size:start + size + NS] - next_state)
-                block = ca.vertcat(ca.horzcat(-jac_next, ca.MX(ca.DM.eye(NS))),
-                                   ca.horzcat(jac_rows, ca.MX(jac_rows.size1(), NS)))
+                blocks.append(ca.horzcat(-jac_next, ca.MX(ca.DM.eye(NS))))
                 lam_next = lam_g[row:row + NS]
                 row += NS
             else:
-                block = jac_rows
                 lam_next = ca.MX(0, 1)
+            width = size + (NS if k < n else 0)
+            if k == 0:
+                rows.append(z[:NS] - ca.vertcat(p[par["x0"]], p[par["s0"]], p[par["u_prev"]]))
+                blocks.append(ca.MX(ca.horzcat(ca.DM.eye(NS), ca.DM(NS, width - NS))))
+                row += NS
             rows.append(stage_rows)
+            blocks.append(ca.horzcat(jac_rows, ca.MX(jac_rows.size1(), width - size)))
             lam_rows = lam_g[row:row + stage_rows.numel()]
             row += stage_rows.numel()
-            after = self.n_variables - start - block.size2()
+            block = ca.vertcat(*blocks)
+            after = self.n_variables - start - width
             jacobian_rows.append(ca.horzcat(ca.MX(block.size1(), start), block, ca.MX(block.size1(), after)))
             hessians.append(functions["hessian"](z, q, lam_f, lam_next, lam_rows))
         g = ca.vertcat(*rows)
@@ -284,7 +280,7 @@ class MPCCProblem:
                                        [lam_f * gradient + ca.mtimes(jacobian.T, lam_g), hessian],
                                        ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"]),
         }
-        self.constraints = ca.Function("mpcc_constraints", [w, p], [g])
+        self.constraints = ca.Function("mpcc_constraints", [w, p], [g]).expand()
         self.lbg, self.ubg = self._constraint_bounds()
 
     def derivative_functions(self, backend: str) -> Dict[str, ca.Function]:
@@ -304,8 +300,7 @@ class MPCCProblem:
         return lower, upper
 
     # ------------------------------------------------------------------ numeric helpers
-    def dynamics_residual(self, w: np.ndarray, p: np.ndarray) -> float:
-        """Largest violation of the gap-closing and initial equalities at (w, p)."""
-        g = np.asarray(self.constraints(w, p)).ravel()
+    def dynamics_residual(self, g: np.ndarray) -> float:
+        """Largest violation of the gap-closing and initial equalities in constraint values g."""
         equality = (self.constraint_kind == "gap") | (self.constraint_kind == "initial")
-        return float(np.max(np.abs(g[equality])))
+        return float(np.max(np.abs(np.asarray(g).ravel()[equality])))
