@@ -12,6 +12,7 @@
   <arg name="seed" default="0" doc="sensor noise seed"/>
   <arg name="real_time_factor" default="" doc="sim-time seconds per wall second; below 1 gives a slow machine time to keep up"/>
   <arg name="rviz" default="false"/>
+  <arg name="monitor" default="true" doc="race_monitor ends the race (rostests watch it themselves)"/>
   <arg name="record" default="false" doc="also rosbag record (launch/record.launch)"/>
   <arg name="bag" default="kmdkl_race" doc="bag path when record:=true"/>
 
@@ -28,7 +29,7 @@
     <arg name="policy" value="$(arg policy)"/>
   </include>
   <node pkg="kmdkl_racing" type="track_publisher" name="track_publisher"/>
-  <node pkg="kmdkl_racing" type="race_monitor" name="race_monitor" output="screen" required="true">
+  <node if="$(arg monitor)" pkg="kmdkl_racing" type="race_monitor" name="race_monitor" output="screen" required="true">
     <param name="laps" value="$(arg laps)"/>
     <param name="time_limit" value="$(arg time_limit)"/>
     <param name="out" value="$(arg out)"/>

@@ -11,17 +11,24 @@ from pathlib import Path
 import pytest
 
 TEST_DIR = Path(__file__).resolve().parent
-ROSTESTS = sorted(path.name for path in TEST_DIR.glob("*.test"))
+RUN_ELSEWHERE = {"sim_race.test": "test_sim_race_ros.py, which also extracts the race's bag"}
+ROSTESTS = sorted(path.name for path in TEST_DIR.glob("*.test") if path.name not in RUN_ELSEWHERE)
 TIMEOUT_S = 300
+
+
+def run_rostest(launch_file, directory, *launch_args, timeout=TIMEOUT_S):
+    """Run one rostest with its own ROS_HOME and logs in `directory`; fail with its output's tail."""
+    if shutil.which("rostest") is None or "ROS_PACKAGE_PATH" not in os.environ:
+        pytest.fail("rostest is not available: run the tests through `make test` (it sources env.sh)")
+    env = dict(os.environ, ROS_LOG_DIR=str(directory / "log"), ROS_HOME=str(directory))
+    result = subprocess.run(["rostest", "--text", "kmdkl_racing", launch_file] + list(launch_args), env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=timeout)
+    output = result.stdout.decode(errors="replace")
+    assert result.returncode == 0, "rostest %s failed:\n%s" % (launch_file, output[-6000:])
+    return output
 
 
 @pytest.mark.ros
 @pytest.mark.parametrize("launch_file", ROSTESTS)
 def test_rostest(launch_file, tmp_path):
-    if shutil.which("rostest") is None or "ROS_PACKAGE_PATH" not in os.environ:
-        pytest.fail("rostest is not available: run the tests through `make test` (it sources env.sh)")
-    env = dict(os.environ, ROS_LOG_DIR=str(tmp_path / "log"), ROS_HOME=str(tmp_path))
-    result = subprocess.run(["rostest", "--text", "kmdkl_racing", launch_file], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=TIMEOUT_S)
-    output = result.stdout.decode(errors="replace")
-    assert result.returncode == 0, "rostest %s failed:\n%s" % (launch_file, output[-6000:])
+    run_rostest(launch_file, tmp_path)
