@@ -11,8 +11,8 @@ random walk). A pose reading is a prior on x, y, psi of its node, down-weighted 
 Huber weight (gtsam.noiseModel.mEstimator.Huber) of its innovation's Mahalanobis distance
 (prediction and pose noise together: gtsam's robust noise model would whiten by the pose
 noise alone and, after dead reckoning, refuse the very poses that must correct the
-estimate); a wheel speed is a prior on v_lon of the nearest node, moved to the node's time with
-the measured acceleration. The smoother is gtsam.IncrementalFixedLagSmoother (iSAM2
+estimate); a wheel speed is a prior on v_lon of the nearest node, moved to the node's time
+with the measured acceleration. The smoother is gtsam.IncrementalFixedLagSmoother (iSAM2
 underneath) with a window of `lag` s; older nodes are marginalised.
 
 Timing. Readings are buffered by stamp. A pose becomes a node once the IMU has covered its
@@ -31,9 +31,10 @@ are only judged so while the prediction knows the pose better than that jump siz
 IMU is alive: after dead reckoning, or on pose and wheel speed alone, the prediction cannot
 tell a jump from its own drift, and gating would starve it of the corrections it needs.
 Such an uncertain estimate that a pose finds a jump-size off has lost track: it restarts at
-that pose ("reacquisition"; its factors were linearised at states that far off). If every pose is gated for `relocalise_after` s, the
-jump is taken to be real: the smoother restarts at the new pose, velocity and bias kept.
-Below the gate the Huber loss down-weights outliers.
+that pose ("reacquisition"; its factors were linearised at states that far off). If every
+pose is gated for `relocalise_after` s, the jump is taken to be real: the smoother restarts
+at the new pose, velocity and bias kept. Below the gate the Huber weight down-weights
+outliers.
 
 Output. `latest()` is the newest smoothed node; `predict(t)` integrates the IMU readings
 after it up to t (the rate the node publishes at) and grows the covariance; past
@@ -41,12 +42,12 @@ after it up to t (the rate the node publishes at) and grows the covariance; past
 v_lon, v_lat, w_z] (x, y in the map frame). `health(now)` reports per-sensor rates,
 silence, late and invalid readings, gated jumps and relocalisations for diagnostics.
 
-Linearisation and cost. The motion and wheel factors are linearised once, when they are
-added (`factors.MotionModel.linearize`), at the propagated value of the new node, and enter
-the graph as gtsam.LinearContainerFactor, so iSAM2 never calls back into Python; the pose
-priors are built-in PriorFactorVector. iSAM2's relinearisation is off: it could not change
-the linear factors and a relinearisation re-eliminates the whole window (~5 ms); an update
-costs ~0.2-0.4 ms.
+Linearisation and cost. The motion factor is linearised once, when it is added
+(`factors.MotionModel.linearize`), at the previous node's smoothed value and the new node's
+propagated value; it and the (linear) pose and wheel priors enter the graph as
+gtsam.LinearContainerFactor, so iSAM2 never calls back into Python. iSAM2's
+relinearisation is off: it could not change linear factors, and one relinearisation
+re-eliminates the whole window (~5 ms). An update costs ~0.2-0.4 ms.
 """
 import bisect
 import math
@@ -64,9 +65,9 @@ from .factors import STATE_DIM, MotionModel, SampledSignal, propagate, wrap
 from .measurements import ImuMeasurement, PoseMeasurement, WheelSpeedMeasurement
 
 SENSORS = ("pose", "imu", "wheel")
-_LOOSE_SIGMA = 1e3  # the components a partial prior leaves free
 _RATE_WINDOW = 1.0  # s of stamps over which a sensor's rate is measured
 TIME_JUMP_READINGS = 3  # consecutive readings from before newest - time_jump_reset that reset the estimator
+_POSE = (0, 1, 2)
 _V_LON = 3
 _BIAS = slice(6, 9)
 
@@ -141,6 +142,17 @@ def _mahalanobis_squared(r, covariance: np.ndarray) -> float:
     return y1 * y1 + y2 * y2 + y3 * y3
 
 
+def _partial_prior(index: int, at_value: np.ndarray, components, target: np.ndarray, sigmas: np.ndarray):
+    """A prior on some components of node `index`'s state, as the linear factor it is."""
+    selector = np.zeros((len(components), STATE_DIM))
+    selector[np.arange(len(components)), list(components)] = 1.0
+    factor = gtsam.JacobianFactor(S(index), selector, target - at_value[list(components)],
+                                  gtsam.noiseModel.Diagonal.Sigmas(sigmas))
+    point = gtsam.Values()
+    point.insert(S(index), at_value)
+    return gtsam.LinearContainerFactor(factor, point)
+
+
 def _state6(value: np.ndarray) -> np.ndarray:
     state = np.array(value[:6], dtype=float)
     state[2] = wrap(state[2])
@@ -153,9 +165,8 @@ class StateEstimator:
     def __init__(self, config: EstimatorConfig = EstimatorConfig()):
         self.config = config
         c = config
-        self._pose_sigmas = np.full(STATE_DIM, _LOOSE_SIGMA)
-        self._pose_sigmas[:3] = (c.pose_position_sigma, c.pose_position_sigma, c.pose_heading_sigma)
-        self._pose_variance = np.diag(self._pose_sigmas[:3] ** 2)
+        self._pose_sigmas = np.array([c.pose_position_sigma, c.pose_position_sigma, c.pose_heading_sigma])
+        self._pose_variance = np.diag(self._pose_sigmas ** 2)
         self._huber = gtsam.noiseModel.mEstimator.Huber.Create(c.pose_huber_k)
         self._jacobian = np.eye(6)
         process = np.array([c.kinematic_position_sigma, c.kinematic_position_sigma, c.kinematic_heading_sigma,
@@ -373,11 +384,9 @@ class StateEstimator:
                     extra_variance: float = 0.0):
         """A prior on the node's x, y, psi (psi unwrapped next to the node's heading), its noise
         scaled by the Huber weight of the innovation."""
-        target = np.array(at_value, dtype=float)
-        target[:3] = (pose.x, pose.y, at_value[2] + wrap(pose.psi - at_value[2]))
-        sigmas = self._pose_sigmas.copy()
-        sigmas[:3] = np.sqrt((sigmas[:3] ** 2 + extra_variance) / weight)
-        return gtsam.PriorFactorVector(S(node.index), target, gtsam.noiseModel.Diagonal.Sigmas(sigmas))
+        target = np.array([pose.x, pose.y, at_value[2] + wrap(pose.psi - at_value[2])])
+        sigmas = np.sqrt((self._pose_sigmas ** 2 + extra_variance) / weight)
+        return _partial_prior(node.index, at_value, _POSE, target, sigmas)
 
     def _add_pose_nodes(self, now: float, graph, values, stamps) -> None:
         c = self.config
@@ -537,8 +546,6 @@ class StateEstimator:
         c = self.config
         newest = self._nodes[-1].stamp
         keep = []
-        selector = np.zeros((1, STATE_DIM))
-        selector[0, _V_LON] = 1.0
         for reading in self._pending_wheel:
             if reading.stamp > newest:
                 keep.append(reading)
@@ -554,11 +561,7 @@ class StateEstimator:
                 accel_x = self._imu.at(reading.stamp)[0] - value[6]
                 speed += (accel_x + value[4] * value[5]) * offset
             sigma = math.hypot(c.wheel_sigma, c.wheel_compensation_accel * offset)
-            factor = gtsam.JacobianFactor(S(node.index), selector, np.array([speed - value[_V_LON]]),
-                                          gtsam.noiseModel.Diagonal.Sigmas(np.array([sigma])))
-            point = gtsam.Values()
-            point.insert(S(node.index), value)
-            graph.add(gtsam.LinearContainerFactor(factor, point))
+            graph.add(_partial_prior(node.index, value, (_V_LON,), np.array([speed]), np.array([sigma])))
         self._pending_wheel = keep
 
     def _run_smoother(self, graph, values, stamps) -> bool:
