@@ -116,6 +116,10 @@ def test_faults_from_a_mapping_and_their_errors():
                                      "silences": [{"sensor": "imu", "start": 2.0, "end": 3.0}]})
     assert faults.pose_jumps[0].dx == 0.2 and math.isinf(faults.pose_jumps[0].duration)
     assert faults.silent("imu", 2.5) and not faults.silent("imu", 3.0) and not faults.silent("pose", 2.5)
+    later = faults.shifted(10.0)  # fault times written relative to a start time
+    assert later.silent("imu", 12.5) and not later.silent("imu", 2.5)
+    np.testing.assert_allclose(later.pose_offset(11.5), [0.2, 0.0, 0.0])
+    np.testing.assert_allclose(later.pose_offset(1.5), [0.0, 0.0, 0.0])
     with pytest.raises(InputError, match="unknown sensor"):
         SensorFaults.from_dict({"silences": [{"sensor": "lidar", "start": 0.0}]})
     with pytest.raises(InputError):
