@@ -2,6 +2,6 @@
 # and the first grid seed from here (race i uses grid seed `seed + i`). The seeds are far
 # from the evaluation races' seeds so that no training race shares a starting grid with them.
 datasets:
-  aggressive: {races: 24, laps: 2, seed: 100000}
-  passive: {races: 24, laps: 2, seed: 200000}
+  aggressive: {races: 36, laps: 2, seed: 100000}
+  passive: {races: 36, laps: 2, seed: 200000}
   cooperative: {races: 12, laps: 2, seed: 300000}

@@ -6,9 +6,6 @@ solvers between races. The dataset is written with `data.dataset.write_dataset`,
 at the control step (0.05 s at 20 Hz): every control tick of every race is one sample.
 Defaults for each policy (races, laps, seed) live in config/datasets.yaml.
 """
-import multiprocessing
-import os
-import sys
 import time
 from dataclasses import replace
 from typing import Dict, List, Optional, Tuple
@@ -19,13 +16,12 @@ from ..data.dataset import RACE_ARRAYS, RaceRecord, load_windows, write_dataset
 from ..errors import InputError
 from ..paths import config_path
 from ..prediction.features import FeatureSpec
+from .parallel import available_cores, run_parallel, worker_racer
 from .race import POLICIES, RaceConfig, Racer
 from .race_command import config_from_args, writable_directory
 
 COLLECTING_PREDICTOR = "cav"
 PRESET_KEYS = ("races", "laps", "seed")
-
-_WORKER_RACER: Optional[Racer] = None
 
 
 def dataset_presets(path=None) -> Dict[str, dict]:
@@ -46,26 +42,13 @@ def dataset_presets(path=None) -> Dict[str, dict]:
     return presets
 
 
-def _limit_threads() -> None:
-    """One core per worker: no hidden thread pools in numpy/BLAS or torch."""
-    for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[variable] = "1"
-    if "torch" in sys.modules:
-        sys.modules["torch"].set_num_threads(1)
-
-
-def _init_worker() -> None:
-    global _WORKER_RACER
-    _limit_threads()
-    _WORKER_RACER = Racer()
-
-
 def _race_record(config: RaceConfig) -> Tuple[int, RaceRecord]:
     """Run one race in a worker; only the dataset arrays and the summary travel back."""
-    outcome = _WORKER_RACER.run(config)
+    outcome = worker_racer().run(config)
     arrays = {name: outcome.log[name] for name in RACE_ARRAYS}
     summary_keys = ("seed", "policy", "end_reason", "laps_completed", "overtakes", "collisions_minor",
-                    "collisions_major", "ev_left_track", "ov_left_track", "duration_s", "wall_time_s")
+                    "collisions_major", "ev_left_track", "ov_left_track", "ev_fallback_rate", "ov_fallback_rate",
+                    "duration_s", "wall_time_s")
     return config.seed, RaceRecord(arrays, {key: outcome.result[key] for key in summary_keys})
 
 
@@ -79,14 +62,9 @@ def generate(base: RaceConfig, races: int, seed: int, out, workers: Optional[int
     if races < 1:
         raise InputError("--races must be at least 1, got %d" % races)
     configs = race_configs(base, races, seed)
-    workers = max(1, min(workers or len(os.sched_getaffinity(0)), races))
+    workers = max(1, min(workers or available_cores(), races))
     started = time.perf_counter()
-    from tqdm import tqdm
-
-    context = multiprocessing.get_context("spawn")
-    with context.Pool(workers, initializer=_init_worker) as pool:
-        finished = list(tqdm(pool.imap_unordered(_race_record, configs), total=races, disable=not progress,
-                             desc="%s races" % base.policy, unit="race"))
+    finished = list(run_parallel(_race_record, configs, workers, "%s races" % base.policy, progress))
     records = [record for _, record in sorted(finished, key=lambda item: item[0])]
     elapsed = time.perf_counter() - started
     track = Racer().track(base)
