@@ -11,6 +11,7 @@ from kmdkl_racing.prediction.base import Predictor, align_plan
 from kmdkl_racing.prediction.cav import ConstantVelocityPredictor
 from kmdkl_racing.sim.collision import footprint_contact
 from kmdkl_racing.sim.race import RaceConfig, Racer, StartConfig, starting_states
+from kmdkl_racing.sim.world import WorldConfig
 
 TIMING_KEYS = ("ev_solve_time", "ov_solve_time", "pred_time")
 
@@ -151,6 +152,24 @@ def test_predictor_gets_spaced_history_and_plans_and_cav_stands_in_until_ready(m
     # the plans of the previous tick (t = 0.25 s), re-timed to steps 1..12 after t = 0.3 s
     for plan, logged in ((history.ev_plan, log["ev_plan_frenet"][5]), (history.ov_plan, log["ov_plan_frenet"][5])):
         np.testing.assert_allclose(plan, align_plan(track, 0.25, 0.1, logged, 0.3, 12, 0.1))
+
+
+def test_race_counts_collision_episodes_and_ends_at_a_major_one(racer, track, vehicle_params):
+    # Two cars that ignore each other (the passive policy drives both), the EV starting 0.5 m
+    # behind and faster: it runs into the OV.
+    start = StartConfig(gap=(0.5, 0.5), lateral=(0.0, 0.0), speed=(0.6, 1.4))
+    seed = next(seed for seed in range(100) if np.diff([state[3] for state in starting_states(
+        track, start, np.random.default_rng(seed), vehicle_params)[0].values()])[0] < -0.4)
+    crash = dict(policy="passive", ego_mpcc="mpcc_opponent_passive.yaml", max_duration=2.0, seed=seed, start=start)
+    lenient = racer.run(short_race(**crash))
+    assert lenient.result["end_reason"] == "time_limit"
+    assert lenient.result["collisions_minor"] >= 1 and lenient.result["collisions_major"] == 0
+    assert len(lenient.result["collisions"]) == len(lenient.log["collision_t"]) == lenient.result["collisions_minor"]
+    assert all(c["end_time"] > c["time"] for c in lenient.result["collisions"])  # an episode spans many steps
+    strict = racer.run(short_race(world=WorldConfig(major_normal_speed=0.05), **crash))
+    assert strict.result["end_reason"] == "major_collision" and strict.result["collisions_major"] == 1
+    assert strict.result["duration_s"] < lenient.result["collisions"][0]["time"] + 0.1
+    np.testing.assert_array_equal(strict.log["collision_major"], [True])
 
 
 def test_race_command_writes_result_log_and_plot(tmp_path):
