@@ -10,7 +10,7 @@ from kmdkl_racing.prediction import registry
 from kmdkl_racing.prediction.base import Predictor, align_plan
 from kmdkl_racing.prediction.cav import ConstantVelocityPredictor
 from kmdkl_racing.sim.collision import footprint_contact
-from kmdkl_racing.sim.race import RaceConfig, Racer, StartConfig, starting_states
+from kmdkl_racing.sim.race import RaceConfig, Racer, StartConfig, run_race, starting_states
 from kmdkl_racing.sim.world import WorldConfig
 
 TIMING_KEYS = ("ev_solve_time", "ov_solve_time", "pred_time")
@@ -86,7 +86,7 @@ def test_shipped_sim_yaml_loads():
 # ---------------------------------------------------------------- races
 def test_same_seed_same_race(racer):
     first = racer.run(short_race())
-    second = Racer().run(short_race())
+    second = run_race(short_race())  # fresh controllers: nothing carried over from an earlier race
     assert set(first.log) == set(second.log)
     for key, value in first.log.items():
         if key not in TIMING_KEYS:
