@@ -37,13 +37,14 @@ solver:
   compile: true
   compiler: gcc
   compiler_flags: [-O1]
-  max_iter: 40
-  max_wall_time: 0.045  # s
-  tol: 1.0e-4
-  acceptable_tol: 1.0e-2
-  acceptable_iter: 3
-  accept_capped_dynamics_residual: 1.0e-3
-  mu_init: 1.0e-3
+  max_iter: 30          # iteration cap per solve
+  max_wall_time: 0.045  # s, time cap per solve (Ipopt)
+  objective_scale: 0.01 # on every weight inside the NLP (keeps the objective O(10))
+  tol: 1.0e-3
+  acceptable_tol: 0.1
+  acceptable_iter: 1
+  constraint_tolerance: 1.0e-3  # m, rad, m/s of dynamics violation a plan may have
+  warm_start_push: 1.0e-2
   force_failure: false
 fallback:
   max_force: 0.0        # N: coast on the previous plan's steering

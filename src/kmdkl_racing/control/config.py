@@ -88,12 +88,17 @@ class SolverConfig:
 
     backend: ipopt (default) or fatrop. compile: generate C code for the NLP functions and
     compile it with `compiler` and `compiler_flags` (cached, see `control.cache`).
-    max_iter: iteration cap per solve; max_wall_time: time cap per solve (s).
-    tol, acceptable_tol, acceptable_iter: convergence tolerances of the interior point method.
-    accept_capped_dynamics_residual: a solve stopped by the iteration or time cap is still
-        used (status "ok") when its dynamics residual is below this (m, rad, m/s) and the
-        plan is finite; otherwise the fallback is taken.
-    mu_init: initial barrier parameter of a warm-started solve.
+    max_iter: iteration cap per solve; max_wall_time: time cap per solve (s; Ipopt only).
+    objective_scale: factor on every weight inside the NLP. The DESIGN weights make the
+        objective O(1e3..1e4); scaled to O(10) the multipliers and the interior point's
+        barrier parameter and tolerances are on a sensible scale (fewer iterations).
+    tol, acceptable_tol, acceptable_iter: convergence tolerances on the scaled problem; an
+        iterate within acceptable_tol for acceptable_iter iterations ends the solve.
+    constraint_tolerance: largest violation of the dynamics (m, rad, m/s) a plan may have:
+        Ipopt's (acceptable) constraint violation tolerance, and the bar for using a solve
+        stopped by the iteration or time cap (status "ok") instead of the fallback.
+    warm_start_push: how far a warm start's variables and multipliers are pushed off their
+        bounds (Ipopt's warm_start_*_push): large enough to let active sets change quickly.
     force_failure: make every solve fail (tests and drills of the fallback path).
     """
 
@@ -103,11 +108,12 @@ class SolverConfig:
     compiler_flags: Tuple[str, ...]
     max_iter: int
     max_wall_time: float
+    objective_scale: float
     tol: float
     acceptable_tol: float
     acceptable_iter: int
-    accept_capped_dynamics_residual: float
-    mu_init: float
+    constraint_tolerance: float
+    warm_start_push: float
     force_failure: bool
 
 
@@ -177,7 +183,9 @@ class MPCCConfig:
         positive = {"horizon": self.horizon, "dt": self.dt, "substeps": self.substeps,
                     "speed_limit": self.speed_limit, "obstacle.disks": self.obstacle.disks,
                     "solver.max_wall_time": self.solver.max_wall_time, "solver.tol": self.solver.tol,
-                    "solver.mu_init": self.solver.mu_init, "blocking.range": self.blocking.range}
+                    "solver.objective_scale": self.solver.objective_scale,
+                    "solver.constraint_tolerance": self.solver.constraint_tolerance,
+                    "solver.warm_start_push": self.solver.warm_start_push, "blocking.range": self.blocking.range}
         for key, value in positive.items():
             if value <= 0:
                 fail("%s must be positive, got %r" % (key, value))

@@ -11,14 +11,14 @@ node always get something safe to apply.
 import logging
 import time
 from dataclasses import dataclass
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 
 from ..prediction.base import TrajectoryDistribution, align_plan
 from ..track import Track
 from ..vehicle import NU, NX, VehicleParams
-from .config import MPCCConfig
+from .config import MPCCConfig, ObstacleConfig
 from .problem import WEIGHT_NAMES, MPCCProblem, nominal_semi_axes
 from .solver import build_solvers
 
@@ -151,7 +151,6 @@ class MPCCController:
         self._warm_solver, self._cold_solver = build_solvers(self.problem, config.solver)
         self._weights = self._weight_vector()
         self._lbx, self._ubx = self._base_bounds()
-        self._semi_axes = nominal_semi_axes(vehicle_params)
         self._variable_groups = _StageGroups(self.problem.variable_table)
         self._constraint_groups = _StageGroups(self.problem.constraint_table)
         self.reset()
@@ -220,7 +219,7 @@ class MPCCController:
         if stats.get("success", False):
             return True, status
         capped = stats.get("unified_return_status") == "SOLVER_RET_LIMITED"
-        if capped and residual <= self.config.solver.accept_capped_dynamics_residual:
+        if capped and residual <= self.config.solver.constraint_tolerance:
             return True, "%s: capped, iterate used (dynamics residual %.1e)" % (status, residual)
         return False, "%s (dynamics residual %.1e)" % (status, residual)
 
@@ -325,7 +324,7 @@ class MPCCController:
                   "track_slack_linear": bounds.slack_linear, "track_slack_quadratic": bounds.slack_quadratic,
                   "obstacle_slack_linear": obstacle.slack_linear,
                   "obstacle_slack_quadratic": obstacle.slack_quadratic}
-        return np.array([values[name] for name in WEIGHT_NAMES])
+        return self.config.solver.objective_scale * np.array([values[name] for name in WEIGHT_NAMES])
 
     def _base_bounds(self):
         problem, p, config = self.problem, self.params, self.config
@@ -380,12 +379,12 @@ class MPCCController:
         if config.blocking.weight != 0.0:
             gap = self.track.gap(own_progress, other["s"])
             behind = (gap >= 0.0) & (gap <= config.blocking.range)
-            stages["block_weight"] = np.where(behind, config.blocking.weight / (1.0 + gap) ** 2, 0.0)
+            weight = config.solver.objective_scale * config.blocking.weight
+            stages["block_weight"] = np.where(behind, weight / (1.0 + gap) ** 2, 0.0)
             stages["block_e_lat"] = other["e_lat"]
         if config.obstacle.enabled:
-            k, radius = config.obstacle.k_sigma, problem.disk_radius
-            a = self._semi_axes[0] + config.obstacle.extra_margin + radius + k * np.sqrt(other["var_along"])
-            b = self._semi_axes[1] + config.obstacle.extra_margin + radius + k * np.sqrt(other["var_across"])
+            a, b = ellipse_semi_axes(self.params, config.obstacle, problem.disk_radius, other["var_along"],
+                                     other["var_across"])
             distance = np.hypot(positions[:, 0] - other["x"], positions[:, 1] - other["y"])
             stages.update(obstacle_x=other["x"], obstacle_y=other["y"], obstacle_cos=np.cos(other["psi"]),
                           obstacle_sin=np.sin(other["psi"]), obstacle_inv_a2=1.0 / a ** 2,
@@ -420,6 +419,20 @@ class MPCCController:
         guess, _ = self._initial_guess(state, stamp)
         self._previous = _Previous(stamp, state, _Guess(guess.w))
         return self._result(state, guess.w, "fallback", reason, started, iterations, stamp)
+
+
+def ellipse_semi_axes(params: VehicleParams, obstacle: ObstacleConfig, disk_radius: float, var_along,
+                      var_across) -> Tuple[np.ndarray, np.ndarray]:
+    """Semi-axes (m) of the other car's collision ellipse, inflated by this car's disk radius.
+
+    nominal (circumscribing the footprint) + extra margin + k standard deviations, where
+    the standard deviations are the square roots of the given position variances (m^2)
+    along and across the other car's heading (Zhu et al. 2023, Sec. IV).
+    """
+    nominal_a, nominal_b = nominal_semi_axes(params)
+    inflation = obstacle.extra_margin + disk_radius
+    return (nominal_a + inflation + obstacle.k_sigma * np.sqrt(var_along),
+            nominal_b + inflation + obstacle.k_sigma * np.sqrt(var_across))
 
 
 def _interpolate(times: np.ndarray, source_times: np.ndarray, values: np.ndarray) -> np.ndarray:

@@ -18,7 +18,8 @@ Constraints, in order, for k = 0..N-1 then the terminal stage:
     s_k + Ts v_k, F_k, delta_k];
   * stage 0: x_0 = [X_0, s_0, u_{-1}] (the measured state, eq. 1b);
   * track bounds  e_c - sigma <= b  and  e_c + sigma >= -b  (b = W/2 - margin),
-    collision  active_k (1 - q_i) - xi <= 0  for every disk i, q_i the squared normalised
+    collision  active_k (2 - q_i) - 1 - xi <= 0  for every disk i (1 - q_i <= xi where
+    active_k = 1, a constraint that never binds where 0), q_i the squared normalised
     distance of disk centre i from the other car's inflated ellipse. At stage 0 these
     only bind the slacks (X_0 is fixed); they are there so that stage 0 is a stage like
     any other and the generated code holds one copy of the RK4 derivatives.
@@ -55,6 +56,7 @@ WEIGHT_NAMES = ("contouring", "lag", "progress", "force", "steering", "force_rat
 STAGE_PARAMETERS = ("block_weight", "block_e_lat", "obstacle_x", "obstacle_y", "obstacle_cos",
                     "obstacle_sin", "obstacle_inv_a2", "obstacle_inv_b2", "obstacle_active")
 STAGE_KINDS = ("middle", "last")
+CENTRELINE_SPACING = 0.025  # m between the knots of the centreline spline
 
 
 class Layout:
@@ -95,6 +97,24 @@ def nominal_semi_axes(params: VehicleParams) -> Tuple[float, float]:
     return math.sqrt(2.0) * params.length / 2.0, math.sqrt(2.0) * params.width / 2.0
 
 
+def centreline_spline(track: Track) -> ca.Function:
+    """s -> [x, y, cos(heading), sin(heading)] of the centreline: a cubic B-spline through
+    `track.centerline` samples every CENTRELINE_SPACING m over two laps (s in [-1 m, 2 L)).
+
+    Why not the exact piecewise centreline (`track.casadi_centerline`): its curvature jumps
+    at every straight/arc joint, so the contouring and lag costs are only C1 there and
+    Newton steps cycle around a stage whose progress sits on a joint (seen as solves stuck
+    at the iteration cap). The spline is C2, within 0.02 mm of the exact centreline (its tangent within 1%, near
+    the joints where the exact one kinks), costs a
+    table look-up instead of evaluating every segment, and covering two laps means s needs
+    no wrapping (floor) inside the NLP: s_0 is in [0, L) and a plan never runs a lap ahead.
+    """
+    grid = np.arange(-1.0, 2.0 * track.length + CENTRELINE_SPACING, CENTRELINE_SPACING)
+    x, y, heading = track.centerline(track.wrap(grid))
+    values = np.stack([x, y, np.cos(heading), np.sin(heading)], axis=1)
+    return ca.interpolant("centreline", "bspline", [grid], values.ravel(), {"lookup_mode": ["binary"]})
+
+
 class MPCCProblem:
     """The NLP (variables, parameters, cost, constraints, derivatives) and its index layout.
 
@@ -115,6 +135,7 @@ class MPCCProblem:
         self.disks = int(disks)
         self.model = VehicleModel(params, dt=dt, substeps=substeps)
         self.disk_offsets, self.disk_radius = disk_offsets(params, self.disks)
+        self.centreline = centreline_spline(track)
         n = self.horizon
         self.parameters = Layout([("x0", NX), ("s0", 1), ("u_prev", NU), ("weights", len(WEIGHT_NAMES)),
                                   ("bound", 1)] + [(name, n + 1) for name in STAGE_PARAMETERS])
@@ -178,9 +199,8 @@ class MPCCProblem:
         track_slack, obstacle_slack = z[-2], z[-1]
         bound = q[len(WEIGHT_NAMES)]
         here = dict(zip(STAGE_PARAMETERS, ca.vertsplit(q[len(WEIGHT_NAMES) + 1:])))
-        x_ref, y_ref, heading = self.track.casadi_centerline(x[NX])
+        x_ref, y_ref, cos_h, sin_h = ca.vertsplit(self.centreline(x[NX]))
         dx, dy = x[0] - x_ref, x[1] - y_ref
-        sin_h, cos_h = ca.sin(heading), ca.cos(heading)
         contouring = -sin_h * dx + cos_h * dy
         lag = cos_h * dx + sin_h * dy
         rows = [contouring - track_slack - bound, contouring + track_slack + bound]
@@ -191,7 +211,9 @@ class MPCCProblem:
             along = here["obstacle_cos"] * ddx + here["obstacle_sin"] * ddy
             across = -here["obstacle_sin"] * ddx + here["obstacle_cos"] * ddy
             distance = along ** 2 * here["obstacle_inv_a2"] + across ** 2 * here["obstacle_inv_b2"]
-            rows.append(here["obstacle_active"] * (1.0 - distance) - obstacle_slack)
+            # an inactive row reads -1 - xi <= 0: strictly satisfied, so it does not
+            # duplicate the bound xi >= 0 (degenerate multipliers stall the dual iterates)
+            rows.append(here["obstacle_active"] * (2.0 - distance) - 1.0 - obstacle_slack)
         cost += (weights["contouring"] * contouring ** 2 + weights["lag"] * lag ** 2
                  + here["block_weight"] * (contouring - here["block_e_lat"]) ** 2
                  + weights["track_slack_linear"] * track_slack

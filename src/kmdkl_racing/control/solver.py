@@ -27,36 +27,46 @@ def _ipopt_options(config: SolverConfig, warm: bool) -> Dict:
     options = {
         "print_time": False,
         "error_on_fail": False,
+        "calc_lam_p": False,  # parameter sensitivities: an extra evaluation nobody reads
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "ipopt.linear_solver": "mumps",
+        # the KKT matrices are small and well scaled: MUMPS' own scaling and pivot ordering
+        # searches cost more than they save
+        "ipopt.mumps_permuting_scaling": 0,
+        "ipopt.mumps_scaling": 0,
+        "ipopt.mumps_pivot_order": 0,
+        "ipopt.max_soc": 0,
         "ipopt.max_iter": int(config.max_iter),
         "ipopt.max_wall_time": float(config.max_wall_time),
         "ipopt.tol": float(config.tol),
         "ipopt.acceptable_tol": float(config.acceptable_tol),
         "ipopt.acceptable_iter": int(config.acceptable_iter),
+        "ipopt.constr_viol_tol": float(config.constraint_tolerance),
+        "ipopt.acceptable_constr_viol_tol": float(config.constraint_tolerance),
         "ipopt.mu_strategy": "adaptive",
         "ipopt.nlp_scaling_method": "none",
     }
     if warm:
+        push = float(config.warm_start_push)
         options.update({
             "ipopt.warm_start_init_point": "yes",
-            "ipopt.mu_init": float(config.mu_init),
-            "ipopt.warm_start_bound_push": 1e-6,
-            "ipopt.warm_start_slack_bound_push": 1e-6,
-            "ipopt.warm_start_mult_bound_push": 1e-6,
+            "ipopt.warm_start_bound_push": push,
+            "ipopt.warm_start_slack_bound_push": push,
+            "ipopt.warm_start_mult_bound_push": push,
         })
     return options
 
 
 def _fatrop_options(config: SolverConfig, problem: MPCCProblem, warm: bool) -> Dict:
     """fatrop (1.1) through CasADi takes no time cap and no dual warm start: the warm
-    instance differs only by the smaller initial barrier parameter."""
+    instance differs only by starting closer to the bounds of the given primal guess."""
     equality = [bool(lower == upper) for lower, upper in zip(problem.lbg, problem.ubg)]
     fatrop = {"print_level": 0, "max_iter": int(config.max_iter), "tol": float(config.tol),
-              "acceptable_iter": int(config.acceptable_iter)}
+              "acceptable_iter": int(config.acceptable_iter),
+              "constr_viol_tol": float(config.constraint_tolerance)}
     if warm:
-        fatrop.update({"mu_init": float(config.mu_init), "bound_push": 1e-6})
+        fatrop["bound_push"] = float(config.warm_start_push)
     return {"print_time": False, "error_on_fail": False, "structure_detection": "auto",
             "equality": equality, "fatrop": fatrop}
 
