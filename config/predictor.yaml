@@ -30,10 +30,12 @@ training:
                            # policies, no labels); window: independent windows (overlapping
                            # windows of one race then land in train and test alike)
     split: [0.7, 0.15, 0.15]   # train, validation, test fractions
-    max_epochs: 300
+    max_epochs: 150        # KM-DKL: ~2.5 s per epoch on the default datasets on an idle 2-core machine
     patience: 20           # epochs without a better validation NLL before stopping
-    max_minutes: 8.0       # wall-clock cap of the epoch loop
+    max_minutes: 8.5       # wall-clock cap of the epoch loop (keeps a KM-DKL run under 10 min
+                           # on a busy machine; a run it cuts short says so: stopped_by)
     evaluation_windows: 300    # test windows rolled out over the full horizon for the metrics
+    threads: 1             # torch threads: with more, a busy shared machine makes them spin-wait
 
   kmdkl: &gp_model
     batch_size: 512        # D, the mini-batch of L_mll and L_dist

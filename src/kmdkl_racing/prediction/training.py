@@ -84,6 +84,16 @@ def train_model(kind: str, data_dirs: Sequence, out_dir, track: Track, config: O
     config = config if config is not None else load_predictor_config()
     settings = training_settings(kind, config=config)
     settings.update(overrides or {})
+    threads = torch.get_num_threads()
+    torch.set_num_threads(int(settings.get("threads", 1)))
+    try:
+        return _train_and_save(kind, data_dirs, out_dir, track, config, settings, progress)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train_and_save(kind: str, data_dirs: Sequence, out_dir, track: Track, config: dict, settings: dict,
+                    progress: bool) -> dict:
     options = predictor_options(kind, config=config)
     seed = int(settings["seed"])
     torch.manual_seed(seed)
