@@ -8,8 +8,9 @@ world:
   # A collision episode is major if any of these is exceeded (otherwise it is minor):
   major_normal_speed: 0.6   # m/s, approach speed along the contact normal at a contact
   major_depth: 0.05         # m, penetration depth of the footprints at a contact
+  major_off_track: 0.1      # m beyond the track edge that a car reaches within major_window (pushed off)
   major_heading_error: 1.0  # rad, |e_psi| that a car reaches within major_window (spun round)
-  major_window: 1.0         # s after the first contact in which a car spun or pushed off the track counts
+  major_window: 1.0         # s after the first contact in which a car pushed off or spun counts
 
 race:
   laps: 3                   # the race ends after the EV's laps ...

@@ -133,20 +133,40 @@ def test_fast_rear_end_is_major(track, vehicle_params):
     world = run_world(track, vehicle_params, car(0.3, 0, v_lon=1.8), car(0.8, 0.0, v_lon=0.2), 0.5)
     assert len(world.episodes) == 1
     episode = world.episodes[0]
-    assert episode.major and any("normal speed" in r for r in episode.reasons)
+    assert episode.major and episode.reasons == ["approach speed above 0.60 m/s"]
     assert world.has_major_collision()
 
 
-def test_push_off_the_track_is_major_even_when_slow(track, vehicle_params):
-    # The OV stands 2 cm inside the left edge; the EV drives into its side at 0.4 m/s and pushes.
+def push_sideways(track, vehicle_params, force, config=WorldConfig()):
+    """The OV stands 2 cm inside the left edge; the EV drives into its side at 0.4 m/s and pushes for 1 s."""
     edge = track.width / 2.0
     ov = car(1.2, edge - 0.02, 0.0)
     ev = car(1.2, edge - 0.02 - WIDTH / 2 - LENGTH / 2 - 0.01, np.pi / 2, v_lon=0.4)
-    world = run_world(track, vehicle_params, ev, ov, 0.5, ev_command=(2.0, 0.0))
+    world = run_world(track, vehicle_params, ev, ov, 1.0, config, ev_command=(force, 0.0))
     assert len(world.episodes) == 1
-    episode = world.episodes[0]
-    assert episode.max_normal_speed < world.config.major_normal_speed
-    assert episode.major and episode.reasons == ["ov pushed off the track"]
+    assert world.episodes[0].max_normal_speed < world.config.major_normal_speed
+    return world, world.frenet("ov")[1] - edge
+
+
+def test_push_off_the_track_is_major_even_when_slow(track, vehicle_params):
+    world, beyond_edge = push_sideways(track, vehicle_params, 5.0, WorldConfig(major_off_track=0.05))
+    assert beyond_edge > 0.05
+    assert world.episodes[0].reasons == ["ov pushed off the track"]
+
+
+def test_a_nudge_just_over_the_edge_is_minor(track, vehicle_params):
+    world, beyond_edge = push_sideways(track, vehicle_params, 1.0)
+    assert 0.0 < beyond_edge < world.config.major_off_track
+    assert world.left_track("ov") and world.episodes[0].severity == "minor"
+
+
+def test_a_car_turned_beyond_the_heading_threshold_after_contact_is_major(track, vehicle_params):
+    # An off-centre tap at 0.5 m/s turns the standing OV by ~0.1 rad: major only for a 0.08 rad threshold.
+    ev, ov = car(0.3, 0.0, v_lon=0.5), car(0.7, 0.15)
+    assert run_world(track, vehicle_params, ev, ov, 1.0).episodes[0].severity == "minor"
+    world = run_world(track, vehicle_params, ev, ov, 1.0, WorldConfig(major_heading_error=0.08))
+    assert len(world.episodes) == 1 and world.episodes[0].max_normal_speed < world.config.major_normal_speed
+    assert world.episodes[0].reasons == ["ov spun round"]
 
 
 def test_thresholds_come_from_the_config(track, vehicle_params):

@@ -21,8 +21,9 @@ a collision, classified as exactly one of:
         any contact of the episode (a crash, not a nudge);
     (b) the penetration depth exceeds `major_depth` (m) at any contact;
     (c) within `major_window` s after the episode's first contact, a car of the pair that
-        was on the track at that contact leaves it, or a car whose |e_psi| was at most
-        `major_heading_error` rad at that contact exceeds it (pushed off or spun round);
+        was on the track at that contact gets more than `major_off_track` m beyond the track
+        edge, or a car whose |e_psi| was at most `major_heading_error` rad at that contact
+        exceeds it (pushed off or spun round);
 - **minor** otherwise (any other contact, touching included).
 """
 import itertools
@@ -47,6 +48,7 @@ class WorldConfig:
     contact_gap: float = 0.5          # s without contact that separates two episodes
     major_normal_speed: float = 0.6   # m/s
     major_depth: float = 0.05         # m
+    major_off_track: float = 0.1      # m beyond the track edge
     major_heading_error: float = 1.0  # rad
     major_window: float = 1.0         # s
 
@@ -102,6 +104,7 @@ class ContactEpisode:
 
     @property
     def major(self) -> bool:
+        """Major once any criterion of the module docstring held; `reasons` names each one once."""
         return bool(self.reasons)
 
     @property
@@ -271,17 +274,18 @@ class World:
         episode.max_normal_speed = max(episode.max_normal_speed, contact.normal_speed)
         episode.max_depth = max(episode.max_depth, contact.depth)
         if contact.normal_speed > self.config.major_normal_speed:
-            episode.add_reason("normal speed %.2f m/s" % contact.normal_speed)
+            episode.add_reason("approach speed above %.2f m/s" % self.config.major_normal_speed)
         if contact.depth > self.config.major_depth:
-            episode.add_reason("penetration %.3f m" % contact.depth)
+            episode.add_reason("penetration above %.3f m" % self.config.major_depth)
 
     def _assess_open_episodes(self) -> None:
         for episode in self.episodes:
             if self.time - episode.start_time > self.config.major_window + 1e-9:
                 continue
             for name in episode.cars:
-                if episode.on_track_at_start[name] and self.off_track(name):
+                beyond_edge = abs(self._cars[name].frenet[1]) - self.track.width / 2.0
+                if episode.on_track_at_start[name] and beyond_edge > self.config.major_off_track:
                     episode.add_reason("%s pushed off the track" % name)
                 heading_error = abs(self._cars[name].frenet[2])
                 if episode.heading_ok_at_start[name] and heading_error > self.config.major_heading_error:
-                    episode.add_reason("%s spun (|e_psi| %.2f rad)" % (name, heading_error))
+                    episode.add_reason("%s spun round" % name)
