@@ -208,8 +208,12 @@ class Racer:
             self._built[key] = build()
         return self._built[key]
 
+    @staticmethod
+    def _track_path(config: RaceConfig) -> str:
+        return config.track_path or str(default_track_path())
+
     def track(self, config: RaceConfig) -> Track:
-        path = config.track_path or str(default_track_path())
+        path = self._track_path(config)
         return self._get(("track", path), lambda: Track.from_yaml(path))
 
     def _params(self) -> VehicleParams:
@@ -229,12 +233,12 @@ class Racer:
                 mpcc = replace(mpcc, solver=replace(mpcc.solver, max_wall_time=float(config.solver_time_limit)))
             return MPCCController(track, self._params(), mpcc)
 
-        return self._get(("mpcc", track.name, file_name, config.solver_time_limit), build)
+        return self._get(("mpcc", self._track_path(config), file_name, config.solver_time_limit), build)
 
     def _predictor(self, config: RaceConfig) -> GuardedPredictor:
         track = self.track(config)
         options = json.dumps(config.predictor_options, sort_keys=True, default=str)
-        return self._get(("predictor", track.name, config.predictor, options), lambda: GuardedPredictor(
+        return self._get(("predictor", self._track_path(config), config.predictor, options), lambda: GuardedPredictor(
             create_predictor(config.predictor, track, config.predictor_options), track))
 
     # ------------------------------------------------------------------ the race
