@@ -12,7 +12,7 @@ progress_rate_max: 2.5  # m/s, bound on the progress rate v_t (above the speed l
 cost:
   contouring: 5.0       # Qc
   lag: 500.0            # Ql
-  progress: 200.0       # Q_theta (q_s), per m/s of progress rate at every stage
+  progress: 200.0       # Q_theta (q_s), per metre of progress over the horizon
   force: 0.0            # R_u on F_xx^2, N^-2
   steering: 1.0         # R_u on delta^2, rad^-2
   force_rate: 0.02      # R_d on (dF/dt)^2, (N/s)^-2
@@ -37,8 +37,8 @@ solver:
   compile: true
   compiler: gcc
   compiler_flags: [-O1]
-  max_iter: 30          # iteration cap per solve
-  max_wall_time: 0.045  # s, time cap per solve (Ipopt)
+  max_iter: 40          # iteration cap per solve
+  max_wall_time: 0.040  # s, time cap per solve (Ipopt); leaves ~10 ms of the 50 ms budget
   objective_scale: 0.01 # on every weight inside the NLP (keeps the objective O(10))
   tol: 1.0e-3
   acceptable_tol: 0.1

@@ -36,8 +36,8 @@ solver:
   compile: true
   compiler: gcc
   compiler_flags: [-O1]
-  max_iter: 30          # iteration cap per solve
-  max_wall_time: 0.045  # s, time cap per solve (Ipopt)
+  max_iter: 40          # iteration cap per solve
+  max_wall_time: 0.040  # s, time cap per solve (Ipopt); leaves ~10 ms of the 50 ms budget
   objective_scale: 0.01 # on every weight inside the NLP (keeps the objective O(10))
   tol: 1.0e-3
   acceptable_tol: 0.1

@@ -248,6 +248,16 @@ def test_forced_failure_shifts_the_previous_plan(controllers, track):
     assert third.ok, "the controller does not recover after a failure: %s" % third.message
 
 
+def test_a_car_moved_far_from_its_plan_starts_cold(controller, track):
+    ego = controller("ego")
+    assert ego.solve(_state_at(track, 1.0, 0.0, 1.5), stamp=0.0).ok
+    moved = ego.solve(_state_at(track, 10.0, 0.3, 1.0), stamp=0.05)
+    assert moved.ok
+    assert abs(track.gap(moved.plan_frenet[0, 0], 10.0)) < 1e-6
+    lead = track.gap(track.wrap(moved.plan_progress), moved.plan_frenet[:, 0])
+    assert np.max(np.abs(lead)) < 0.3, "the progress variable does not follow the car: %s" % lead
+
+
 @pytest.mark.parametrize("state", [np.full(6, np.nan), np.zeros(4), "not a state"])
 def test_bad_state_takes_the_fallback_without_raising(controller, state):
     result = controller("ego").solve(state, stamp=0.0)

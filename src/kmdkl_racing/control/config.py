@@ -24,7 +24,9 @@ class CostWeights:
     """Weights of the objective of eq. (1).
 
     contouring, lag: Qc, Ql on the contouring and lag errors (m^-2).
-    progress: q_s (Q_theta), the reward per m/s of progress rate at every stage.
+    progress: q_s (Q_theta), the reward per metre of progress over the horizon, i.e.
+        q_s Ts v_k at every stage (Liniger et al.; a reward per m/s at every stage would let
+        the last stages' progress run metres ahead of the car).
     force, steering: input-magnitude weights R_u on F_xx^2 (N^-2) and delta^2 (rad^-2).
     force_rate, steering_rate: input-rate weights R_d, R_delta on ((u_t - u_{t-1}) / Ts)^2,
         rates in N/s and rad/s so that the weights do not depend on the step length.

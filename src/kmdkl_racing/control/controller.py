@@ -15,6 +15,7 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 
+from ..errors import InputError
 from ..prediction.base import TrajectoryDistribution, align_plan
 from ..track import Track
 from ..vehicle import NU, NX, VehicleParams
@@ -32,6 +33,7 @@ ROLLOUT_LOOKAHEAD_MIN = 0.4    # m
 ROLLOUT_SPEED_FRACTION = 0.8   # of the speed limit
 ROLLOUT_SPEED_TIME = 0.5       # s, time constant of the speed loop
 BRAKING_SHARE = 0.8            # of the maximum deceleration assumed when relaxing the speed bound
+JUMP_DISTANCE = 1.0            # m between the car and its last plan beyond which the plan is dropped
 
 
 @dataclass
@@ -146,6 +148,10 @@ class MPCCController:
         self.track = track
         self.params = vehicle_params
         self.config = config
+        reach = config.horizon * config.dt * config.progress_rate_max
+        if reach >= track.length:
+            raise InputError("MPCC %s: a plan may reach %.1f m ahead (horizon x dt x progress_rate_max), more "
+                             "than the %.1f m lap the centreline covers" % (config.name, reach, track.length))
         self.problem = MPCCProblem(track, vehicle_params, config.horizon, config.dt, config.substeps,
                                    config.obstacle.disks)
         self._warm_solver, self._cold_solver = build_solvers(self.problem, config.solver)
@@ -218,7 +224,8 @@ class MPCCController:
         residual = self.problem.dynamics_residual(g)
         if stats.get("success", False):
             return True, status
-        capped = stats.get("unified_return_status") == "SOLVER_RET_LIMITED"
+        capped = (stats.get("unified_return_status") == "SOLVER_RET_LIMITED"
+                  or int(stats.get("iter_count", 0)) >= self.config.solver.max_iter)
         if capped and residual <= self.config.solver.constraint_tolerance:
             return True, "%s: capped, iterate used (dynamics residual %.1e)" % (status, residual)
         return False, "%s (dynamics residual %.1e)" % (status, residual)
@@ -231,6 +238,10 @@ class MPCCController:
         problem = self.problem
         elapsed = None if self._previous is None else stamp - self._previous.stamp
         guess = self._shifted(elapsed)
+        if guess is not None and np.hypot(*(guess.w[problem.state_index[0, :2]] - state[:2])) > JUMP_DISTANCE:
+            LOG.info("MPCC %s: the car is %.2f m from where the last plan put it; starting cold",
+                     self.config.name, np.hypot(*(guess.w[problem.state_index[0, :2]] - state[:2])))
+            guess = None
         near_s = None
         if guess is not None:
             near_s = self.track.wrap(guess.w[problem.index["progress"][0]])

@@ -194,7 +194,7 @@ class MPCCProblem:
             change = (control - x[NX + 1:]) / dt
             cost += (weights["force"] * control[0] ** 2 + weights["steering"] * control[1] ** 2
                      + weights["force_rate"] * change[0] ** 2 + weights["steering_rate"] * change[1] ** 2
-                     - weights["progress"] * rate)
+                     - weights["progress"] * dt * rate)
 
         track_slack, obstacle_slack = z[-2], z[-1]
         bound = q[len(WEIGHT_NAMES)]
