@@ -113,11 +113,11 @@ def test_compiled_library_is_built_once_per_key(monkeypatch, tmp_path):
 
 def test_concurrent_builds_leave_one_valid_library(monkeypatch, tmp_path):
     monkeypatch.setenv("KMDKL_RACING_CACHE", str(tmp_path))
-    results, errors = [], []
+    results, errors, calls = [], [], []
 
     def build():
         try:
-            results.append(cache.compiled_library("tiny", {"n": 3}, _tiny_source([]), "gcc", ["-O0"]))
+            results.append(cache.compiled_library("tiny", {"n": 3}, _tiny_source(calls), "gcc", ["-O0"]))
         except Exception as error:  # collected and asserted below
             errors.append(error)
 
@@ -127,6 +127,7 @@ def test_concurrent_builds_leave_one_valid_library(monkeypatch, tmp_path):
     for thread in threads:
         thread.join()
     assert not errors
+    assert len(calls) == 1, "the builders did not wait for the first one"
     assert len(set(results)) == 1 and results[0].is_file()
     assert os.path.getsize(str(results[0])) > 0
 

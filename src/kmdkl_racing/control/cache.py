@@ -2,11 +2,13 @@
 
 The directory is `$KMDKL_RACING_CACHE`, else `$XDG_CACHE_HOME/kmdkl_racing`, else
 `~/.cache/kmdkl_racing`; each problem structure gets a sub-directory named by a hash of
-everything that goes into the generated code. Several processes may build the same
-library at once (parallel data generation, pytest-xdist): each compiles under a private
-temporary name and renames the result into place, which is atomic on POSIX, so a reader
-never loads a half-written library and the last writer simply replaces an identical file.
+everything that goes into the generated code. Several processes may need the same
+library at once (parallel data generation, pytest-xdist): an exclusive lock on a file in
+that directory lets the first compile while the others wait and then load its result, and
+the library is compiled under a private temporary name and renamed into place (atomic on
+POSIX), so nobody ever loads a half-written file, even after a crash mid-compile.
 """
+import fcntl
 import hashlib
 import json
 import logging
@@ -52,9 +54,19 @@ def compiled_library(name: str, key: Dict, write_source: Callable[[Path], None],
     if library.is_file():
         return library
     directory.mkdir(parents=True, exist_ok=True)
+    with open(str(directory / ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not library.is_file():
+            _compile(name, key, write_source, compiler, flags, directory, library)
+    return library
+
+
+def _compile(name: str, key: Dict, write_source: Callable[[Path], None], compiler: str, flags: Sequence[str],
+             directory: Path, library: Path) -> None:
     if shutil.which(compiler) is None:
         raise InputError("C compiler %r not found: install it or set solver.compile: false in the MPCC config"
                          % compiler)
+    LOG.warning("compiling %s for this problem structure (once; cached in %s)", name, directory)
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(dir=str(directory), prefix="build-") as scratch:
         scratch_path = Path(scratch)
@@ -72,4 +84,3 @@ def compiled_library(name: str, key: Dict, write_source: Callable[[Path], None],
         os.replace(str(scratch_path / "key.json"), str(directory / "key.json"))
         os.replace(str(output), str(library))
     LOG.info("compiled %s in %.1f s into %s", name, time.perf_counter() - started, library)
-    return library

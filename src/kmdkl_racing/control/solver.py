@@ -5,6 +5,7 @@ from the given primal and dual guess (Ipopt's warm_start_init_point, a small ini
 barrier parameter) and a *cold* one with Ipopt's default start, for the first call after
 a reset or a failure, when no dual guess exists.
 """
+import hashlib
 import os
 import platform
 import sys
@@ -13,6 +14,8 @@ from typing import Dict, Tuple
 
 import casadi as ca
 
+from .. import track as track_module
+from .. import vehicle as vehicle_module
 from . import problem as problem_module
 from .cache import compiled_library
 from .config import SolverConfig
@@ -78,9 +81,11 @@ def solver_options(config: SolverConfig, problem: MPCCProblem, warm: bool) -> Di
 
 
 def structure_description(problem: MPCCProblem, config: SolverConfig) -> Dict:
-    """Everything the generated code depends on: hashed into the cache directory name."""
+    """Everything the generated code depends on (the sources of the formulation, the vehicle
+    model and the track geometry included): hashed into the cache directory name."""
     return {
-        "formulation": Path(problem_module.__file__).read_text(),
+        "sources_sha256": {module.__name__: hashlib.sha256(Path(module.__file__).read_bytes()).hexdigest()
+                           for module in (problem_module, vehicle_module, track_module)},
         "casadi": ca.__version__,
         "python": "%d.%d" % sys.version_info[:2],
         "machine": platform.machine(),
