@@ -242,6 +242,8 @@ def test_forced_failure_shifts_the_previous_plan(controllers, track):
         ego.config = normal
     assert second.status == "fallback"
     np.testing.assert_allclose(second.plan_states[1:-1], first.plan_states[2:], atol=1e-9)
+    beyond = ego.problem.model.step(first.plan_states[-1], first.plan_inputs[-1])
+    np.testing.assert_allclose(second.plan_states[-1], beyond, atol=1e-9)
     assert second.command[1] == pytest.approx(first.plan_inputs[1, 1])
     assert second.command[0] == pytest.approx(min(first.plan_inputs[1, 0], normal.fallback.max_force))
     third = ego.solve(second.plan_states[1], stamp=2 * normal.dt)

@@ -120,12 +120,12 @@ class _StageGroups:
         """`vector` with every entry advanced by `shift` stages along its own stages.
 
         Linear interpolation between stages; past an entry's last stage it moves towards
-        `beyond[index of that last entry]` where that is given (not NaN), else it is held.
+        `beyond[index of that last entry]`, or is held without `beyond`.
         """
         shifted = np.empty_like(vector)
         for indices in self.groups:
             rows = vector[indices]
-            if beyond is not None and not np.any(np.isnan(beyond[indices[-1]])):
+            if beyond is not None:
                 rows = np.vstack([rows, beyond[indices[-1]]])
             shifted[indices] = _shift_rows(rows, shift)[:indices.shape[0]]
         return shifted
@@ -276,10 +276,10 @@ class MPCCController:
         return guess
 
     def _beyond_plan(self, w: np.ndarray) -> np.ndarray:
-        """The state one step past the plan's end (inputs held, model stepped), placed at
-        the indices of the last stage's state; NaN elsewhere (those entries are held)."""
+        """Every variable one stage past its last one: the state stepped by the model under
+        the held last input, everything else (inputs, slacks) held."""
         problem, n = self.problem, self.config.horizon
-        beyond = np.full(w.shape, np.nan)
+        beyond = w.copy()
         last_input = w[problem.input_index[n - 1]]
         state = problem.state_index[n]
         beyond[state] = problem.model.step(w[state], last_input)
