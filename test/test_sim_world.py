@@ -40,6 +40,19 @@ def test_progress_is_continuous_across_the_lap_line_and_laps_count_from_the_star
     assert not world.left_track("ev")
 
 
+def test_cutting_across_an_arc_centre_gains_no_progress(track, vehicle_params):
+    # The tight right-hander's centre is at (0, 3); a car driving straight through it from the
+    # straight before it has Frenet s jumping by ~1.6 m in one step.
+    world = World(track, vehicle_params)
+    world.reset({"ev": np.array([0.3, 2.5, np.arctan2(0.5, -0.3), 1.0, 0.0, 0.0])})
+    start = world.progress("ev")
+    s_start = world.frenet("ev")[0]
+    world.advance(1.2)
+    assert world.left_track("ev")
+    assert track.gap(world.frenet("ev")[0], s_start) > 1.8  # where the projection puts it
+    assert world.progress("ev") - start < 1.2  # no more than it drove
+
+
 def test_a_car_driving_off_the_edge_is_flagged_for_good(track, vehicle_params):
     world = World(track, vehicle_params)
     world.reset({"ev": place(track, 0.3, e_lat=0.6, e_psi=0.5, v_lon=1.0)})

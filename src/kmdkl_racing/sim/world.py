@@ -8,6 +8,10 @@ and keeps a list of contact episodes.
 Laps: a car's `progress` is its unwrapped centreline progress, continuous across the lap
 line (s = 0); it has completed `laps` laps once it has advanced that many track lengths
 past its starting progress, so cars starting at different places race equal distances.
+Progress grows by the change of the projected s each step, but never by more than a car on
+the track could make in that step (speed x dt / (1 - |curvature|max x W/2)): a car far
+off the track near an arc's centre, where the Frenet projection is singular and s jumps,
+gains nothing by cutting across (its progress then trails its s by the jump).
 
 Track bounds: a car is off the track while its centre of gravity is farther than half the
 track width from the centreline (|e_lat| > W/2, the paper's X_track).
@@ -142,6 +146,8 @@ class World:
         self.params = params
         self.config = config
         self.model = VehicleModel(params, dt=config.dt, substeps=config.substeps)
+        sharpest = max(abs(segment.curvature) for segment in track.segments)
+        self._progress_gain = 1.0 / (1.0 - sharpest * track.width / 2.0)
         self.time = 0.0
         self.steps = 0
         self.episodes: List[ContactEpisode] = []
@@ -256,7 +262,8 @@ class World:
         previous = np.array([self._cars[n].frenet[0] for n in names])
         for name, frenet, s_before in zip(names, self._project(states, previous), previous):
             car = self._cars[name]
-            car.progress += float(self.track.gap(frenet[0], s_before))
+            limit = self._progress_gain * (np.hypot(car.state[3], car.state[4]) + 0.1) * self.config.dt
+            car.progress += float(np.clip(self.track.gap(frenet[0], s_before), -limit, limit))
             car.frenet = frenet
             car.left_track = car.left_track or self.off_track(name)
 
