@@ -267,6 +267,14 @@ def test_bad_state_takes_the_fallback_without_raising(controller, state):
     assert np.all(np.isfinite(result.command))
 
 
+def test_non_finite_opponent_takes_the_fallback(controller, track):
+    ego = controller("ego")
+    broken = _straight_line(track, 2.0, 0.0, 1.0, stamp=0.0)
+    broken.xy_mean[3, 0] = np.nan
+    result = ego.solve(_state_at(track, 1.0, 0.0, 1.5), broken, stamp=0.0)
+    assert result.status == "fallback" and "not finite" in result.message
+
+
 def test_shift_rows_interpolates_and_holds_the_end():
     rows = np.arange(4.0)[:, None] * np.array([[1.0, 10.0]])
     np.testing.assert_allclose(_shift_rows(rows, 0.0), rows)

@@ -180,6 +180,8 @@ class MPCCController:
             return self._fallback(None, stamp, started, "state is not a 6-vector: %s" % error)
         if not np.all(np.isfinite(state)):
             return self._fallback(None, stamp, started, "state is not finite: %s" % state)
+        if opponent is not None and not _finite_distribution(opponent):
+            return self._fallback(state, stamp, started, "the other car's distribution is not finite")
         try:
             return self._solve(state, opponent, float(stamp), started)
         except Exception as error:  # the control loop must get a command whatever went wrong
@@ -430,6 +432,16 @@ class MPCCController:
         guess, _ = self._initial_guess(state, stamp)
         self._previous = _Previous(stamp, state, _Guess(guess.w))
         return self._result(state, guess.w, "fallback", reason, started, iterations, stamp)
+
+
+def _finite_distribution(distribution: TrajectoryDistribution) -> bool:
+    """Whether every number the controller reads from a distribution is finite."""
+    try:
+        arrays = (distribution.frenet_mean, distribution.xy_mean, distribution.psi, distribution.xy_cov,
+                  distribution.stamp, distribution.dt)
+        return all(np.all(np.isfinite(np.asarray(values, dtype=float))) for values in arrays)
+    except (TypeError, ValueError, AttributeError):
+        return False
 
 
 def ellipse_semi_axes(params: VehicleParams, obstacle: ObstacleConfig, disk_radius: float, var_along,
