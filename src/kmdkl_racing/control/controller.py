@@ -458,18 +458,15 @@ def ellipse_semi_axes(params: VehicleParams, obstacle: ObstacleConfig, disk_radi
             nominal_b + inflation + obstacle.k_sigma * np.sqrt(var_across))
 
 
-def _interpolate(times: np.ndarray, source_times: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Linear interpolation in time with linear extrapolation beyond both ends."""
-    if source_times.size == 1:
-        return np.full(times.shape, values[0])
-    inside = np.interp(times, source_times, values)
-    first_slope = (values[1] - values[0]) / (source_times[1] - source_times[0])
-    last_slope = (values[-1] - values[-2]) / (source_times[-1] - source_times[-2])
-    before = times < source_times[0]
-    after = times > source_times[-1]
-    inside[before] = values[0] + first_slope * (times[before] - source_times[0])
-    inside[after] = values[-1] + last_slope * (times[after] - source_times[-1])
-    return inside
+def _resample(values: np.ndarray, position: np.ndarray, extrapolate: bool) -> np.ndarray:
+    """Rows of `values` (M x C, equally spaced) at fractional row `position` (N,): linear
+    interpolation, and linear extrapolation past both ends (or the end rows held)."""
+    if values.shape[0] == 1:
+        return np.repeat(values, position.size, axis=0)
+    where = position if extrapolate else np.clip(position, 0.0, values.shape[0] - 1.0)
+    low = np.clip(np.floor(where).astype(int), 0, values.shape[0] - 2)
+    fraction = (where - low)[:, None]
+    return (1.0 - fraction) * values[low] + fraction * values[low + 1]
 
 
 def opponent_at_stages(track: Track, opponent: TrajectoryDistribution, stamp: float, dt: float,
@@ -481,19 +478,16 @@ def opponent_at_stages(track: Track, opponent: TrajectoryDistribution, stamp: fl
     interpolated (extrapolated linearly past the prediction's ends), covariances
     interpolated and held constant beyond.
     """
-    source = opponent.stamp + opponent.dt * np.arange(1, opponent.horizon + 1)
-    times = stamp + dt * np.arange(1, horizon + 1)
+    # fractional index into the prediction's steps 1..M of each of our stage times
+    position = (stamp + dt * np.arange(1, horizon + 1) - opponent.stamp) / opponent.dt - 1.0
     s_raw = opponent.frenet_mean[:, 0]
     s_unwrapped = s_raw[0] + np.concatenate([[0.0], np.cumsum(track.gap(s_raw[1:], s_raw[:-1]))])
-    psi = _interpolate(times, source, np.unwrap(opponent.psi))
-    cov = np.stack([np.interp(times, source, opponent.xy_cov[:, i, j]) for i, j in ((0, 0), (0, 1), (1, 1))])
+    poses = _resample(np.column_stack([opponent.xy_mean, np.unwrap(opponent.psi), s_unwrapped,
+                                       opponent.frenet_mean[:, 1]]), position, extrapolate=True)
+    cov = _resample(opponent.xy_cov.reshape(-1, 4)[:, [0, 1, 3]], position, extrapolate=False)
+    psi = poses[:, 2]
     cos_psi, sin_psi = np.cos(psi), np.sin(psi)
-    var_along = cos_psi ** 2 * cov[0] + 2.0 * cos_psi * sin_psi * cov[1] + sin_psi ** 2 * cov[2]
-    var_across = sin_psi ** 2 * cov[0] - 2.0 * cos_psi * sin_psi * cov[1] + cos_psi ** 2 * cov[2]
-    return {"x": _interpolate(times, source, opponent.xy_mean[:, 0]),
-            "y": _interpolate(times, source, opponent.xy_mean[:, 1]),
-            "psi": psi,
-            "s": track.wrap(_interpolate(times, source, s_unwrapped)),
-            "e_lat": _interpolate(times, source, opponent.frenet_mean[:, 1]),
-            "var_along": np.maximum(var_along, 0.0),
-            "var_across": np.maximum(var_across, 0.0)}
+    var_along = cos_psi ** 2 * cov[:, 0] + 2.0 * cos_psi * sin_psi * cov[:, 1] + sin_psi ** 2 * cov[:, 2]
+    var_across = sin_psi ** 2 * cov[:, 0] - 2.0 * cos_psi * sin_psi * cov[:, 1] + cos_psi ** 2 * cov[:, 2]
+    return {"x": poses[:, 0], "y": poses[:, 1], "psi": psi, "s": track.wrap(poses[:, 3]), "e_lat": poses[:, 4],
+            "var_along": np.maximum(var_along, 0.0), "var_across": np.maximum(var_across, 0.0)}
