@@ -240,10 +240,12 @@ class MPCCController:
         problem = self.problem
         elapsed = None if self._previous is None else stamp - self._previous.stamp
         guess = self._shifted(elapsed)
-        if guess is not None and np.hypot(*(guess.w[problem.state_index[0, :2]] - state[:2])) > JUMP_DISTANCE:
-            LOG.info("MPCC %s: the car is %.2f m from where the last plan put it; starting cold",
-                     self.config.name, np.hypot(*(guess.w[problem.state_index[0, :2]] - state[:2])))
-            guess = None
+        if guess is not None:
+            moved = float(np.hypot(*(guess.w[problem.state_index[0, :2]] - state[:2])))
+            if moved > JUMP_DISTANCE:
+                LOG.info("MPCC %s: the car is %.2f m from where its last plan put it; starting cold",
+                         self.config.name, moved)
+                guess = None
         near_s = None
         if guess is not None:
             near_s = self.track.wrap(guess.w[problem.index["progress"][0]])
