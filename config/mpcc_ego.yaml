@@ -15,8 +15,8 @@ cost:
   progress: 200.0       # Q_theta (q_s), per metre of progress over the horizon
   force: 0.0            # R_u on F_xx^2, N^-2
   steering: 1.0         # R_u on delta^2, rad^-2
-  force_rate: 0.02      # R_d on (dF/dt)^2, (N/s)^-2
-  steering_rate: 0.2    # R_delta on (ddelta/dt)^2, (rad/s)^-2
+  force_rate: 2.0       # R_d on (F_k - F_{k-1})^2, N^-2
+  steering_rate: 20.0   # R_delta on (delta_k - delta_{k-1})^2, rad^-2
 track_bounds:
   margin: 0.15          # m kept between the CG and the edge: half the car's diagonal footprint
   slack_linear: 2000.0

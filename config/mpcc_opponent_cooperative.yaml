@@ -14,8 +14,8 @@ cost:
   progress: 200.0
   force: 0.0
   steering: 1.0
-  force_rate: 0.02
-  steering_rate: 0.2
+  force_rate: 2.0
+  steering_rate: 20.0
 track_bounds:
   margin: 0.15
   slack_linear: 2000.0

@@ -40,6 +40,7 @@ def test_policies_follow_the_design():
                                         for policy in ("aggressive", "passive", "cooperative"))
     assert (ego.speed_limit, aggressive.speed_limit) == (1.9, 1.6)
     assert (ego.cost.contouring, ego.cost.lag, ego.cost.progress) == (5.0, 500.0, 200.0)
+    assert (ego.cost.force_rate, ego.cost.steering_rate) == (2.0, 20.0)
     assert ego.blocking.weight == 0.0 and ego.obstacle.enabled
     assert aggressive.blocking.weight == 500.0 and aggressive.obstacle.enabled
     assert passive.blocking.weight == 0.0 and not passive.obstacle.enabled and passive.cost.contouring == 300.0

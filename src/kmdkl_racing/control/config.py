@@ -28,8 +28,8 @@ class CostWeights:
         q_s Ts v_k at every stage (Liniger et al.; a reward per m/s at every stage would let
         the last stages' progress run metres ahead of the car).
     force, steering: input-magnitude weights R_u on F_xx^2 (N^-2) and delta^2 (rad^-2).
-    force_rate, steering_rate: input-rate weights R_d, R_delta on ((u_t - u_{t-1}) / Ts)^2,
-        rates in N/s and rad/s so that the weights do not depend on the step length.
+    force_rate, steering_rate: input-rate weights R_d, R_delta on the change of the input
+        from one step to the next, (u_t - u_{t-1})^2 (N^-2, rad^-2), u_{-1} the last command.
     """
 
     contouring: float

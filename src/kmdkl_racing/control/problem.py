@@ -191,7 +191,7 @@ class MPCCProblem:
         if kind == "middle":
             control, rate = z[NS:NS + NU], z[NS + NU]
             next_state = ca.vertcat(self.model.discrete(x[:NX], control), x[NX] + dt * rate, control)
-            change = (control - x[NX + 1:]) / dt
+            change = control - x[NX + 1:]
             cost += (weights["force"] * control[0] ** 2 + weights["steering"] * control[1] ** 2
                      + weights["force_rate"] * change[0] ** 2 + weights["steering_rate"] * change[1] ** 2
                      - weights["progress"] * dt * rate)
