@@ -1,9 +1,13 @@
 """Build the CasADi NLP solver of an `MPCCProblem`: generated C code, compiled once, cached.
 
 Two solver instances are made from the same compiled library: a *warm* one that starts
-from the given primal and dual guess (Ipopt's warm_start_init_point, a small initial
-barrier parameter) and a *cold* one with Ipopt's default start, for the first call after
-a reset or a failure, when no dual guess exists.
+from the given primal and dual guess (Ipopt's warm_start_init_point, pushed
+`warm_start_push` off the bounds) and a *cold* one with Ipopt's default start, for the
+first call after a reset or a failure, when no dual guess exists.
+
+Ipopt runs with MUMPS (the only linear solver CasADi's wheel ships), the adaptive barrier
+strategy and no NLP scaling: the objective is scaled by `objective_scale` in the weights
+instead, which also holds for fatrop.
 """
 import hashlib
 import os
