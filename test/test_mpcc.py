@@ -86,6 +86,13 @@ def test_ego_laps_alone_near_its_speed_limit_within_bounds(controller, track, mo
     assert np.mean([r.ok for r in results]) >= 0.99
 
 
+def test_ego_starts_from_standstill(controller, track, model):
+    """Low speed is where the tyre model is stiffest and blends into the kinematic one."""
+    states, results = _drive(controller("ego"), model, _state_at(track, 3.0, 0.5, 0.0), 1.5)
+    assert all(r.ok for r in results)
+    assert states[20, 3] > 1.5
+
+
 def test_result_fields_are_consistent(controller, track):
     ego = controller("ego")
     state = _state_at(track, 1.0, 0.1, 1.2)
