@@ -9,9 +9,11 @@ import torch
 import torch.nn.functional as F
 
 from kmdkl_racing.errors import InputError
+from kmdkl_racing.paths import config_path
 from kmdkl_racing.prediction.base import InteractionHistory
 from kmdkl_racing.prediction.dkl import GPDynamicsModel
 from kmdkl_racing.prediction.fast import FastPredictive
+from kmdkl_racing.prediction.loading import load_gp_model
 from kmdkl_racing.prediction.features import FeatureSpec, interaction_features
 from kmdkl_racing.prediction.normalization import Normalization
 from kmdkl_racing.prediction.registry import create_predictor
@@ -285,3 +287,33 @@ def test_bad_model_files_are_refused_with_the_file_named(track, tmp_path):
     old_format = save_random(tmp_path / "old_format")
     rewrite_json(old_format, lambda data: data.update(format=0))
     assert "format 0" in load(old_format)
+
+
+# ---------------------------------------------------------------- the shipped models
+@pytest.mark.parametrize("kind", ["kmdkl", "dkl", "gpr"])
+def test_shipped_model_fast_path_equals_gpytorch(track, kind):
+    model, normalization, spec, metadata = load_gp_model(config_path("models", kind), kind)
+    assert metadata["data"]["track"] == track.name and spec == FeatureSpec()
+    windows = np.stack([interaction_features(track, h.ov_frenet, h.ev_frenet)
+                        for h in (straight_history(track, s) for s in np.linspace(0.0, track.length, 40))])
+    mean, latent_variance = FastPredictive(model, normalization).predict_windows(windows)
+    normalised = torch.as_tensor(normalization.windows(windows))
+    with torch.no_grad():
+        reference = copy.deepcopy(model).double().eval().predictive(normalised)
+        single = model.predictive(normalised.float())
+    variance = latent_variance + FastPredictive(model, normalization).noise
+    assert torch.allclose(mean, reference.mean, atol=1e-9) and torch.allclose(variance, reference.variance, atol=1e-9)
+    # in physical units also within 1e-5 of the float32 model (whose own rounding is ~1e-5 normalised)
+    scale = torch.as_tensor(normalization.y_std)
+    assert torch.all((mean - single.mean.double()).abs() * scale < 1e-5)
+    assert torch.all((variance - single.variance.double()).abs() * scale ** 2 < 1e-5)
+
+
+@pytest.mark.parametrize("kind", ["kmdkl", "dkl", "gpr", "dnn"])
+def test_shipped_models_predict_through_the_registry(track, kind):
+    predictor = create_predictor(kind, track)
+    distribution = predictor.predict(straight_history(track, s_ov=track.segments[1].s_start))
+    assert distribution.predictor == kind and distribution.horizon == 12
+    assert np.all(np.isfinite(distribution.xy_mean)) and np.all(np.linalg.eigvalsh(distribution.xy_cov) > 0.0)
+    # the OV keeps driving forward at about its speed (1.5 m/s over 1.2 s)
+    assert 1.0 < track.gap(distribution.frenet_mean[-1, 0], track.segments[1].s_start) < 3.0
