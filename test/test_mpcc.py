@@ -12,6 +12,7 @@ import pytest
 from kmdkl_racing.control import MPCCConfig, MPCCController, MPCCResult
 from kmdkl_racing.control.controller import _shift_rows, ellipse_semi_axes, opponent_at_stages
 from kmdkl_racing.control.problem import nominal_semi_axes
+from kmdkl_racing.errors import InputError
 from kmdkl_racing.paths import config_path
 from kmdkl_racing.prediction.base import TrajectoryDistribution
 from kmdkl_racing.vehicle import VehicleModel
@@ -84,6 +85,15 @@ def test_ego_laps_alone_near_its_speed_limit_within_bounds(controller, track, mo
     assert np.max(speed) < ego.config.speed_limit + 0.05
     assert np.max(np.abs(e_lat)) < track.width / 2.0 - ego.config.track_bounds.margin + 0.02
     assert np.mean([r.ok for r in results]) >= 0.99
+
+
+def test_speed_limit_is_relaxed_along_a_braking_ramp_when_already_faster(controller, track):
+    ego = controller("ego")
+    result = ego.solve(_state_at(track, 1.0, 0.0, ego.config.speed_limit + 0.5), stamp=0.0)
+    assert result.ok
+    speeds = result.plan_states[1:, 3]
+    assert np.all(np.diff(speeds[:4]) < 0.0), "does not brake towards the limit"
+    assert speeds[-1] < ego.config.speed_limit + 1e-3
 
 
 def test_ego_starts_from_standstill(controller, track, model):
@@ -255,6 +265,24 @@ def test_forced_failure_shifts_the_previous_plan(controllers, track):
     assert second.command[0] == pytest.approx(min(first.plan_inputs[1, 0], normal.fallback.max_force))
     third = ego.solve(second.plan_states[1], stamp=2 * normal.dt)
     assert third.ok, "the controller does not recover after a failure: %s" % third.message
+
+
+def test_numbers_can_change_at_run_time_but_not_the_structure(controllers, track):
+    ego = controllers["ego"]
+    normal = ego.config
+    state = _state_at(track, 1.0, 0.0, 1.0)
+    try:
+        ego.config = dataclasses.replace(normal, speed_limit=1.2)
+        ego.reset()
+        slow = ego.solve(state, stamp=0.0)
+        assert slow.ok and np.max(slow.plan_states[1:, 3]) < 1.2 + 1e-3
+        with pytest.raises(InputError, match="new MPCCController"):
+            ego.config = dataclasses.replace(normal, horizon=10)
+        with pytest.raises(InputError, match="new MPCCController"):
+            ego.config = dataclasses.replace(normal, solver=dataclasses.replace(normal.solver, max_iter=5))
+    finally:
+        ego.config = normal
+        ego.reset()
 
 
 def test_a_car_moved_far_from_its_plan_starts_cold(controller, track):

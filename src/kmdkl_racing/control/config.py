@@ -118,6 +118,12 @@ class SolverConfig:
     warm_start_push: float
     force_failure: bool
 
+    def solver_settings(self) -> Dict[str, Any]:
+        """The settings baked into the solver instances (all but objective_scale and
+        force_failure, which the controller applies itself)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name not in ("objective_scale", "force_failure")}
+
 
 @dataclass(frozen=True)
 class FallbackConfig:

@@ -147,21 +147,41 @@ class MPCCController:
     def __init__(self, track: Track, vehicle_params: VehicleParams, config: MPCCConfig):
         self.track = track
         self.params = vehicle_params
-        self.config = config
-        reach = config.horizon * config.dt * config.progress_rate_max
-        if reach >= track.length:
-            raise InputError("MPCC %s: a plan may reach %.1f m ahead (horizon x dt x progress_rate_max), more "
-                             "than the %.1f m lap the centreline covers" % (config.name, reach, track.length))
+        self._check_reach(config)
         self.problem = MPCCProblem(track, vehicle_params, config.horizon, config.dt, config.substeps,
                                    config.obstacle.disks)
         self._warm_solver, self._cold_solver = build_solvers(self.problem, config.solver)
-        self._weights = self._weight_vector()
-        self._lbx, self._ubx = self._base_bounds()
+        self._config = config
+        self.config = config
         self._variable_groups = _StageGroups(self.problem.variable_table)
         self._constraint_groups = _StageGroups(self.problem.constraint_table)
         self.reset()
 
     # ------------------------------------------------------------------ public API
+    @property
+    def config(self) -> MPCCConfig:
+        return self._config
+
+    @config.setter
+    def config(self, config: MPCCConfig) -> None:
+        """Swap in new numbers (weights, limits, k_sigma, policy terms) at run time; a change
+        of structure (horizon, dt, substeps, disks) or of the solver's settings needs a new
+        controller."""
+        if (config.structure_key() != self._config.structure_key()
+                or config.solver.solver_settings() != self._config.solver.solver_settings()):
+            raise InputError("MPCC %s: a different structure or solver setting needs a new MPCCController"
+                             % config.name)
+        self._check_reach(config)
+        self._config = config
+        self._weights = self._weight_vector()
+        self._lbx, self._ubx = self._base_bounds()
+
+    def _check_reach(self, config: MPCCConfig) -> None:
+        reach = config.horizon * config.dt * config.progress_rate_max
+        if reach >= self.track.length:
+            raise InputError("MPCC %s: a plan may reach %.1f m ahead (horizon x dt x progress_rate_max), more "
+                             "than the %.1f m lap the centreline covers" % (config.name, reach, self.track.length))
+
     def reset(self) -> None:
         """Forget the previous plan, input and progress (new race, or the car was moved)."""
         self._previous: Optional[_Previous] = None
