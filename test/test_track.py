@@ -68,17 +68,20 @@ def test_near_s_keeps_far_points_on_their_own_part_of_the_track(track):
     assert e_near == pytest.approx(1.05)
 
 
-def test_casadi_centerline_matches_numpy(track):
+def test_casadi_centerline_follows_the_exact_geometry_over_two_laps(track):
+    spline = track.casadi_centerline()
+    s = np.linspace(-0.9, 2 * LAP - 0.1, 4001)
+    x, y, heading = track.centerline(track.wrap(s))
+    values = np.array(spline(s.reshape(1, -1))).T  # one column per s: CasADi maps the call
+    assert np.max(np.hypot(values[:, 0] - x, values[:, 1] - y)) < 2e-5
+    assert np.max(np.abs(values[:, 2] - np.cos(heading))) < 0.01
+    assert np.max(np.abs(values[:, 3] - np.sin(heading))) < 0.01
+    joints = np.array([seg.s_start for seg in track.segments])
+    away = np.min(np.abs(track.gap(s[:, None], joints[None, :])), axis=1) > 0.1
+    assert np.max(np.abs(values[away, 2] - np.cos(heading[away]))) < 1e-4
     s_sym = ca.SX.sym("s")
-    pose = ca.Function("pose", [s_sym], list(track.casadi_centerline(s_sym)))
-    kappa = ca.Function("kappa", [s_sym], [track.casadi_curvature(s_sym)])
-    s = np.linspace(-LAP, 2 * LAP, 777)
-    x, y, heading = track.centerline(s)
-    for i, value in enumerate(s):
-        cx, cy, ch = (float(v) for v in pose(value))
-        assert (cx, cy) == pytest.approx((x[i], y[i]), abs=1e-9)
-        assert float(wrap_angle(ch - heading[i])) == pytest.approx(0.0, abs=1e-9)
-        assert float(kappa(value)) == track.curvature(value)
+    second = ca.Function("d2", [s_sym], [ca.jacobian(ca.jacobian(spline(s_sym)[0], s_sym), s_sym)])
+    assert np.isfinite(float(second(2.3)))  # C2 through the first straight/arc joint
 
 
 def test_boundaries_are_half_a_width_from_the_centreline(track):

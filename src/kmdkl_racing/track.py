@@ -1,9 +1,9 @@
 """Track geometry: a closed centreline of straights and circular arcs, and the Frenet frame.
 
 The centreline is piecewise-constant curvature, so every quantity has a closed form. The
-per-segment pose formula (`_segment_pose`) is written once against a small math backend and
-evaluated with numpy (simulator, features, plots) and with CasADi (MPCC), so the two
-cannot drift apart.
+per-segment pose formula (`_segment_pose`) is written once and evaluated with `math`
+(building the segments) and numpy (everything else); the MPCC's CasADi centreline is a
+spline through the same numpy geometry (`casadi_centerline`), so nothing can drift apart.
 """
 import math
 from dataclasses import dataclass
@@ -44,7 +44,7 @@ class Segment:
 
 
 def _segment_pose(segment: Segment, ds, sin, cos):
-    """Centreline pose `ds` metres into `segment`; `sin`/`cos` pick numpy or CasADi."""
+    """Centreline pose `ds` metres into `segment`; `sin`/`cos` pick math (scalars) or numpy."""
     k = segment.curvature
     c0, s0 = math.cos(segment.heading0), math.sin(segment.heading0)
     if k == 0.0:
@@ -233,32 +233,23 @@ class Track:
         return np.clip(ds, 0.0, segment.length)
 
     # ------------------------------------------------------------------ CasADi geometry
-    def casadi_centerline(self, s):
-        """CasADi expressions (x, y, heading) of the centreline at symbolic progress s.
+    def casadi_centerline(self, spacing: float = 0.025):
+        """CasADi Function s -> [x, y, cos(heading), sin(heading)] of the centreline, for the MPCC.
 
-        Same per-segment formula as `centerline`; s is wrapped into the lap first. The
-        heading is continuous within a lap (it is not wrapped into [-pi, pi)).
+        A cubic B-spline through `centerline` samples every `spacing` m over two laps
+        (s in [-1 m, 2 L)), so it is built from the same geometry as everything else and s
+        needs no wrapping inside an NLP (s_0 in [0, L) and a plan never runs a lap ahead).
+        Why not the exact piecewise formula: its curvature jumps at every straight/arc joint,
+        which makes contouring costs only C1 there and Newton steps cycle at a joint; the
+        spline is C2 and within 0.02 mm of the exact centreline (its tangent within 1% next
+        to the joints), and costs one table look-up.
         """
         import casadi
 
-        s_wrapped = s - self.length * casadi.floor(s / self.length)
-        last = self.segments[-1]
-        pose = _segment_pose(last, s_wrapped - last.s_start, casadi.sin, casadi.cos)
-        for segment in reversed(self.segments[:-1]):
-            here = _segment_pose(segment, s_wrapped - segment.s_start, casadi.sin, casadi.cos)
-            inside = s_wrapped < segment.s_end
-            pose = tuple(casadi.if_else(inside, a, b) for a, b in zip(here, pose))
-        return pose
-
-    def casadi_curvature(self, s):
-        """CasADi expression of the piecewise-constant curvature at symbolic progress s."""
-        import casadi
-
-        s_wrapped = s - self.length * casadi.floor(s / self.length)
-        value = self.segments[-1].curvature
-        for segment in reversed(self.segments[:-1]):
-            value = casadi.if_else(s_wrapped < segment.s_end, segment.curvature, value)
-        return value
+        grid = np.arange(-1.0, 2.0 * self.length + spacing, spacing)
+        x, y, heading = self.centerline(self.wrap(grid))
+        values = np.stack([x, y, np.cos(heading), np.sin(heading)], axis=1)
+        return casadi.interpolant("centreline", "bspline", [grid], values.ravel(), {"lookup_mode": ["binary"]})
 
     # ------------------------------------------------------------------ drawing helpers
     def boundaries(self, spacing: float = 0.02) -> Dict[str, np.ndarray]:

@@ -97,24 +97,6 @@ def nominal_semi_axes(params: VehicleParams) -> Tuple[float, float]:
     return math.sqrt(2.0) * params.length / 2.0, math.sqrt(2.0) * params.width / 2.0
 
 
-def centreline_spline(track: Track) -> ca.Function:
-    """s -> [x, y, cos(heading), sin(heading)] of the centreline: a cubic B-spline through
-    `track.centerline` samples every CENTRELINE_SPACING m over two laps (s in [-1 m, 2 L)).
-
-    Why not the exact piecewise centreline (`track.casadi_centerline`): its curvature jumps
-    at every straight/arc joint, so the contouring and lag costs are only C1 there and
-    Newton steps cycle around a stage whose progress sits on a joint (seen as solves stuck
-    at the iteration cap). The spline is C2, within 0.02 mm of the exact centreline (its tangent within 1%, near
-    the joints where the exact one kinks), costs a
-    table look-up instead of evaluating every segment, and covering two laps means s needs
-    no wrapping (floor) inside the NLP: s_0 is in [0, L) and a plan never runs a lap ahead.
-    """
-    grid = np.arange(-1.0, 2.0 * track.length + CENTRELINE_SPACING, CENTRELINE_SPACING)
-    x, y, heading = track.centerline(track.wrap(grid))
-    values = np.stack([x, y, np.cos(heading), np.sin(heading)], axis=1)
-    return ca.interpolant("centreline", "bspline", [grid], values.ravel(), {"lookup_mode": ["binary"]})
-
-
 class MPCCProblem:
     """The NLP (variables, parameters, cost, constraints, derivatives) and its index layout.
 
@@ -135,7 +117,7 @@ class MPCCProblem:
         self.disks = int(disks)
         self.model = VehicleModel(params, dt=dt, substeps=substeps)
         self.disk_offsets, self.disk_radius = disk_offsets(params, self.disks)
-        self.centreline = centreline_spline(track)
+        self.centreline = track.casadi_centerline(CENTRELINE_SPACING)
         n = self.horizon
         self.parameters = Layout([("x0", NX), ("s0", 1), ("u_prev", NU), ("weights", len(WEIGHT_NAMES)),
                                   ("bound", 1)] + [(name, n + 1) for name in STAGE_PARAMETERS])

@@ -43,6 +43,7 @@ from ..paths import config_path, default_track_path
 from ..prediction.base import InteractionHistory, TrajectoryDistribution, align_plan
 from ..prediction.online import GuardedPredictor
 from ..prediction.registry import create_predictor, predictor_names
+from ..timing import summary_ms
 from ..track import Track
 from ..vehicle import VehicleParams
 from .collision import footprint_contact
@@ -185,14 +186,6 @@ def starting_states(track: Track, start: StartConfig, rng: np.random.Generator,
     raise InputError("no starting grid without overlapping cars in %d draws; widen start.gap" % MAX_START_DRAWS)
 
 
-def _percentiles_ms(seconds) -> dict:
-    values = np.asarray(seconds, dtype=float) * 1000.0
-    if values.size == 0:
-        return {"mean": None, "p50": None, "p99": None, "max": None}
-    return {"mean": float(values.mean()), "p50": float(np.percentile(values, 50)),
-            "p99": float(np.percentile(values, 99)), "max": float(values.max())}
-
-
 class Racer:
     """Runs races, keeping the track, controllers and predictors it built for the next race.
 
@@ -331,11 +324,11 @@ class Racer:
             "collisions": episodes,
             "ev_left_track": world.left_track(EV),
             "ov_left_track": world.left_track(OV),
-            "solve_time_ms": _percentiles_ms(log["ev_solve_time"]),
-            "ov_solve_time_ms": _percentiles_ms(log["ov_solve_time"]),
+            "solve_time_ms": summary_ms(log["ev_solve_time"]),
+            "ov_solve_time_ms": summary_ms(log["ov_solve_time"]),
             "ev_fallback_rate": float(np.mean(~log["ev_solve_ok"])) if len(log["t"]) else 0.0,
             "ov_fallback_rate": float(np.mean(~log["ov_solve_ok"])) if len(log["t"]) else 0.0,
-            "prediction_time_ms": _percentiles_ms(log["pred_time"]),
+            "prediction_time_ms": summary_ms(log["pred_time"]),
             "predictions": int(len(log["pred_t"])),
             "predictor_fallbacks": int(np.sum(log["pred_fallback"])),
             "predictor_fallback_reasons": dict(fallback_reasons),
