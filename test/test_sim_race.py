@@ -71,7 +71,7 @@ def test_bad_sim_yaml_is_an_input_error(tmp_path):
     with pytest.raises(InputError, match="lapz"):
         RaceConfig.from_yaml(bad)
     bad.write_text("world: {dt: fast}\n")
-    with pytest.raises(InputError, match="dt must be a float"):
+    with pytest.raises(InputError, match="dt must be a finite number"):
         RaceConfig.from_yaml(bad)
     with pytest.raises(InputError, match="cannot read"):
         RaceConfig.from_yaml(tmp_path / "missing.yaml")

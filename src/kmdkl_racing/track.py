@@ -10,8 +10,8 @@ from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-import yaml
 
+from .config_files import load_yaml
 from .errors import InputError
 
 CLOSURE_POSITION_TOLERANCE = 0.01  # m
@@ -97,14 +97,7 @@ class Track:
     @classmethod
     def from_yaml(cls, path) -> "Track":
         """Load a track from the YAML schema documented in config/tracks/l_shape.yaml."""
-        try:
-            with open(path) as handle:
-                data = yaml.safe_load(handle)
-        except OSError as error:
-            raise TrackError("cannot read track file %s: %s" % (path, error)) from error
-        except yaml.YAMLError as error:
-            raise TrackError("track file %s is not valid YAML: %s" % (path, error)) from error
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(load_yaml(path, "track file", TrackError), source=str(path))
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<dict>") -> "Track":

@@ -19,8 +19,8 @@ from typing import Optional
 
 import casadi as ca
 import numpy as np
-import yaml
 
+from .config_files import load_yaml
 from .errors import InputError
 from .paths import config_path
 
@@ -81,8 +81,7 @@ class VehicleParams:
     @classmethod
     def from_yaml(cls, path=None) -> "VehicleParams":
         path = path or config_path("vehicle.yaml")
-        with open(path) as handle:
-            return cls.from_dict(yaml.safe_load(handle) or {})
+        return cls.from_dict(load_yaml(path, "vehicle parameters") or {})
 
     def to_dict(self) -> dict:
         return asdict(self)

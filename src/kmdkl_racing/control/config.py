@@ -10,8 +10,7 @@ is what `MPCCConfig.structure_key` encodes.
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Dict, Tuple
 
-import yaml
-
+from ..config_files import dataclass_from_dict, load_yaml
 from ..errors import InputError
 
 ROLES = ("ego", "opponent")
@@ -155,24 +154,12 @@ class MPCCConfig:
 
     @classmethod
     def from_yaml(cls, path) -> "MPCCConfig":
-        try:
-            with open(path) as handle:
-                data = yaml.safe_load(handle)
-        except OSError as error:
-            raise InputError("cannot read MPCC config %s: %s" % (path, error)) from error
-        except yaml.YAMLError as error:
-            raise InputError("MPCC config %s is not valid YAML: %s" % (path, error)) from error
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(load_yaml(path, "MPCC config"), source=str(path))
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<dict>") -> "MPCCConfig":
-        """Validate a parsed config; every problem names the file and the key at fault."""
-        sections = {"cost": CostWeights, "track_bounds": TrackBoundsConfig, "obstacle": ObstacleConfig,
-                    "blocking": BlockingConfig, "solver": SolverConfig, "fallback": FallbackConfig}
-        values = _typed_fields(cls, data, source, nested=sections)
-        for key, section in sections.items():
-            values[key] = section(**_typed_fields(section, data[key], "%s: %s" % (source, key)))
-        config = cls(**values)
+        """Validate a parsed config (every key required); every problem names the file and the key."""
+        config = dataclass_from_dict(cls, data, source, required=True)
         config._check(source)
         return config
 
@@ -224,47 +211,3 @@ class MPCCConfig:
         return {"horizon": self.horizon, "dt": self.dt, "substeps": self.substeps,
                 "disks": self.obstacle.disks, "backend": self.solver.backend,
                 "compiler": self.solver.compiler, "compiler_flags": list(self.solver.compiler_flags)}
-
-
-def _typed_fields(cls, data: Any, source: str, nested: Dict[str, type] = None) -> Dict[str, Any]:
-    """The dataclass fields of `cls` from mapping `data`, each checked against its type."""
-    nested = nested or {}
-    if not isinstance(data, dict):
-        raise InputError("%s must be a mapping with keys %s" % (source, [f.name for f in fields(cls)]))
-    known = [f.name for f in fields(cls)]
-    unknown = sorted(set(data) - set(known))
-    missing = [name for name in known if name not in data]
-    if unknown:
-        raise InputError("%s: unknown key(s) %s; known: %s" % (source, unknown, known))
-    if missing:
-        raise InputError("%s: missing key(s) %s" % (source, missing))
-    values = {}
-    for field in fields(cls):
-        if field.name in nested:
-            continue
-        values[field.name] = _convert(data[field.name], field.type, "%s: %s" % (source, field.name))
-    return values
-
-
-def _convert(value: Any, kind: Any, where: str) -> Any:
-    """Check one YAML value against a field type (bool, int, float, str, Tuple[str, ...])."""
-    if kind in (bool, "bool"):
-        if not isinstance(value, bool):
-            raise InputError("%s must be true or false, got %r" % (where, value))
-        return value
-    if kind in (int, "int"):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise InputError("%s must be an integer, got %r" % (where, value))
-        return value
-    if kind in (float, "float"):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value \
-                or value in (float("inf"), float("-inf")):
-            raise InputError("%s must be a finite number, got %r" % (where, value))
-        return float(value)
-    if kind in (str, "str"):
-        if not isinstance(value, str):
-            raise InputError("%s must be a string, got %r" % (where, value))
-        return value
-    if not isinstance(value, list) or not all(isinstance(item, str) for item in value):
-        raise InputError("%s must be a list of strings, got %r" % (where, value))
-    return tuple(value)

@@ -1,10 +1,8 @@
 """Settings of the state estimator (config/estimator.yaml): noise it assumes, timing, gating, smoother."""
-import math
 from dataclasses import asdict, dataclass, fields
 from typing import Optional
 
-import yaml
-
+from ..config_files import dataclass_from_dict, load_yaml
 from ..errors import InputError
 from ..paths import config_path
 
@@ -59,19 +57,11 @@ class EstimatorConfig:
 
     @classmethod
     def from_dict(cls, data: Optional[dict], where: str = "estimator") -> "EstimatorConfig":
-        data = {} if data is None else data
-        if not isinstance(data, dict):
-            raise InputError("%s must be a mapping, got %r" % (where, data))
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(data) - set(known))
-        if unknown:
-            raise InputError("%s: unknown key(s) %s; known: %s" % (where, unknown, sorted(known)))
-        values = {}
-        for key, value in data.items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise InputError("%s: %s must be a finite number >= 0, got %r" % (where, key, value))
-            values[key] = float(value)
-        config = cls(**values)
+        config = dataclass_from_dict(cls, data, where)
+        for field in fields(cls):
+            if getattr(config, field.name) < 0:
+                raise InputError("%s: %s must be a finite number >= 0, got %r"
+                                 % (where, field.name, getattr(config, field.name)))
         for key in ("pose_position_sigma", "pose_heading_sigma", "accel_sigma", "gyro_sigma", "wheel_sigma",
                     "imu_rate", "lag", "node_period", "kinematic_position_sigma", "kinematic_heading_sigma",
                     "yaw_accel_sigma", "no_imu_accel_sigma", "gate_chi2"):
@@ -84,12 +74,7 @@ class EstimatorConfig:
     @classmethod
     def from_yaml(cls, path=None) -> "EstimatorConfig":
         path = path or config_path("estimator.yaml")
-        try:
-            with open(path) as handle:
-                data = yaml.safe_load(handle)
-        except (OSError, yaml.YAMLError) as error:
-            raise InputError("cannot read estimator config %s: %s" % (path, error)) from error
-        return cls.from_dict(data, str(path))
+        return cls.from_dict(load_yaml(path, "estimator config"), str(path))
 
     def to_dict(self) -> dict:
         return asdict(self)

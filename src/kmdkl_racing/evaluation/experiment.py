@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-import yaml
 
+from ..config_files import load_yaml
 from ..errors import InputError
 from ..paths import config_path
 from ..prediction.registry import predictor_names
@@ -51,13 +51,7 @@ class ExperimentConfig:
     @classmethod
     def from_yaml(cls, path=None, quick: bool = False) -> "ExperimentConfig":
         path = Path(path) if path else config_path("experiment.yaml")
-        try:
-            with open(path) as handle:
-                data = yaml.safe_load(handle) or {}
-        except OSError as error:
-            raise InputError("cannot read experiment config %s: %s" % (path, error)) from error
-        except yaml.YAMLError as error:
-            raise InputError("experiment config %s is not valid YAML: %s" % (path, error)) from error
+        data = load_yaml(path, "experiment config") or {}
         try:
             unseen = data.get("unseen", {})
             config = cls(

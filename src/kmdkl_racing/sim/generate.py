@@ -10,8 +10,7 @@ import time
 from dataclasses import replace
 from typing import Dict, List, Optional, Tuple
 
-import yaml
-
+from ..config_files import load_yaml
 from ..data.dataset import RACE_ARRAYS, RaceRecord, load_windows, write_dataset
 from ..errors import InputError
 from ..paths import config_path
@@ -27,11 +26,7 @@ PRESET_KEYS = ("races", "laps", "seed")
 def dataset_presets(path=None) -> Dict[str, dict]:
     """config/datasets.yaml: policy -> {races, laps, seed} of the default training datasets."""
     path = path or config_path("datasets.yaml")
-    try:
-        with open(path) as handle:
-            data = yaml.safe_load(handle) or {}
-    except (OSError, yaml.YAMLError) as error:
-        raise InputError("cannot read dataset presets %s: %s" % (path, error)) from error
+    data = load_yaml(path, "dataset presets") or {}
     presets = data.get("datasets")
     if not isinstance(presets, dict):
         raise InputError("%s: expected a mapping 'datasets: {policy: {races, laps, seed}}'" % path)

@@ -36,8 +36,8 @@ from pathlib import Path
 from typing import Dict, List, Optional, Tuple
 
 import numpy as np
-import yaml
 
+from ..config_files import dataclass_from_dict, load_yaml
 from ..errors import InputError
 from ..paths import config_path, default_track_path
 from ..prediction.base import InteractionHistory, TrajectoryDistribution, align_plan
@@ -48,7 +48,7 @@ from ..track import Track
 from ..vehicle import VehicleParams
 from .collision import footprint_contact
 from .overtake import OvertakeDetector
-from .world import World, WorldConfig, dataclass_from_dict
+from .world import World, WorldConfig
 
 POLICIES = ("aggressive", "passive", "cooperative")
 EV, OV = "ev", "ov"
@@ -100,13 +100,7 @@ class RaceConfig:
     def from_yaml(cls, path=None, **overrides) -> "RaceConfig":
         """The settings of config/sim.yaml (or `path`) with `overrides` of the top-level fields."""
         path = Path(path) if path else config_path("sim.yaml")
-        try:
-            with open(path) as handle:
-                data = yaml.safe_load(handle) or {}
-        except OSError as error:
-            raise InputError("cannot read simulator config %s: %s" % (path, error)) from error
-        except yaml.YAMLError as error:
-            raise InputError("simulator config %s is not valid YAML: %s" % (path, error)) from error
+        data = load_yaml(path, "simulator config") or {}
         unknown = sorted(set(data) - {"world", "race", "start"})
         if unknown:
             raise InputError("%s: unknown section(s) %s; known: world, race, start" % (path, unknown))

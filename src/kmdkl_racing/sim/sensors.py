@@ -21,8 +21,8 @@ from dataclasses import dataclass, field, fields
 from typing import Dict, List, Optional, Tuple, Union
 
 import numpy as np
-import yaml
 
+from ..config_files import dataclass_from_dict, load_yaml
 from ..errors import InputError
 from ..estimation.measurements import ImuMeasurement, PoseMeasurement, WheelSpeedMeasurement
 from ..paths import config_path
@@ -89,31 +89,18 @@ class SensorConfig:
     @classmethod
     def from_yaml(cls, path=None) -> "SensorConfig":
         path = path or config_path("sensors.yaml")
-        try:
-            with open(path) as handle:
-                data = yaml.safe_load(handle)
-        except (OSError, yaml.YAMLError) as error:
-            raise InputError("cannot read sensor config %s: %s" % (path, error)) from error
-        return cls.from_dict(data, str(path))
+        return cls.from_dict(load_yaml(path, "sensor config"), str(path))
 
 
 def _flat_config(cls, data: Optional[dict], where: str):
     """A sensor config from a mapping: every value a finite number >= 0, rates > 0."""
-    data = {} if data is None else data
-    if not isinstance(data, dict):
-        raise InputError("%s must be a mapping, got %r" % (where, data))
-    known = [f.name for f in fields(cls)]
-    unknown = sorted(set(data) - set(known))
-    if unknown:
-        raise InputError("%s: unknown key(s) %s; known: %s" % (where, unknown, known))
-    values = {}
-    for key, value in data.items():
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-            raise InputError("%s: %s must be a finite number >= 0, got %r" % (where, key, value))
-        values[key] = float(value)
-    if values.get("rate", 1.0) <= 0.0:
+    config = dataclass_from_dict(cls, data, where)
+    for field in fields(cls):
+        if getattr(config, field.name) < 0:
+            raise InputError("%s: %s must be a finite number >= 0, got %r" % (where, field.name, getattr(config, field.name)))
+    if config.rate <= 0.0:
         raise InputError("%s: rate must be positive" % where)
-    return cls(**values)
+    return config
 
 
 @dataclass(frozen=True)

@@ -31,11 +31,12 @@ a collision, classified as exactly one of:
 - **minor** otherwise (any other contact, touching included).
 """
 import itertools
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..config_files import dataclass_from_dict
 from ..errors import InputError
 from ..track import Track
 from ..vehicle import NX, VehicleModel, VehicleParams
@@ -67,29 +68,6 @@ class WorldConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def dataclass_from_dict(cls, data: Optional[dict], where: str):
-    """An instance of the (flat) dataclass `cls` from a YAML mapping; wrong keys or types are InputErrors."""
-    data = {} if data is None else data
-    if not isinstance(data, dict):
-        raise InputError("%s must be a mapping, got %r" % (where, data))
-    known = {f.name: f for f in fields(cls)}
-    unknown = sorted(set(data) - set(known))
-    if unknown:
-        raise InputError("%s: unknown key(s) %s; known: %s" % (where, unknown, sorted(known)))
-    values = {}
-    for name, value in data.items():
-        default = getattr(cls, name, None)
-        expected = type(default) if default is not None else None
-        if expected is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if expected in (tuple, list) and isinstance(value, (list, tuple)):
-            value = tuple(value)
-        if expected is not None and not isinstance(value, expected):
-            raise InputError("%s: %s must be a %s, got %r" % (where, name, expected.__name__, value))
-        values[name] = value
-    return cls(**values)
 
 
 @dataclass
