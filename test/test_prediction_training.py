@@ -174,6 +174,20 @@ def test_cli_reports_a_missing_dataset_in_one_line(tmp_path, capsys):
     assert "kmdkl-racing train: error:" in error and "nothing" in error and "Traceback" not in error
 
 
+def test_cli_reports_a_bad_training_config_in_one_line(datasets, tiny_config, tmp_path, capsys):
+    config = copy.deepcopy(tiny_config)
+    del config["training"]["dnn"]["learning_rate"]
+    config["training"]["common"]["split_by"] = "policy"
+    config_file = tmp_path / "predictor.yaml"
+    config_file.write_text(yaml.safe_dump(config))
+    for model, problem in (("dnn", "lacks learning_rate"), ("gpr", "split_by must be 'race' or 'window'")):
+        with pytest.raises(SystemExit):
+            main(["train", "--model", model, "--data"] + datasets + ["--out", str(tmp_path / model),
+                                                                     "--config", str(config_file)])
+        error = capsys.readouterr().err
+        assert problem in error and "Traceback" not in error
+
+
 def test_nmpc_returns_the_opponents_plan_with_a_fixed_circle(track):
     predictor = create_predictor("nmpc", track, {"fixed_sigma": 0.2})
     plan = np.column_stack([track.wrap(3.0 + 0.15 * np.arange(1, 13)), np.full(12, 0.1), np.zeros(12), np.full(12, 1.5)])

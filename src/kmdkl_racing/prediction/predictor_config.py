@@ -9,6 +9,9 @@ from ..errors import InputError
 from ..paths import config_path
 
 SECTIONS = ("common", "predictors", "training")
+TRAINING_KEYS = ("seed", "split", "max_epochs", "patience", "max_minutes", "evaluation_windows", "batch_size",
+                 "architecture")
+GP_TRAINING_KEYS = ("learning_rates", "losses")
 
 
 class PredictorConfigError(InputError):
@@ -59,4 +62,9 @@ def training_settings(model: str, path=None, config: Optional[dict] = None) -> d
         raise PredictorConfigError("predictor config has no training.%s section" % model)
     settings = dict(training.get("common") or {})
     settings.update(training[model] or {})
+    required = TRAINING_KEYS + (("learning_rate",) if model == "dnn" else GP_TRAINING_KEYS)
+    missing = [key for key in required if key not in settings]
+    if missing:
+        raise PredictorConfigError("predictor config: training.%s (with training.common) lacks %s"
+                                   % (model, ", ".join(missing)))
     return copy.deepcopy(settings)

@@ -28,6 +28,7 @@ import torch
 from tqdm import tqdm
 
 from ..data.dataset import dataset_hash
+from ..errors import InputError
 from ..paths import default_track_path
 from ..track import Track
 from .base import InteractionHistory, Predictor
@@ -169,7 +170,7 @@ class _EarlyStopping:
 
     def restore(self, module: torch.nn.Module) -> dict:
         if self.best_state is None:
-            raise ValueError("training produced no finite validation loss")
+            raise RuntimeError("training diverged: no epoch gave a finite validation NLL")
         module.load_state_dict(self.best_state)
         return {"epochs_run": self.epochs, "best_epoch": self.best_epoch, "best_validation_nll": round(self.best, 5),
                 "stopped_by": self.stopped_by, "history": self.history}
@@ -248,12 +249,12 @@ def _gp_predictive(model: GPDynamicsModel, windows: torch.Tensor):
 def _train_dnn(data: TrainingData, split, settings: dict, track: Track, rng, progress: bool, horizon: int) -> Dict:
     architecture = dict(settings["architecture"])
     if int(architecture["horizon"]) < horizon:
-        raise ValueError("the DNN's horizon (%d) is shorter than the prediction horizon %d"
+        raise InputError("the DNN's horizon (%d) is shorter than the prediction horizon %d"
                          % (architecture["horizon"], horizon))
     usable = data.has_future
     train, validation, test = (part[usable[part]] for part in split)
     if len(train) < 2 or len(validation) == 0 or len(test) == 0:
-        raise ValueError("too few windows with a full %d-step future for the DNN" % horizon)
+        raise InputError("too few windows with a full %d-step future for the DNN" % horizon)
     displacement = np.full(data.ov_future.shape, np.nan)
     displacement[usable] = _subset(data, usable).future_displacement(track)
     displacement = displacement[:, :int(architecture["horizon"])]

@@ -12,6 +12,7 @@ from typing import Sequence, Tuple
 import numpy as np
 
 from ..data.dataset import DatasetError, load_windows, read_dataset
+from ..errors import InputError
 from ..track import Track
 from .features import FeatureSpec, one_step_targets
 
@@ -83,7 +84,7 @@ def split_indices(race_ids: np.ndarray, fractions: Sequence[float], seed: int,
     """
     fractions = np.asarray(fractions, dtype=float)
     if fractions.shape != (3,) or np.any(fractions <= 0.0):
-        raise ValueError("split must be three positive fractions (train, validation, test), got %s"
+        raise InputError("split must be three positive fractions (train, validation, test), got %s"
                          % (fractions.tolist(),))
     fractions = fractions / fractions.sum()
     rng = np.random.default_rng(seed)
@@ -92,15 +93,15 @@ def split_indices(race_ids: np.ndarray, fractions: Sequence[float], seed: int,
         cut = np.round(np.cumsum(fractions)[:2] * len(order)).astype(int)
         return tuple(np.sort(part) for part in np.split(order, cut))
     if by != "race":
-        raise ValueError("split_by must be 'race' or 'window', got %r" % by)
+        raise InputError("split_by must be 'race' or 'window', got %r" % by)
     races = rng.permutation(np.unique(race_ids))
     if len(races) < 3:
-        raise ValueError("a race-level split needs at least 3 races, the data has %d (use split_by: window)"
+        raise InputError("a race-level split needs at least 3 races, the data has %d (use split_by: window)"
                          % len(races))
     counts = np.maximum(1, np.round(fractions[1:] * len(races)).astype(int))
     test_races = races[:counts[1]]
     validation_races = races[counts[1]:counts[1] + counts[0]]
     train_races = races[counts[1] + counts[0]:]
     if len(train_races) == 0:
-        raise ValueError("too few races (%d) to leave any for training" % len(races))
+        raise InputError("too few races (%d) to leave any for training" % len(races))
     return tuple(np.flatnonzero(np.isin(race_ids, part)) for part in (train_races, validation_races, test_races))
