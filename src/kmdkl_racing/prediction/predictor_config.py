@@ -3,8 +3,7 @@ import copy
 from pathlib import Path
 from typing import Optional
 
-import yaml
-
+from ..config_files import load_yaml
 from ..errors import InputError
 from ..paths import config_path
 
@@ -25,13 +24,7 @@ def default_config_path() -> Path:
 def load_predictor_config(path=None) -> dict:
     """The parsed YAML, checked for its sections; model_dir values made absolute (relative to config/)."""
     path = Path(path) if path is not None else default_config_path()
-    try:
-        with open(path) as handle:
-            data = yaml.safe_load(handle)
-    except OSError as error:
-        raise PredictorConfigError("cannot read predictor config %s: %s" % (path, error)) from error
-    except yaml.YAMLError as error:
-        raise PredictorConfigError("predictor config %s is not valid YAML: %s" % (path, error)) from error
+    data = load_yaml(path, "predictor config", PredictorConfigError)
     if not isinstance(data, dict) or set(data) - set(SECTIONS):
         raise PredictorConfigError("predictor config %s must be a mapping with the sections %s"
                                    % (path, ", ".join(SECTIONS)))
