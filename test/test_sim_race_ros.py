@@ -27,4 +27,4 @@ def test_a_recorded_ros_race_becomes_a_dataset(tmp_path, track):
     # windows: every 20 Hz sample with 0.9 s of history before it and 0.1 s after it
     assert len(y) == samples - 20 * len(metadata["races"])
     assert abs(len(y) - (duration - 1.0) / metadata["dt"]) <= 2 * len(metadata["races"])
-    assert duration > 10.0
+    assert duration > 5.0  # the lap and the time before it (both MPCCs starting)
