@@ -40,7 +40,7 @@ $(STAMPS)/apt: Makefile
 
 $(STAMPS)/venv: requirements.txt $(STAMPS)/apt
 	@[ -x $(PYTHON) ] || /usr/bin/python3 -m venv --system-site-packages $(VENV)
-	$(PYTHON) -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(PYTHON) -m pip install -qq --disable-pip-version-check -r requirements.txt
 	@touch $@
 
 build: $(WS)/.built
