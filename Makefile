@@ -66,15 +66,8 @@ demo: build
 
 # The default models from scratch: the two training datasets (config/datasets.yaml), then every
 # learned predictor trained on both, pooled (config/predictor.yaml). Long: runs niced.
-MODEL_DATASETS := datasets/aggressive datasets/passive
 models: build
-	rm -rf $(MODEL_DATASETS)
-	$(ENV) nice -n 10 kmdkl-racing generate --policy aggressive --out datasets/aggressive
-	$(ENV) nice -n 10 kmdkl-racing generate --policy passive --out datasets/passive
-	for model in kmdkl dkl gpr dnn; do \
-		$(ENV) nice -n 10 kmdkl-racing train --model $$model --data $(MODEL_DATASETS) --out config/models/$$model \
-			|| exit 1; \
-	done
+	$(ENV) nice -n 10 kmdkl-racing make-models
 
 bench: build
 	$(ENV) python bench/mpcc.py && python bench/predict.py && python bench/estimator.py

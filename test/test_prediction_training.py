@@ -199,3 +199,28 @@ def test_nmpc_returns_the_opponents_plan_with_a_fixed_circle(track):
     distribution = predictor.predict(history)
     assert distribution.predictor == "nmpc" and np.allclose(distribution.frenet_mean, plan)
     assert np.allclose(distribution.xy_cov, 0.04 * np.eye(2))
+
+
+def test_make_models_generates_the_datasets_then_trains(tmp_path, monkeypatch):
+    """make-models (used by `make models` and `evaluate --train`) wires generate and train together."""
+    from kmdkl_racing.prediction import models
+
+    generated, trained = [], []
+
+    def fake_generate(base, races, seed, out, workers, progress):
+        generated.append((base.policy, races, seed, base.laps))
+        return [], 1.0
+
+    monkeypatch.setattr("kmdkl_racing.sim.generate.generate", fake_generate)
+    monkeypatch.setattr("kmdkl_racing.prediction.training.train_model",
+                        lambda kind, dirs, out, track, progress: trained.append((kind, [p.name for p in dirs], out)))
+    timings = models.make_models(tmp_path / "data", tmp_path / "models", ["kmdkl", "dnn"], progress=False)
+    from kmdkl_racing.sim.generate import dataset_presets
+
+    presets = dataset_presets()
+    assert generated == [(p, presets[p]["races"], presets[p]["seed"], presets[p]["laps"]) for p in ("aggressive", "passive")]
+    assert trained == [("kmdkl", ["aggressive", "passive"], tmp_path / "models" / "kmdkl"),
+                       ("dnn", ["aggressive", "passive"], tmp_path / "models" / "dnn")]
+    assert set(timings) == {"generate_aggressive_s", "generate_passive_s", "train_kmdkl_s", "train_dnn_s"}
+    with pytest.raises(models.InputError, match="unknown model"):
+        models.make_models(tmp_path / "d", tmp_path / "m", ["oracle"], progress=False)

@@ -18,6 +18,7 @@ COMMANDS = {
     "extract-bag": ("kmdkl_racing.data.bag", "turn recorded rosbags into a training dataset"),
     "race": ("kmdkl_racing.sim.race_command", "run one simulated head-to-head race (result.json, log.npz, race.png)"),
     "generate": ("kmdkl_racing.sim.generate", "generate a training dataset from simulated races"),
+    "make-models": ("kmdkl_racing.prediction.models", "regenerate the default datasets and retrain every shipped model"),
     "train": ("kmdkl_racing.prediction.training", "train a predictor model (kmdkl, dkl, gpr, dnn) on datasets"),
 }
 
