@@ -14,7 +14,6 @@ import numpy as np
 
 from ..track import Track
 from .base import InteractionHistory, Predictor, TrajectoryDistribution
-from .cav import ConstantVelocityPredictor
 
 LOG = logging.getLogger(__name__)
 
@@ -54,9 +53,11 @@ class HistoryBuffer:
 class GuardedPredictor:
     """The configured predictor with CAV standing in whenever it cannot give a usable answer."""
 
-    def __init__(self, predictor: Predictor, track: Track, fallback_sigma: float = 0.1):
+    def __init__(self, predictor: Predictor, track: Track):
+        from .registry import create_predictor
+
         self.predictor = predictor
-        self.fallback = ConstantVelocityPredictor(track, predictor.horizon, predictor.dt, fallback_sigma)
+        self.fallback = create_predictor("cav", track, {"horizon": predictor.horizon, "dt": predictor.dt})
 
     @property
     def name(self) -> str:

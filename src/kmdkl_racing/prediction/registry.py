@@ -13,16 +13,16 @@ from .nmpc import OpponentPlanPredictor
 from .predictor_config import predictor_options
 
 
-def _cav(track: Track, options: dict) -> Predictor:
-    return ConstantVelocityPredictor(track, horizon=options.get("horizon", 12), dt=options.get("dt", 0.1),
-                                     sigma=options.get("fixed_sigma", 0.1))
-
-
 def _configured(name: str, options: dict) -> dict:
     """config/predictor.yaml's options for `name`, overridden by those given in code."""
     merged = predictor_options(name)
     merged.update(options)
     return merged
+
+
+def _cav(track: Track, options: dict) -> Predictor:
+    options = _configured("cav", options)
+    return ConstantVelocityPredictor(track, horizon=options["horizon"], dt=options["dt"], sigma=options["fixed_sigma"])
 
 
 def _nmpc(track: Track, options: dict) -> Predictor:
