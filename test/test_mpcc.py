@@ -315,3 +315,16 @@ def test_shift_rows_interpolates_and_holds_the_end():
     np.testing.assert_allclose(_shift_rows(rows, 0.0), rows)
     np.testing.assert_allclose(_shift_rows(rows, 0.5)[:, 0], [0.5, 1.5, 2.5, 3.0])
     np.testing.assert_allclose(_shift_rows(rows, 1.0)[:, 1], [10.0, 20.0, 30.0, 30.0])
+
+
+def test_a_failing_fallback_still_gives_a_coasting_command(controller, track, monkeypatch):
+    ego = controller("ego")
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("guess exploded")
+
+    monkeypatch.setattr(ego, "_initial_guess", broken)
+    result = ego.solve(_state_at(track, 1.0, 0.0, 1.5), stamp=0.0)
+    assert result.status == "fallback" and "fallback failed" in result.message
+    assert np.array_equal(result.command, np.zeros(2))
+    assert result.plan_states.shape == (ego.config.horizon + 1, 6) and np.all(np.isfinite(result.plan_frenet))

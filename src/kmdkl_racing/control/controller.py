@@ -195,6 +195,13 @@ class MPCCController:
         """
         started = time.perf_counter()
         try:
+            return self._checked_solve(state, opponent, stamp, started)
+        except Exception as error:  # even the fallback failed: the control loop still gets a command
+            LOG.exception("MPCC %s: the fallback raised too; coasting straight", self.config.name)
+            return self._coast(stamp, started, "fallback failed: %r" % error)
+
+    def _checked_solve(self, state, opponent, stamp, started: float) -> MPCCResult:
+        try:
             state = np.asarray(state, dtype=float).reshape(NX)
         except (TypeError, ValueError) as error:
             return self._fallback(None, stamp, started, "state is not a 6-vector: %s" % error)
@@ -207,6 +214,17 @@ class MPCCController:
         except Exception as error:  # the control loop must get a command whatever went wrong
             LOG.exception("MPCC solve raised; using the fallback")
             return self._fallback(state, stamp, started, "internal error: %r" % error)
+
+    def _coast(self, stamp, started: float, reason: str) -> MPCCResult:
+        """The last resort: zero force and steering, the last known state held as the plan."""
+        state = self._previous.state if self._previous is not None else np.zeros(NX)
+        n = self.config.horizon
+        states = np.tile(state, (n + 1, 1))
+        s, e_lat, e_psi = self.track.to_frenet(state[0], state[1], state[2])
+        frenet = np.tile([float(s), float(e_lat), float(e_psi), state[3]], (n + 1, 1))
+        self._u_prev = np.zeros(NU)
+        return MPCCResult(np.zeros(NU), states, frenet, np.zeros((n, NU)), np.full(n + 1, float(s)), "fallback",
+                          reason, time.perf_counter() - started, 0, float(stamp), self.config.dt)
 
     # ------------------------------------------------------------------ the solve
     def _solve(self, state: np.ndarray, opponent, stamp: float, started: float) -> MPCCResult:

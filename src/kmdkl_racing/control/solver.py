@@ -94,6 +94,8 @@ def structure_description(problem: MPCCProblem, config: SolverConfig) -> Dict:
         "python": "%d.%d" % sys.version_info[:2],
         "machine": platform.machine(),
         "backend": config.backend,
+        "compiler": config.compiler,
+        "compiler_flags": list(config.compiler_flags),
         "horizon": problem.horizon,
         "dt": problem.dt,
         "substeps": problem.model.substeps,
