@@ -9,6 +9,7 @@
   <arg name="predictor" default="kmdkl" doc="kmdkl, dkl, gpr, dnn, cav or nmpc"/>
   <arg name="model_dir" default="" doc="model directory (default: config/predictor.yaml's)"/>
   <arg name="obstacle_k" default="" doc="obstacle ellipse k (standard deviations); default: config/mpcc_ego.yaml's"/>
+  <arg name="max_wall_time" default="" doc="MPCC solver time cap in s (default: the MPCC YAML's)"/>
   <arg name="track" default="$(find kmdkl_racing)/config/tracks/l_shape.yaml"/>
   <arg name="pose_topic" default="tracked_pose"/>
   <arg name="imu_topic" default="imu"/>
@@ -37,6 +38,7 @@
       <param name="role" value="ego"/>
       <param if="$(eval obstacle_k != '')" name="obstacle_k" value="$(arg obstacle_k)"/>
       <param name="track" value="$(arg track)"/>
+      <param if="$(eval max_wall_time != '')" name="max_wall_time" value="$(arg max_wall_time)"/>
     </node>
     <node unless="$(arg sim)" pkg="kmdkl_racing" type="ackermann_adapter" name="ackermann_adapter" output="screen">
       <remap from="drive" to="$(arg drive_topic)"/>

@@ -6,6 +6,7 @@
   <arg name="other" default="ego" doc="the ego car's namespace"/>
   <arg name="sim" default="false" doc="true: sensors and actuation come from sim_node"/>
   <arg name="policy" default="aggressive" doc="aggressive, passive or cooperative"/>
+  <arg name="max_wall_time" default="" doc="MPCC solver time cap in s (default: the MPCC YAML's)"/>
   <arg name="track" default="$(find kmdkl_racing)/config/tracks/l_shape.yaml"/>
   <arg name="pose_topic" default="tracked_pose"/>
   <arg name="imu_topic" default="imu"/>
@@ -27,6 +28,7 @@
       <param name="role" value="opponent"/>
       <param name="policy" value="$(arg policy)"/>
       <param name="track" value="$(arg track)"/>
+      <param if="$(eval max_wall_time != '')" name="max_wall_time" value="$(arg max_wall_time)"/>
       <remap from="opponent/plan" to="/$(arg other)/plan"/>
     </node>
     <node unless="$(arg sim)" pkg="kmdkl_racing" type="ackermann_adapter" name="ackermann_adapter" output="screen">

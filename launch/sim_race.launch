@@ -12,6 +12,7 @@
   <arg name="seed" default="0" doc="sensor noise seed"/>
   <arg name="real_time_factor" default="" doc="sim-time seconds per wall second; below 1 gives a slow machine time to keep up"/>
   <arg name="rviz" default="false"/>
+  <arg name="max_wall_time" default="" doc="MPCC solver time cap in s (scale it with 1 / real_time_factor)"/>
   <arg name="monitor" default="true" doc="race_monitor ends the race (rostests watch it themselves)"/>
   <arg name="record" default="false" doc="also rosbag record (launch/record.launch)"/>
   <arg name="bag" default="kmdkl_race" doc="bag path when record:=true"/>
@@ -23,10 +24,12 @@
   <include file="$(find kmdkl_racing)/launch/ego.launch">
     <arg name="sim" value="true"/>
     <arg name="predictor" value="$(arg predictor)"/>
+    <arg name="max_wall_time" value="$(arg max_wall_time)"/>
   </include>
   <include file="$(find kmdkl_racing)/launch/opponent.launch">
     <arg name="sim" value="true"/>
     <arg name="policy" value="$(arg policy)"/>
+    <arg name="max_wall_time" value="$(arg max_wall_time)"/>
   </include>
   <node pkg="kmdkl_racing" type="track_publisher" name="track_publisher"/>
   <node if="$(arg monitor)" pkg="kmdkl_racing" type="race_monitor" name="race_monitor" output="screen" required="true">

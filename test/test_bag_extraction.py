@@ -93,3 +93,27 @@ def test_bad_bags_give_clear_errors(track, tmp_path, capsys):
     with pytest.raises(BagError, match="need state messages of both cars"):
         ev, ov, _ = read_state_streams([str(tmp_path / "race.bag")], "/ego/state", "/nobody")
         streams_to_races(track, ev, ov, 0.05, 0.25, 2.0, "race.bag")
+
+
+def test_non_finite_states_are_counted_and_reported(track, tmp_path):
+    bag = rosbag.Bag(str(tmp_path / "nan.bag"), "w")
+    for i in range(100):
+        stamp = 1000.0 + i / 50.0
+        message = state_message(track, "ego", stamp, 1.6 * i / 50.0, -0.2)
+        if i % 10 == 0:
+            message.x = float("nan")
+        bag.write("/ego/state", message, rospy.Time.from_sec(stamp))
+        bag.write("/ego/opponent/state", state_message(track, "opp", stamp, 2.0 + 1.5 * i / 50.0, 0.2),
+                  rospy.Time.from_sec(stamp))
+    bag.close()
+    ev, ov, reports = read_state_streams([str(tmp_path / "nan.bag")], "/ego/state", "/ego/opponent/state")
+    assert len(ev.stamps) == 90 and ev.non_finite == 10 and ov.non_finite == 0
+    assert any("dropped 10 state(s) with NaN" in w for w in reports[0].warnings)
+
+
+@pytest.mark.parametrize("dt", ["0.3", "0.03", "0"])
+def test_a_step_that_does_not_divide_the_model_step_is_refused(track, tmp_path, capsys, dt):
+    write_race_bag(track, tmp_path / "race.bag", seconds=3.0)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["extract-bag", str(tmp_path / "race.bag"), "--out", str(tmp_path / "d"), "--dt", dt])
+    assert exit_info.value.code == 2 and "must divide the model step" in capsys.readouterr().err

@@ -50,3 +50,23 @@ def test_a_lap_with_an_overtake_and_a_major_collision(track):
     log = monitor.log()
     assert log["collision_major"].tolist() == [False, True] and log["overtake_xy"].shape == (1, 2)
     assert RaceMonitor(track, laps=5, stop_on_major=True).finished() is None
+
+
+def test_a_car_far_behind_is_not_counted_ahead(track):
+    """Progress is unwrapped: an EV that drops 10 m behind (more than half a lap) stays behind."""
+    monitor = RaceMonitor(track, laps=3, overtake_hold=0.5)
+    monitor.add_plan(EV, 0.0, 0.01)
+    monitor.add_plan(OV, 0.0, 0.01)
+    drive(monitor, track, 0.0, 12.0, 0.7, 1.6, track.length - 0.5, 0.5)  # starts 1 m behind across the lap line
+    assert monitor.overtakes.overtakes == []
+    assert monitor.progress[OV] - monitor.progress[EV] > track.length / 2
+
+
+def test_commands_before_the_race_do_not_count(track):
+    monitor = RaceMonitor(track, laps=1)
+    monitor.add_command(EV, True)
+    monitor.add_plan(EV, 0.0, 0.01)
+    monitor.add_plan(OV, 0.0, 0.01)
+    monitor.add_command(EV, False)
+    monitor.add_command(EV, True)
+    assert monitor.plan_fallbacks[EV] == 1

@@ -6,12 +6,13 @@ import unittest
 import rospy
 import rostest
 
-from kmdkl_racing.msg import Collision, TrajectoryPrediction, VehicleState
+from kmdkl_racing.msg import Collision, TrajectoryPrediction, VehicleCommand, VehicleState
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from rostest_helpers import Collector, wait_until  # noqa: E402
 
 RATE, TOLERANCE = 20.0, 0.1
+MAX_FALLBACK_RATE = 0.05  # solver failures or overruns among the commands of the race
 STARTUP_S, LAP_S = 300.0, 240.0  # wall-clock limits: solver/model loading, then one lap at half real time
 
 
@@ -25,6 +26,7 @@ class SimulatedRace(unittest.TestCase):
         ev_truth = Collector("/sim/ego/ground_truth", VehicleState)
         collisions = Collector("/sim/collisions", Collision)
         plans = {car: Collector("/%s/plan" % car, TrajectoryPrediction) for car in ("ego", "opp")}
+        commands = {car: Collector("/%s/command" % car, VehicleCommand) for car in ("ego", "opp")}
         predictions = Collector("/ego/opponent/prediction", TrajectoryPrediction)
         self.assertTrue(wait_until(lambda: all(p.items for p in plans.values()), STARTUP_S),
                         "the MPCC nodes never published a plan")
@@ -44,6 +46,11 @@ class SimulatedRace(unittest.TestCase):
             rate = (count - 1) / (race_end - race_start)
             self.assertGreaterEqual(rate, RATE * (1 - TOLERANCE), "%s MPCC plans at %.1f Hz (sim time)" % (car, rate))
             self.assertLessEqual(rate, RATE * (1 + TOLERANCE), "%s MPCC plans at %.1f Hz (sim time)" % (car, rate))
+        for car, collector in commands.items():
+            raced = [m for _, m in collector.since(0.0) if race_start <= m.header.stamp.to_sec() <= race_end]
+            fallbacks = sum(1 for m in raced if m.status != VehicleCommand.STATUS_OK)
+            self.assertLessEqual(fallbacks, MAX_FALLBACK_RATE * len(raced),
+                                 "%s MPCC: %d of %d commands were fallbacks" % (car, fallbacks, len(raced)))
         used = {m.predictor for _, m in predictions.since(0.0)}
         self.assertIn("kmdkl", used, "the EV never predicted with KM-DKL: %s" % sorted(used))
 

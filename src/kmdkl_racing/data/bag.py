@@ -35,10 +35,12 @@ class StateStream:
     stamps: List[float] = field(default_factory=list)
     states: List[List[float]] = field(default_factory=list)
     laps: List[int] = field(default_factory=list)
+    non_finite: int = 0
 
     def add(self, message) -> None:
         values = [getattr(message, name) for name in STATE_FIELDS]
         if not np.all(np.isfinite(values)):
+            self.non_finite += 1
             return
         self.stamps.append(message.header.stamp.to_sec())
         self.states.append(values)
@@ -85,6 +87,7 @@ def read_state_streams(paths: Sequence[str], ev_topic: str, ov_topic: str):
     import rosbag
 
     streams = {ev_topic: StateStream(), ov_topic: StateStream()}
+    dropped = {ev_topic: 0, ov_topic: 0}
     reports = []
     scratch = tempfile.mkdtemp(prefix="kmdkl_bag_")
     try:
@@ -109,6 +112,11 @@ def read_state_streams(paths: Sequence[str], ev_topic: str, ov_topic: str):
             for topic, count in counts.items():
                 if expected.get(topic, count) > count and not any("damaged" in w for w in warnings):
                     warnings.append("bag %s: read %d of %d messages on %s" % (path, count, expected[topic], topic))
+            for topic, stream in streams.items():
+                if stream.non_finite > dropped[topic]:
+                    warnings.append("bag %s: dropped %d state(s) with NaN or infinite values on %s"
+                                    % (path, stream.non_finite - dropped[topic], topic))
+                    dropped[topic] = stream.non_finite
             for text in warnings:
                 LOG.warning(text)
             reports.append(BagReport(path, counts, warnings))
@@ -184,15 +192,17 @@ def run(args) -> int:
     from ..prediction.features import FeatureSpec, training_windows
     from .dataset import write_dataset
 
-    if args.dt <= 0 or args.max_gap <= args.dt:
-        raise InputError("--dt must be positive and --max-gap larger than --dt")
+    spec = FeatureSpec()
+    stride = int(round(spec.dt / args.dt)) if args.dt > 0 else 0
+    if stride < 1 or abs(stride * args.dt - spec.dt) > 1e-9:
+        raise InputError("--dt %g s must divide the model step %g s (e.g. 0.05 or 0.1)" % (args.dt, spec.dt))
+    if args.max_gap <= args.dt:
+        raise InputError("--max-gap must be larger than --dt")
     track = Track.from_yaml(args.track)
     ev, ov, reports = read_state_streams(args.bags, args.ev_topic, args.ov_topic)
     races = streams_to_races(track, ev, ov, args.dt, args.max_gap, args.min_duration, ", ".join(args.bags))
     if not races:
         raise BagError("no stretch of at least %.1f s with both cars' states in %s" % (args.min_duration, args.bags))
-    spec = FeatureSpec()
-    stride = int(round(spec.dt / args.dt))
     windows = sum(len(training_windows(track, r.arrays["ev_frenet"], r.arrays["ov_frenet"], spec, stride)[1])
                   for r in races)
     warnings = [w for report in reports for w in report.warnings]

@@ -12,7 +12,9 @@ import subprocess
 import time
 from pathlib import Path
 
+from ..control import MPCCConfig
 from ..errors import InputError
+from ..paths import config_path
 
 
 def add_arguments(parser) -> None:
@@ -56,7 +58,10 @@ def run(args) -> int:
         (out / "result.json").unlink()
     command = ["roslaunch", "kmdkl_racing", "sim_race.launch", "predictor:=%s" % args.predictor,
                "policy:=%s" % args.policy, "laps:=%d" % args.laps, "out:=%s" % out,
-               "real_time_factor:=%g" % args.real_time_factor]
+               "real_time_factor:=%g" % args.real_time_factor,
+               # the control period lasts 1 / real_time_factor as long in wall time: so may a solve
+               "max_wall_time:=%g" % (MPCCConfig.from_yaml(config_path("mpcc_ego.yaml")).solver.max_wall_time
+                                      / args.real_time_factor)]
     env = dict(os.environ, ROS_HOME=str(out / "ros"))
     print("running: %s  (log: %s)" % (" ".join(command), out / "roslaunch.log"), flush=True)
     started = time.perf_counter()

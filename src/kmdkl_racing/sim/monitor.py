@@ -33,7 +33,7 @@ class RaceMonitor:
         self.stamps: Dict[str, List[float]] = {EV: [], OV: []}
         self.first_lap: Dict[str, Optional[int]] = {EV: None, OV: None}
         self.laps_done = {EV: 0, OV: 0}
-        self.latest_s = {EV: None, OV: None}
+        self.progress = {EV: None, OV: None}
         self.left_track = {EV: False, OV: False}
         self.collisions: Dict[int, dict] = {}
         self.plan_times: Dict[str, List[float]] = {EV: [], OV: []}
@@ -61,10 +61,15 @@ class RaceMonitor:
         if self.first_lap[car] is None:
             self.first_lap[car] = int(lap)
         self.laps_done[car] = int(lap) - self.first_lap[car]
-        self.latest_s[car] = float(s)
+        previous = self.progress[car]
+        other = self.progress[OV if car == EV else EV]
+        if previous is None:  # anchored next to the other car, so that the lap line does not count as a lap
+            self.progress[car] = float(s) if other is None else other + float(self.track.gap(s, other))
+        else:
+            self.progress[car] = previous + float(self.track.gap(s, previous))
         self.left_track[car] |= abs(e_lat) > self.track.width / 2.0
-        if car == EV and self.latest_s[OV] is not None:
-            self.overtakes.update(stamp, float(self.track.gap(s, self.latest_s[OV])))
+        if car == EV and self.progress[OV] is not None:
+            self.overtakes.update(stamp, self.progress[EV] - self.progress[OV])
 
     def add_collision(self, episode_id: int, stamp: float, cars: Sequence[str], severity: str,
                       reasons: Sequence[str], x: float, y: float) -> None:
@@ -79,8 +84,8 @@ class RaceMonitor:
             self.plan_stamps[car].append(float(stamp))
 
     def add_command(self, car: str, fallback: bool) -> None:
-        """One command of `car`; fallbacks (solver failure or safe stop) are counted."""
-        if car in self.plan_fallbacks:
+        """One command of `car` during the race; fallbacks (solver failure or safe stop) are counted."""
+        if car in self.plan_fallbacks and self.racing:
             self.plan_fallbacks[car] += bool(fallback)
 
     def add_prediction(self, stamp: float, computation_time: float, fallback: bool) -> None:
