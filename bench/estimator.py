@@ -6,9 +6,10 @@ the sensor models (config/sensors.yaml) produce pose, IMU and wheel readings wit
 latencies; the readings reach the estimator (config/estimator.yaml) in arrival order and the
 state it would publish at 100 Hz is compared with the truth (the first 2 s left out).
 
-Cost: the CPU time of this thread per smoother update (immune to other processes on a shared
-machine), and the wall time, which other processes inflate. Targets (issue 6): position RMSE
-<= 3 cm, heading <= 1 deg, v_lon <= 0.05 m/s, mean position NEES in [1, 4], p99 <= 1 ms.
+Cost: the wall time per smoother update (`update_p99_ms`, the target; other processes on a
+shared machine inflate it) and this thread's CPU time (`update_cpu_*`, immune to them).
+Targets (issue 6): position RMSE <= 3 cm, heading <= 1 deg, v_lon <= 0.05 m/s, mean position
+NEES in [1, 4], update p99 <= 1 ms.
 
     python bench/estimator.py [--duration 60] [--seed 0] [--json]
 """
@@ -53,8 +54,8 @@ def main(argv=None) -> int:
     predict = percentiles(record.predict_ms)
     health = estimator.health(drive.times[-1])
     figures.update({
-        "update_p50_ms": cpu["p50"], "update_p99_ms": cpu["p99"], "update_max_ms": cpu["max"],
-        "update_wall_p50_ms": wall["p50"], "update_wall_p99_ms": wall["p99"],
+        "update_p50_ms": wall["p50"], "update_p99_ms": wall["p99"], "update_max_ms": wall["max"],
+        "update_cpu_p50_ms": cpu["p50"], "update_cpu_p99_ms": cpu["p99"],
         "predict_p50_ms": predict["p50"], "predict_p99_ms": predict["p99"],
         "updates": len(record.update_ms), "gated_poses": health.gated_poses,
         "smoother_failures": health.smoother_failures,
@@ -72,10 +73,9 @@ def main(argv=None) -> int:
     print("  v_lat RMSE      %7.4f m/s" % figures["vlat_rmse_mps"])
     print("  w_z RMSE        %7.4f rad/s" % figures["wz_rmse_radps"])
     print("  position NEES   %7.2f       (target in [%.0f, %.0f])" % ((figures["nees_pos"],) + NEES_RANGE))
-    print("  update CPU      p50 %.3f ms  p99 %.3f ms  max %.3f ms  (target p99 <= %.1f)"
-          % (cpu["p50"], cpu["p99"], cpu["max"], TARGETS["update_p99_ms"]))
-    print("  update wall     p50 %.3f ms  p99 %.3f ms  (includes time other processes took the CPU)"
-          % (wall["p50"], wall["p99"]))
+    print("  update wall     p50 %.3f ms  p99 %.3f ms  max %.3f ms  (target p99 <= %.1f; includes time other "
+          "processes took the CPU)" % (wall["p50"], wall["p99"], wall["max"], TARGETS["update_p99_ms"]))
+    print("  update CPU      p50 %.3f ms  p99 %.3f ms  (this thread's CPU time)" % (cpu["p50"], cpu["p99"]))
     print("  predict wall    p50 %.3f ms  p99 %.3f ms" % (predict["p50"], predict["p99"]))
     print("  gated poses %d, smoother failures %d" % (health.gated_poses, health.smoother_failures))
     print("PASS" if passed else "FAIL")
