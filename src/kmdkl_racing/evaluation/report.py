@@ -114,15 +114,19 @@ def plot_nll(unseen: Dict[str, dict], races: List[dict], path: Path) -> Optional
         return None
     plt = _pyplot()
     figure, axes = plt.subplots(figsize=(6.5, 4.0), dpi=110)
+    # NLLs of overconfident predictors reach thousands: bins equal on a symmetric log axis
+    # (linear within +-1) show the well-calibrated peak and the long tails in one figure
     everything = np.concatenate(list(values.values()))
-    low, high = np.percentile(everything, 1), np.percentile(everything, 99)
-    bins = np.linspace(low, high, 40)
+    squash = lambda v: np.sign(v) * np.log10(1.0 + np.abs(v))
+    unsquash = lambda u: np.sign(u) * (10.0 ** np.abs(u) - 1.0)
+    bins = unsquash(np.linspace(squash(everything.min()), squash(everything.max()), 50))
     for predictor, nll in values.items():
-        axes.hist(np.clip(nll, low, high), bins=bins, histtype="step", linewidth=1.8, density=True,
-                  color=COLORS.get(predictor), label="%s (median %.2f)" % (DISPLAY_NAMES.get(predictor, predictor),
-                                                                         float(np.median(nll))))
+        axes.hist(nll, bins=bins, histtype="step", linewidth=1.8, color=COLORS.get(predictor),
+                  weights=np.full(nll.size, 1.0 / nll.size),
+                  label="%s (median %.2f)" % (DISPLAY_NAMES.get(predictor, predictor), float(np.median(nll))))
+    axes.set_xscale("symlog", linthresh=1.0)
     axes.set_xlabel("NLL of the actual OV position at the last prediction step")
-    axes.set_ylabel("density")
+    axes.set_ylabel("fraction of the predictions")
     axes.set_title("Unseen (cooperative) OV policy", fontsize=10)
     axes.legend(fontsize=8)
     figure.tight_layout()
@@ -172,9 +176,10 @@ def plot_snapshots(track: Track, jobs: Sequence[RaceJob], out, dt: float, count:
                    path: Path, predictor: str) -> Optional[Path]:
     """Moments with the EV close behind the OV: plan, prediction ellipses, actual future (Fig. 6)."""
     chosen = []
-    for job in jobs:
-        if job.study != TABLE or job.predictor != predictor:
-            continue
+    policies = sorted({job.policy for job in jobs if job.study == TABLE}, reverse=True)
+    ordered = sorted((job for job in jobs if job.study == TABLE and job.predictor == predictor),
+                     key=lambda job: (job.index, policies.index(job.policy)))  # alternate the policies
+    for job in ordered:
         _, log = load_race(job, out)
         if not len(log["pred_t"]):
             continue
