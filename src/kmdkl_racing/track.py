@@ -38,10 +38,6 @@ class Segment:
     y0: float
     heading0: float
 
-    @property
-    def s_end(self) -> float:
-        return self.s_start + self.length
-
 
 def _segment_pose(segment: Segment, ds, sin, cos):
     """Centreline pose `ds` metres into `segment`; `sin`/`cos` pick math (scalars) or numpy."""
