@@ -328,3 +328,18 @@ def test_a_failing_fallback_still_gives_a_coasting_command(controller, track, mo
     assert result.status == "fallback" and "fallback failed" in result.message
     assert np.array_equal(result.command, np.zeros(2))
     assert result.plan_states.shape == (ego.config.horizon + 1, 6) and np.all(np.isfinite(result.plan_frenet))
+
+
+def test_a_heading_wrapped_by_the_estimator_does_not_upset_the_warm_start(controller, track):
+    """On the straight heading -x the estimated heading flips between +pi and -pi."""
+    ego = controller("ego")
+    ego.reset()
+    state = _state_at(track, 6.0, 0.0, 1.5)
+    first = ego.solve(state, stamp=0.0)
+    assert first.ok
+    flipped = first.plan_states[1].copy()
+    flipped[2] -= 2.0 * np.pi
+    second = ego.solve(flipped, stamp=0.1)
+    assert second.ok, second.message
+    assert second.iterations <= 20
+    assert abs(second.plan_states[0, 2] - first.plan_states[1, 2]) < 1e-9  # continuous with the last plan

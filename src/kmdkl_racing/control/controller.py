@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..prediction.base import TrajectoryDistribution, align_plan
-from ..track import Track
+from ..track import Track, wrap_angle
 from ..vehicle import NU, NX, VehicleParams
 from .config import MPCCConfig, ObstacleConfig
 from .problem import WEIGHT_NAMES, MPCCProblem, nominal_semi_axes
@@ -209,6 +209,11 @@ class MPCCController:
             return self._fallback(None, stamp, started, "state is not finite: %s" % state)
         if opponent is not None and not _finite_distribution(opponent):
             return self._fallback(state, stamp, started, "the other car's distribution is not finite")
+        if self._previous is not None:
+            # estimators wrap the heading into [-pi, pi): keep it continuous with the previous
+            # plan, or the warm start would be 2 pi off and Ipopt spend its iterations on it
+            state = state.copy()
+            state[2] = self._previous.state[2] + wrap_angle(state[2] - self._previous.state[2])
         try:
             return self._solve(state, opponent, float(stamp), started)
         except Exception as error:  # the control loop must get a command whatever went wrong
