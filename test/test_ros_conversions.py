@@ -125,3 +125,9 @@ def test_topic_names_come_from_one_place():
     assert topics.other_car("ego") == "opp" and topics.other_car("/opp") == "ego"
     with pytest.raises(ValueError):
         topics.other_car("truck")
+
+
+def test_vehicle_state_heading_is_wrapped_into_the_message_range():
+    state = CarState("ego", 1.0, np.array([0.0, 0.0, 5.4595, 1.0, 0.0, 0.0]))
+    msg = car_state_to_msg(state, "map")
+    assert -np.pi <= msg.psi < np.pi and msg.psi == pytest.approx(5.4595 - 2 * np.pi)

@@ -139,6 +139,7 @@ def car_state_to_msg(state: CarState, frame_id: str) -> VehicleState:
     msg.header.frame_id = frame_id
     msg.car_id = state.car_id
     msg.x, msg.y, msg.psi, msg.v_lon, msg.v_lat, msg.w_z = (float(v) for v in state.state)
+    msg.psi = float(wrap_angle(msg.psi))  # the message's convention; the simulator's heading is continuous
     msg.s, msg.e_lat, msg.e_psi = float(state.s), float(state.e_lat), float(state.e_psi)
     msg.lap = int(state.lap)
     msg.covariance = [float(v) for v in np.asarray(state.covariance, dtype=float).ravel()]
