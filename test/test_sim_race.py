@@ -206,3 +206,16 @@ def test_race_command_unwritable_out_is_an_input_error(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cli.main(["race", "--max-duration", "0.5", "--out", str(blocker / "race")])
     assert "cannot write to output directory" in capsys.readouterr().err
+
+
+def test_a_race_does_not_depend_on_the_races_a_worker_ran_before():
+    """The evaluation reuses one Racer per worker: a sampling predictor must restart its draws."""
+    first = RaceConfig.from_yaml(None, policy="passive", predictor="dnn", seed=3, laps=1, max_duration=2.0)
+    second = RaceConfig.from_yaml(None, policy="aggressive", predictor="dnn", seed=4, laps=1, max_duration=2.0)
+    reused = Racer()
+    reused.run(first)
+    after = reused.run(second).log
+    alone = Racer().run(second).log
+    assert len(after["pred_t"]) > 5
+    np.testing.assert_array_equal(after["pred_xy_cov"], alone["pred_xy_cov"])
+    np.testing.assert_array_equal(after["ev_state"], alone["ev_state"])

@@ -74,6 +74,10 @@ class Predictor(abc.ABC):
         """Steps of history the predictor needs (1: only the current state)."""
         return 1
 
+    def reset(self, seed: Optional[int] = None) -> None:
+        """Start afresh (a new race): predictors that draw samples restart their generator from
+        `seed`, so a race does not depend on what the same predictor object predicted before."""
+
     def ready(self, history: InteractionHistory) -> bool:
         return len(history.ov_frenet) >= self.history_length and len(history.ev_frenet) >= self.history_length
 

@@ -70,11 +70,15 @@ class DNNPredictor(Predictor):
         self.normalization = normalization
         self.spec = spec
         self.samples = int(samples)
+        self.seed = seed
         self.rng = np.random.default_rng(seed)
 
     @property
     def history_length(self) -> int:
         return self.model.history_length
+
+    def reset(self, seed: Optional[int] = None) -> None:
+        self.rng = np.random.default_rng(self.seed if seed is None else seed)
 
     def displacement(self, history: InteractionHistory):
         """Mean and variance (N, 4) of c(k+n) - c(k) in physical units."""

@@ -110,6 +110,7 @@ class SampledRolloutPredictor(Predictor):
         self.spec = spec
         self.samples = int(samples)
         self.sample_noise = bool(sample_noise)
+        self.seed = seed
         self.rng = np.random.default_rng(seed)
         self._engine = _FastEngine(FastPredictive(self.model, normalization), self.samples, self.horizon)
         self._warned_no_plan = False
@@ -117,6 +118,9 @@ class SampledRolloutPredictor(Predictor):
     @property
     def history_length(self) -> int:
         return self.model.history_length
+
+    def reset(self, seed: Optional[int] = None) -> None:
+        self.rng = np.random.default_rng(self.seed if seed is None else seed)
 
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
         noise = self.rng.standard_normal((self.horizon, self.samples, NUM_TARGETS))

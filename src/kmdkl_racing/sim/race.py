@@ -237,6 +237,7 @@ class Racer:
         predictor = self._predictor(config)
         ev_ctl = self._controller(config, config.ego_mpcc)
         ov_ctl = self._controller(config, config.opponent_mpcc.format(policy=config.policy))
+        predictor.predictor.reset(config.seed)
         ev_ctl.reset()
         ov_ctl.reset()
         rng = np.random.default_rng(config.seed)
