@@ -30,6 +30,8 @@
   <exec_depend>roslaunch</exec_depend>
   <exec_depend>diagnostic_updater</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <!-- only for sim_race.launch rviz:=true; `make` does not install it (apt install rviz) -->
+  <exec_depend>rviz</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
