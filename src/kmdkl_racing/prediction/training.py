@@ -20,7 +20,7 @@ import copy
 import math
 import time
 from pathlib import Path
-from typing import Dict, Optional, Sequence
+from typing import Callable, Dict, Optional, Sequence
 
 import gpytorch
 import numpy as np
@@ -181,6 +181,32 @@ def _batches(indices: np.ndarray, size: int, rng) -> list:
     return [batch for batch in np.array_split(order, max(1, int(math.ceil(len(order) / size)))) if len(batch) >= 2]
 
 
+def _fit(model: torch.nn.Module, optimizer, train: np.ndarray, settings: dict, rng,
+         batch_loss: Callable[[np.ndarray], torch.Tensor], validation_nll: Callable[[], float],
+         desc: str, progress: bool) -> dict:
+    """The epoch loop every trainer shares: shuffled mini-batches, validation NLL after each epoch,
+    early stopping; leaves the best state loaded and the model in eval mode; returns the summary."""
+    stopping = _EarlyStopping(settings["patience"], time.monotonic() + 60.0 * float(settings["max_minutes"]))
+    epochs = tqdm(range(int(settings["max_epochs"])), desc=desc, unit="epoch", disable=not progress)
+    for _ in epochs:
+        model.train()
+        total, batches = 0.0, _batches(train, int(settings["batch_size"]), rng)
+        for batch in batches:
+            optimizer.zero_grad()
+            loss = batch_loss(batch)
+            loss.backward()
+            optimizer.step()
+            total += loss.item()
+        validation = validation_nll()
+        epochs.set_postfix(loss="%.3f" % (total / len(batches)), val_nll="%.4f" % validation)
+        if stopping.update(model, total / len(batches), validation):
+            break
+    epochs.close()
+    summary = stopping.restore(model)
+    model.eval()
+    return summary
+
+
 def _train_gp(kind: str, data: TrainingData, split, settings: dict, rng, progress: bool) -> Dict:
     train, validation, test = split
     normalization = Normalization.fit(data.z[train], data.y[train])
@@ -203,32 +229,23 @@ def _train_gp(kind: str, data: TrainingData, split, settings: dict, rng, progres
     optimizer = torch.optim.Adam([group for group in groups if group["params"]])
     elbo = gpytorch.mlls.VariationalELBO(model.likelihood, model.gp, num_data=len(train))
     weights = settings.get("losses", {})
-    stopping = _EarlyStopping(settings["patience"], time.monotonic() + 60.0 * float(settings["max_minutes"]))
-    epochs = tqdm(range(int(settings["max_epochs"])), desc="train %s" % kind, unit="epoch", disable=not progress)
-    for _ in epochs:
-        model.train()
-        total, batches = 0.0, _batches(train, int(settings["batch_size"]), rng)
-        for batch in batches:
-            optimizer.zero_grad()
-            latent = model.encoder(z[batch])
-            loss = -elbo(model.gp(latent), y[batch])
-            if model.uses_metric_losses:
-                loss = loss + weights["w2"] * distance_matching_loss(latent, y[batch], model.latent_kernel,
-                                                                     model.output_kernel)
-                loss = loss + weights["w3"] * sensitivity_loss(model.output_kernel.lengthscale,
-                                                               model.latent_kernel.lengthscale, latent,
-                                                               weights["w1"], weights["alpha"])
-            loss.backward()
-            optimizer.step()
-            total += loss.item()
+
+    def batch_loss(batch: np.ndarray) -> torch.Tensor:
+        latent = model.encoder(z[batch])
+        loss = -elbo(model.gp(latent), y[batch])
+        if model.uses_metric_losses:
+            loss = loss + weights["w2"] * distance_matching_loss(latent, y[batch], model.latent_kernel,
+                                                                 model.output_kernel)
+            loss = loss + weights["w3"] * sensitivity_loss(model.output_kernel.lengthscale,
+                                                           model.latent_kernel.lengthscale, latent,
+                                                           weights["w1"], weights["alpha"])
+        return loss
+
+    def validation_nll() -> float:
         mean, variance = _gp_predictive(model, z[validation])
-        validation_nll = float(_nll(mean, variance, y[validation].numpy()).mean())
-        epochs.set_postfix(loss="%.3f" % (total / len(batches)), val_nll="%.4f" % validation_nll)
-        if stopping.update(model, total / len(batches), validation_nll):
-            break
-    epochs.close()
-    summary = stopping.restore(model)
-    model.eval()
+        return float(_nll(mean, variance, y[validation].numpy()).mean())
+
+    summary = _fit(model, optimizer, train, settings, rng, batch_loss, validation_nll, "train %s" % kind, progress)
     mean, variance = _gp_predictive(model, z[test])
     one_step = _physical_metrics(mean, variance, data.y[test], normalization.y_mean, normalization.y_std)
     return {"model": model, "normalization": normalization, "summary": summary, "one_step": one_step}
@@ -264,26 +281,16 @@ def _train_dnn(data: TrainingData, split, settings: dict, track: Track, rng, pro
     model = MultiPathDNN(architecture)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(settings["learning_rate"]),
                                  weight_decay=float(settings.get("weight_decay", 0.0)))
-    stopping = _EarlyStopping(settings["patience"], time.monotonic() + 60.0 * float(settings["max_minutes"]))
-    epochs = tqdm(range(int(settings["max_epochs"])), desc="train dnn", unit="epoch", disable=not progress)
-    for _ in epochs:
-        model.train()
-        total, batches = 0.0, _batches(train, int(settings["batch_size"]), rng)
-        for batch in batches:
-            optimizer.zero_grad()
-            loss = gaussian_nll(*model(z[batch]), targets[batch])
-            loss.backward()
-            optimizer.step()
-            total += loss.item()
+
+    def batch_loss(batch: np.ndarray) -> torch.Tensor:
+        return gaussian_nll(*model(z[batch]), targets[batch])
+
+    def validation_nll() -> float:
         model.eval()
         with torch.no_grad():
-            validation_nll = float(gaussian_nll(*model(z[validation]), targets[validation]))
-        epochs.set_postfix(loss="%.3f" % (total / len(batches)), val_nll="%.4f" % validation_nll)
-        if stopping.update(model, total / len(batches), validation_nll):
-            break
-    epochs.close()
-    summary = stopping.restore(model)
-    model.eval()
+            return float(gaussian_nll(*model(z[validation]), targets[validation]))
+
+    summary = _fit(model, optimizer, train, settings, rng, batch_loss, validation_nll, "train dnn", progress)
     with torch.no_grad():
         mean, log_variance = model(z[test])
     # the first step of the displacement is the one-step delta y
