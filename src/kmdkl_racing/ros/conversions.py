@@ -14,6 +14,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, Quaternion
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Header
 
 from ..errors import InputError
 from ..estimation.estimator import EstimatedState
@@ -35,6 +36,10 @@ class InvalidMessage(InputError):
 
 def to_time(stamp: float) -> genpy.Time:
     return genpy.Time.from_sec(float(stamp))
+
+
+def header(stamp: float, frame_id: str) -> Header:
+    return Header(stamp=to_time(stamp), frame_id=frame_id)
 
 
 def _finite(what: str, *values: float) -> None:
@@ -62,8 +67,7 @@ def pose_from_msg(msg: PoseStamped) -> PoseMeasurement:
 
 def pose_to_msg(reading: PoseMeasurement, frame_id: str) -> PoseStamped:
     msg = PoseStamped()
-    msg.header.stamp = to_time(reading.stamp)
-    msg.header.frame_id = frame_id
+    msg.header = header(reading.stamp, frame_id)
     msg.pose.position.x, msg.pose.position.y = reading.x, reading.y
     msg.pose.orientation = yaw_quaternion(reading.psi)
     return msg
@@ -78,8 +82,7 @@ def imu_from_msg(msg: Imu) -> ImuMeasurement:
 def imu_to_msg(reading: ImuMeasurement, frame_id: str, accel_sigma: float, gyro_sigma: float) -> Imu:
     """An Imu without orientation (orientation_covariance[0] = -1, as REP-145 says)."""
     msg = Imu()
-    msg.header.stamp = to_time(reading.stamp)
-    msg.header.frame_id = frame_id
+    msg.header = header(reading.stamp, frame_id)
     msg.orientation_covariance[0] = -1.0
     msg.linear_acceleration.x, msg.linear_acceleration.y = reading.accel_x, reading.accel_y
     msg.angular_velocity.z = reading.yaw_rate
@@ -96,8 +99,7 @@ def wheel_from_msg(msg: Odometry) -> WheelSpeedMeasurement:
 
 def wheel_to_msg(reading: WheelSpeedMeasurement, frame_id: str, child_frame_id: str, sigma: float) -> Odometry:
     msg = Odometry()
-    msg.header.stamp = to_time(reading.stamp)
-    msg.header.frame_id = frame_id
+    msg.header = header(reading.stamp, frame_id)
     msg.child_frame_id = child_frame_id
     msg.pose.pose.orientation.w = 1.0
     msg.twist.twist.linear.x = reading.speed
@@ -113,8 +115,7 @@ def odometry_from_estimate(estimate: EstimatedState, frame_id: str, child_frame_
     x, y, psi, v_lon, v_lat, w_z = (float(v) for v in estimate.state)
     c = estimate.covariance
     msg = Odometry()
-    msg.header.stamp = to_time(estimate.stamp)
-    msg.header.frame_id = frame_id
+    msg.header = header(estimate.stamp, frame_id)
     msg.child_frame_id = child_frame_id
     msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
     msg.pose.pose.orientation = yaw_quaternion(psi)
@@ -135,8 +136,7 @@ def _planar_covariance(block: np.ndarray) -> np.ndarray:
 
 def car_state_to_msg(state: CarState, frame_id: str) -> VehicleState:
     msg = VehicleState()
-    msg.header.stamp = to_time(state.stamp)
-    msg.header.frame_id = frame_id
+    msg.header = header(state.stamp, frame_id)
     msg.car_id = state.car_id
     msg.x, msg.y, msg.psi, msg.v_lon, msg.v_lat, msg.w_z = (float(v) for v in state.state)
     msg.psi = float(wrap_angle(msg.psi))  # the message's convention; the simulator's heading is continuous
@@ -161,8 +161,7 @@ def car_state_from_msg(msg: VehicleState) -> CarState:
 # ---------------------------------------------------------------------- predictions and plans
 def prediction_to_msg(distribution: TrajectoryDistribution, frame_id: str) -> TrajectoryPrediction:
     msg = TrajectoryPrediction()
-    msg.header.stamp = to_time(distribution.stamp)
-    msg.header.frame_id = frame_id
+    msg.header = header(distribution.stamp, frame_id)
     msg.predictor = distribution.predictor
     msg.dt = float(distribution.dt)
     mean = np.asarray(distribution.frenet_mean, dtype=float)
@@ -230,8 +229,7 @@ def command_from_msg(msg: VehicleCommand) -> np.ndarray:
 def collision_to_msg(episode_id: int, episode, frame_id: str) -> Collision:
     """A `sim.world.ContactEpisode` as a Collision message."""
     msg = Collision()
-    msg.header.stamp = to_time(episode.start_time)
-    msg.header.frame_id = frame_id
+    msg.header = header(episode.start_time, frame_id)
     msg.id = int(episode_id)
     msg.cars = list(episode.cars)
     msg.severity = episode.severity
