@@ -34,6 +34,14 @@ def test_wrap_and_gap(track):
     assert np.all((gaps >= -LAP / 2) & (gaps < LAP / 2))
 
 
+def test_unwrap_makes_progress_continuous_across_the_lap_line(track):
+    progress = np.linspace(LAP - 1.0, LAP + 2.0, 31)  # forward over the line
+    np.testing.assert_allclose(track.unwrap(track.wrap(progress)), progress, atol=1e-12)
+    backward = np.array([0.3, 0.1, LAP - 0.1, LAP - 0.4])  # reversing over the line
+    np.testing.assert_allclose(track.unwrap(backward), [0.3, 0.1, -0.1, -0.4], atol=1e-12)
+    assert track.unwrap([2.0]).tolist() == [2.0]
+
+
 def test_frenet_round_trip_over_the_whole_track(track):
     rng = np.random.default_rng(0)
     n = 5000

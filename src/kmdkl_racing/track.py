@@ -145,6 +145,13 @@ class Track:
         half = self.length / 2.0
         return np.mod(np.asarray(s_a) - np.asarray(s_b) + half, self.length) - half
 
+    def unwrap(self, s):
+        """A sequence of progress values (1-D) made continuous across the lap line, from s[0] on.
+
+        Consecutive values are assumed less than half a lap apart."""
+        s = np.asarray(s)
+        return s[0] + np.concatenate([[0.0], np.cumsum(self.gap(s[1:], s[:-1]))])
+
     def _segment_index(self, s_wrapped):
         index = np.searchsorted(self._s_starts, s_wrapped, side="right") - 1
         return np.clip(index, 0, len(self.segments) - 1)

@@ -526,7 +526,7 @@ def opponent_at_stages(track: Track, opponent: TrajectoryDistribution, stamp: fl
     # fractional index into the prediction's steps 1..M of each of our stage times
     position = (stamp + dt * np.arange(1, horizon + 1) - opponent.stamp) / opponent.dt - 1.0
     s_raw = opponent.frenet_mean[:, 0]
-    s_unwrapped = s_raw[0] + np.concatenate([[0.0], np.cumsum(track.gap(s_raw[1:], s_raw[:-1]))])
+    s_unwrapped = track.unwrap(s_raw)
     poses = _resample(np.column_stack([opponent.xy_mean, np.unwrap(opponent.psi), s_unwrapped,
                                        opponent.frenet_mean[:, 1]]), position, extrapolate=True)
     cov = _resample(opponent.xy_cov.reshape(-1, 4)[:, [0, 1, 3]], position, extrapolate=False)

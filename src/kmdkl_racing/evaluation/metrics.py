@@ -26,7 +26,7 @@ def actual_frenet_at(track: Track, times, log_t, log_frenet) -> np.ndarray:
     """
     log_t = np.asarray(log_t, dtype=float)
     frenet = np.asarray(log_frenet, dtype=float)
-    unwrapped_s = frenet[0, 0] + np.concatenate([[0.0], np.cumsum(track.gap(frenet[1:, 0], frenet[:-1, 0]))])
+    unwrapped_s = track.unwrap(frenet[:, 0])
     times = np.asarray(times, dtype=float)
     columns = [unwrapped_s, frenet[:, 1], np.unwrap(frenet[:, 2]), frenet[:, 3]]
     out = np.column_stack([np.interp(times, log_t, column) for column in columns])

@@ -134,7 +134,7 @@ def align_plan(track: Track, plan_stamp: float, plan_dt: float, plan_frenet, sta
     is linearly interpolated (s unwrapped), and continued at its last speed past its end.
     """
     plan = np.asarray(plan_frenet, dtype=float)
-    s = plan[0, 0] + np.concatenate([[0.0], np.cumsum(track.gap(plan[1:, 0], plan[:-1, 0]))])
+    s = track.unwrap(plan[:, 0])
     plan_times = plan_stamp + plan_dt * np.arange(plan.shape[0])
     times = stamp + dt * np.arange(1, horizon + 1)
     out = np.empty((horizon, 4))
