@@ -118,16 +118,17 @@ def dataset_hash(directories: Iterable) -> str:
     return digest.hexdigest()
 
 
-def load_windows(directories: Iterable, track: Track, spec: FeatureSpec):
-    """All training windows of the given datasets.
+def load_races_with_windows(directories: Iterable, track: Track, spec: FeatureSpec):
+    """Every race of the given datasets, read once, and all their training windows.
 
-    Returns Z (K, M, 10) float32, Y (K, 4) float32 and race_ids (K,) int (a running index
-    over all races of all directories, for splits that keep a race together).
+    Returns races, a list of (RaceRecord, stride) with stride the samples per model step
+    spec.dt, and Z (K, M, 10) float32, Y (K, 4) float32 and race_ids (K,) int (the race's
+    index in `races`, a running index over all races of all directories, for splits that
+    keep a race together).
     """
-    all_z, all_y, all_ids = [], [], []
-    race_id = 0
+    races = []
     for directory in directories:
-        metadata, races = read_dataset(directory)
+        metadata, records = read_dataset(directory)
         if metadata.get("track") != track.name:
             raise DatasetError("dataset %s was recorded on track %r, not %r"
                                % (directory, metadata.get("track"), track.name))
@@ -135,12 +136,17 @@ def load_windows(directories: Iterable, track: Track, spec: FeatureSpec):
         if stride < 1 or abs(stride * metadata["dt"] - spec.dt) > 1e-6:
             raise DatasetError("dataset %s has dt %.4f s, which does not divide the model step %.4f s"
                                % (directory, metadata["dt"], spec.dt))
-        for race in races:
-            z, y = training_windows(track, race.arrays["ev_frenet"], race.arrays["ov_frenet"], spec, stride)
-            all_z.append(z)
-            all_y.append(y)
-            all_ids.append(np.full(len(y), race_id))
-            race_id += 1
-    if not all_z or sum(len(y) for y in all_y) == 0:
+        races.extend((race, stride) for race in records)
+    windows = [training_windows(track, race.arrays["ev_frenet"], race.arrays["ov_frenet"], spec, stride)
+               for race, stride in races]
+    if sum(len(y) for _, y in windows) == 0:
         raise DatasetError("no training windows in %s" % list(directories))
-    return np.concatenate(all_z), np.concatenate(all_y), np.concatenate(all_ids)
+    z, y = (np.concatenate(parts) for parts in zip(*windows))
+    race_ids = np.concatenate([np.full(len(targets), index) for index, (_, targets) in enumerate(windows)])
+    return races, z, y, race_ids
+
+
+def load_windows(directories: Iterable, track: Track, spec: FeatureSpec):
+    """Z (K, M, 10) float32, Y (K, 4) float32 and race_ids (K,) int of the given datasets
+    (see `load_races_with_windows`)."""
+    return load_races_with_windows(directories, track, spec)[1:]

@@ -75,6 +75,18 @@ def apply_targets(track: Track, ov_now, delta) -> np.ndarray:
     return np.stack([track.wrap(nxt[..., 0]), nxt[..., 1], wrap_angle(nxt[..., 2]), nxt[..., 3]], axis=-1)
 
 
+def window_indices(length: int, history: int, stride: int = 1):
+    """The sample indices of every training window of a race of `length` samples.
+
+    Returns last (K,), each window's current sample k (the first has `history` - 1 steps
+    before it, the last still has its next step k + stride), and steps (K, history), the
+    window's samples k - (history - 1) * stride .. k, oldest first.
+    """
+    last = np.arange((history - 1) * stride, length - stride)
+    steps = last[:, None] + stride * (np.arange(history) - (history - 1))[None, :]
+    return last, steps
+
+
 def training_windows(track: Track, ev_frenet, ov_frenet, spec: FeatureSpec, stride: int = 1):
     """All (z_{k-M+1..k}, y_k) pairs of one race sampled every `spec.dt`.
 
@@ -87,12 +99,10 @@ def training_windows(track: Track, ev_frenet, ov_frenet, spec: FeatureSpec, stri
     if ev.shape != ov.shape or ev.ndim != 2 or ev.shape[1] != 4:
         raise ValueError("ev_frenet and ov_frenet must both be (T, 4); got %s and %s" % (ev.shape, ov.shape))
     z = interaction_features(track, ov, ev, spec.lookahead)
-    span = (spec.history - 1) * stride
-    last = np.arange(span, ev.shape[0] - stride)
+    last, steps = window_indices(ev.shape[0], spec.history, stride)
     if last.size == 0:
         empty = np.zeros((0, spec.history, NUM_FEATURES), np.float32)
         return empty, np.zeros((0, NUM_TARGETS), np.float32)
-    steps = last[:, None] + stride * (np.arange(spec.history) - (spec.history - 1))[None, :]
     windows = z[steps]
     targets = one_step_targets(track, ov[last], ov[last + stride])
     return windows.astype(np.float32), targets.astype(np.float32)

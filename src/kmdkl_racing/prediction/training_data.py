@@ -1,20 +1,20 @@
 """Training windows plus the states around them, and the train/validation/test split.
 
-The windows (z, y) come from `data.dataset.load_windows`, the one loader. Multi-step
-training (the DNN) and the full-horizon test metrics also need each window's Frenet
-states: the history of both cars and the next N steps. `load_training_data` reads them from
-the same race files with the same indexing as `features.training_windows` and checks that
-they reproduce load_windows' targets, so the two cannot drift apart silently.
+The windows (z, y) come from `data.dataset.load_races_with_windows`, the one loader, which
+reads each race file once. Multi-step training (the DNN) and the full-horizon test metrics
+also need each window's Frenet states: the history of both cars and the next N steps.
+`load_training_data` takes them from the same races with the same window indices
+(`features.window_indices`) as `features.training_windows`.
 """
 from dataclasses import dataclass
 from typing import Sequence, Tuple
 
 import numpy as np
 
-from ..data.dataset import DatasetError, load_windows, read_dataset
+from ..data.dataset import load_races_with_windows
 from ..errors import InputError
 from ..track import Track
-from .features import FeatureSpec, one_step_targets
+from .features import FeatureSpec, one_step_targets, window_indices
 
 
 @dataclass
@@ -45,8 +45,7 @@ class TrainingData:
 def _race_states(race, spec: FeatureSpec, stride: int, horizon: int):
     ov, ev = race.arrays["ov_frenet"].astype(float), race.arrays["ev_frenet"].astype(float)
     length = len(ov)
-    last = np.arange((spec.history - 1) * stride, length - stride)
-    past = last[:, None] + stride * (np.arange(spec.history) - (spec.history - 1))[None, :]
+    last, past = window_indices(length, spec.history, stride)
     future = last[:, None] + stride * np.arange(1, horizon + 1)[None, :]
     has_future = future[:, -1] < length
     clipped = np.minimum(future, length - 1)
@@ -59,20 +58,10 @@ def _race_states(race, spec: FeatureSpec, stride: int, horizon: int):
 
 def load_training_data(directories: Sequence, track: Track, spec: FeatureSpec, horizon: int) -> TrainingData:
     """All windows of the datasets with their states (see `TrainingData`)."""
-    z, y, race_ids = load_windows(directories, track, spec)
-    parts = []
-    for directory in directories:
-        metadata, races = read_dataset(directory)
-        stride = int(round(spec.dt / metadata["dt"]))
-        parts.extend(_race_states(race, spec, stride, horizon) for race in races)
-    ov_history, ev_history, ov_state, ov_future, ev_future, has_future = (np.concatenate(arrays) for arrays in zip(*parts))
-    if len(ov_history) != len(y):
-        raise DatasetError("the datasets %s yield %d windows but %d state histories" % (list(directories), len(y),
-                                                                                         len(ov_history)))
-    # every window has its next step (training_windows stops one step before the end)
-    if not np.allclose(one_step_targets(track, ov_history[:, -1], ov_future[:, 0]), y, atol=1e-4):
-        raise DatasetError("the states read from %s do not reproduce load_windows' targets" % list(directories))
-    return TrainingData(z, y, race_ids, ov_history, ev_history, ov_state, ov_future, ev_future, has_future)
+    races, z, y, race_ids = load_races_with_windows(directories, track, spec)
+    states = (np.concatenate(arrays) for arrays in zip(*(_race_states(race, spec, stride, horizon)
+                                                          for race, stride in races)))
+    return TrainingData(z, y, race_ids, *states)
 
 
 def split_indices(race_ids: np.ndarray, fractions: Sequence[float], seed: int,
