@@ -20,6 +20,7 @@ from typing import Deque, Dict, Optional
 
 import numpy as np
 
+from ..config_files import dataclass_from_dict
 from ..errors import InputError
 from .vehicle_state import CarState
 
@@ -37,17 +38,12 @@ class ExchangeConfig:
 
     @classmethod
     def from_dict(cls, data: Optional[dict], where: str = "state_exchange") -> "ExchangeConfig":
-        data = {} if data is None else data
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise InputError("%s: unknown parameter(s) %s; known: %s" % (where, unknown, sorted(known)))
-        values = {}
-        for key, value in data.items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-                raise InputError("%s: %s must be a positive number, got %r" % (where, key, value))
-            values[key] = float(value)
-        return cls(**values)
+        config = dataclass_from_dict(cls, data, where)
+        for field in fields(cls):
+            value = getattr(config, field.name)
+            if not value > 0:
+                raise InputError("%s: %s must be a positive number, got %r" % (where, field.name, value))
+        return config
 
 
 @dataclass
