@@ -54,23 +54,25 @@ def _regularised(cov) -> np.ndarray:
     return cov + COVARIANCE_FLOOR * np.eye(cov.shape[-1])
 
 
+def _mahalanobis(residual: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """residual^T cov^-1 residual per row; `cov` already regularised."""
+    solved = np.linalg.solve(cov, residual[..., None])[..., 0]
+    return np.einsum("...i,...i->...", residual, solved)
+
+
 def gaussian_nll(mean, cov, actual) -> np.ndarray:
     """Negative log-likelihood of `actual` under N(mean, cov), per row (any dimension d)."""
     mean = np.asarray(mean, dtype=float)
     actual = np.asarray(actual, dtype=float)
     cov = _regularised(cov)
     d = mean.shape[-1]
-    residual = actual - mean
-    solved = np.linalg.solve(cov, residual[..., None])[..., 0]
-    mahalanobis = np.einsum("...i,...i->...", residual, solved)
     _, logdet = np.linalg.slogdet(cov)
-    return 0.5 * (mahalanobis + logdet + d * np.log(2.0 * np.pi))
+    return 0.5 * (_mahalanobis(actual - mean, cov) + logdet + d * np.log(2.0 * np.pi))
 
 
 def mahalanobis_squared(mean, cov, actual) -> np.ndarray:
     residual = np.asarray(actual, dtype=float) - np.asarray(mean, dtype=float)
-    solved = np.linalg.solve(_regularised(cov), residual[..., None])[..., 0]
-    return np.einsum("...i,...i->...", residual, solved)
+    return _mahalanobis(residual, _regularised(cov))
 
 
 def ellipse_counts(mean, cov, actual, levels: Sequence[int] = (1, 2)) -> Tuple[np.ndarray, Dict[int, np.ndarray]]:
