@@ -20,8 +20,7 @@ from torch import nn
 
 from .encoder import CurrentFeatures, MultiScaleCausalEncoder
 from .features import NUM_FEATURES, NUM_TARGETS
-
-GP_KINDS = ("kmdkl", "dkl", "gpr")
+from .kinds import GP_KINDS
 
 DEFAULT_ARCHITECTURE = {
     "history": 10,

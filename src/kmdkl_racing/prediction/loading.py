@@ -3,9 +3,10 @@ from typing import Tuple
 
 from ..track import Track
 from .base import Predictor
-from .dkl import GP_KINDS, GPDynamicsModel
+from .dkl import GPDynamicsModel
 from .dnn import DNNPredictor, MultiPathDNN
 from .features import NUM_FEATURES, NUM_TARGETS, FeatureSpec
+from .kinds import GP_KINDS
 from .normalization import Normalization
 from .rollout import SampledRolloutPredictor
 from .storage import METADATA_FILE, ModelFileError, apply_state, load_model_files

@@ -13,9 +13,9 @@ from typing import Optional, Sequence
 from ..errors import InputError
 from ..paths import config_path, default_track_path, package_root
 from ..track import Track
+from .kinds import MODEL_KINDS
 
 TRAINING_POLICIES = ("aggressive", "passive")
-MODEL_KINDS = ("kmdkl", "dkl", "gpr", "dnn")
 
 
 def make_models(datasets_dir=None, models_dir=None, kinds: Sequence[str] = MODEL_KINDS,

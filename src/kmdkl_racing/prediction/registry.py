@@ -9,6 +9,7 @@ from ..errors import InputError
 from ..track import Track
 from .base import Predictor
 from .cav import ConstantVelocityPredictor
+from .kinds import MODEL_KINDS
 from .nmpc import OpponentPlanPredictor
 from .predictor_config import predictor_options
 
@@ -38,14 +39,8 @@ def _learned(kind: str) -> Callable[[Track, dict], Predictor]:
     return factory
 
 
-FACTORIES: Dict[str, Callable[[Track, dict], Predictor]] = {
-    "cav": _cav,
-    "nmpc": _nmpc,
-    "gpr": _learned("gpr"),
-    "dnn": _learned("dnn"),
-    "dkl": _learned("dkl"),
-    "kmdkl": _learned("kmdkl"),
-}
+FACTORIES: Dict[str, Callable[[Track, dict], Predictor]] = {"cav": _cav, "nmpc": _nmpc}
+FACTORIES.update((kind, _learned(kind)) for kind in MODEL_KINDS)
 
 
 def predictor_names():

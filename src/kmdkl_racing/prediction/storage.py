@@ -21,11 +21,11 @@ from typing import Dict, Tuple
 import torch
 
 from ..errors import InputError
+from .kinds import MODEL_KINDS
 
 FORMAT_VERSION = 1
 WEIGHTS_FILE = "model.pt"
 METADATA_FILE = "model.json"
-MODEL_KINDS = ("kmdkl", "dkl", "gpr", "dnn")
 
 
 class ModelFileError(InputError):

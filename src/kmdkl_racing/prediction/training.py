@@ -32,9 +32,10 @@ from ..errors import InputError
 from ..paths import default_track_path
 from ..track import Track
 from .base import InteractionHistory, Predictor
-from .dkl import GP_KINDS, GPDynamicsModel
+from .dkl import GPDynamicsModel
 from .dnn import DNNPredictor, MultiPathDNN, gaussian_nll
 from .features import FeatureSpec, TARGET_NAMES
+from .kinds import MODEL_KINDS
 from .losses import distance_matching_loss, sensitivity_loss
 from .normalization import Normalization
 from .predictor_config import load_predictor_config, predictor_options, training_settings
@@ -42,12 +43,11 @@ from .rollout import SampledRolloutPredictor
 from .storage import save_model
 from .training_data import TrainingData, load_training_data, split_indices
 
-MODELS = GP_KINDS + ("dnn",)
 EVALUATION_BATCH = 4096
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--model", required=True, choices=MODELS, help="which predictor model to train")
+    parser.add_argument("--model", required=True, choices=MODEL_KINDS, help="which predictor model to train")
     parser.add_argument("--data", required=True, nargs="+", metavar="DIR", help="dataset directories (pooled)")
     parser.add_argument("--out", required=True, metavar="DIR", help="model directory to write")
     parser.add_argument("--config", metavar="YAML", help="predictor config (default: config/predictor.yaml)")
@@ -80,8 +80,8 @@ def run(args) -> int:
 def train_model(kind: str, data_dirs: Sequence, out_dir, track: Track, config: Optional[dict] = None,
                 overrides: Optional[dict] = None, progress: bool = True) -> dict:
     """Train `kind` on the pooled datasets, save it to `out_dir` and return its metadata."""
-    if kind not in MODELS:
-        raise ValueError("unknown model %r; choose one of %s" % (kind, MODELS))
+    if kind not in MODEL_KINDS:
+        raise ValueError("unknown model %r; choose one of %s" % (kind, MODEL_KINDS))
     config = config if config is not None else load_predictor_config()
     settings = training_settings(kind, config=config)
     settings.update(overrides or {})
