@@ -337,18 +337,11 @@ class StateEstimator:
         values.insert(S(node.index), node.value)
         self._run_smoother(graph, values, {S(node.index): stamp})
 
-    def _newest_value(self) -> np.ndarray:
-        """The newest node's smoothed value, or its created value while it is not smoothed yet."""
-        node = self._nodes[-1]
-        if self._latest is not None and self._latest.stamp == node.stamp:
-            return self._latest_value
-        return node.value
-
     def _new_node(self, stamp: float, now: float, graph, values, stamps) -> _Node:
         """A node at `stamp` after the newest one, joined to it by the motion factor."""
         c = self.config
         previous = self._nodes[-1]
-        start_value = self._newest_value()
+        start_value = self._node_value(previous)
         duration = stamp - previous.stamp
         imu_covers = (self._imu.newest >= stamp - c.imu_timeout
                       and self._imu.count_between(previous.stamp - c.imu_timeout, stamp) > 0)
