@@ -34,7 +34,7 @@ from ..track import Track
 from .base import InteractionHistory, Predictor
 from .dkl import GPDynamicsModel
 from .dnn import DNNPredictor, MultiPathDNN, gaussian_nll
-from .features import FeatureSpec, TARGET_NAMES
+from .features import FeatureSpec, TARGET_NAMES, one_step_targets
 from .kinds import MODEL_KINDS
 from .losses import distance_matching_loss, sensitivity_loss
 from .normalization import Normalization
@@ -273,7 +273,7 @@ def _train_dnn(data: TrainingData, split, settings: dict, track: Track, rng, pro
     if len(train) < 2 or len(validation) == 0 or len(test) == 0:
         raise InputError("too few windows with a full %d-step future for the DNN" % horizon)
     displacement = np.full(data.ov_future.shape, np.nan)
-    displacement[usable] = _subset(data, usable).future_displacement(track)
+    displacement[usable] = one_step_targets(track, data.ov_history[usable, -1:], data.ov_future[usable])
     displacement = displacement[:, :int(architecture["horizon"])]
     normalization = Normalization.fit(data.z[train], displacement[train])
     z = torch.as_tensor(normalization.windows(data.z), dtype=torch.float32)
@@ -297,10 +297,6 @@ def _train_dnn(data: TrainingData, split, settings: dict, track: Track, rng, pro
     one_step = _physical_metrics(mean[:, 0].double().numpy(), np.exp(log_variance[:, 0].double().numpy()),
                                  data.y[test], normalization.y_mean[0], normalization.y_std[0])
     return {"model": model, "normalization": normalization, "summary": summary, "one_step": one_step}
-
-
-def _subset(data: TrainingData, mask: np.ndarray) -> TrainingData:
-    return TrainingData(*(getattr(data, name)[mask] for name in TrainingData.__dataclass_fields__))
 
 
 def _nll(mean: np.ndarray, variance: np.ndarray, target: np.ndarray) -> np.ndarray:
