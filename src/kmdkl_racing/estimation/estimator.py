@@ -265,6 +265,10 @@ class StateEstimator:
         self._pending_wheel.append(reading)
         return True
 
+    def note_invalid(self, name: str) -> None:
+        """Count a reading of sensor `name` that could not even be read (a malformed message)."""
+        self._logs[name].invalid += 1
+
     def _alive(self, name: str, now: float) -> bool:
         timeout = {"pose": self.config.pose_timeout, "imu": self.config.imu_timeout,
                    "wheel": self.config.wheel_timeout}[name]
