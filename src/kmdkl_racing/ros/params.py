@@ -16,3 +16,8 @@ def node_settings(node: str, get_param: Callable) -> dict:
     if node not in sections:
         raise InputError("config/nodes.yaml has no section %r" % node)
     return {key: get_param("~" + key, default) for key, default in sections[node].items()}
+
+
+def namespace_car_id(namespace: str, default: str = "ego") -> str:
+    """The car id a node's namespace names (rospy.get_namespace(): "/ego/" -> "ego"); `default` at the root."""
+    return namespace.strip("/") or default
