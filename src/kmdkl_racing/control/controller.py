@@ -239,7 +239,7 @@ class MPCCController:
         if guess.lam_x is None:
             self._initial_slacks(guess.w, parameters)
         if config.solver.force_failure:
-            return self._fallback(state, stamp, started, "forced failure (solver.force_failure)")
+            return self._fallback(state, stamp, started, "forced failure (solver.force_failure)", guess=guess)
         lbx, ubx = self._bounds(state)
         solver = self._warm_solver if guess.lam_x is not None else self._cold_solver
         arguments = dict(x0=guess.w, p=parameters, lbx=lbx, ubx=ubx, lbg=self.problem.lbg, ubg=self.problem.ubg)
@@ -251,7 +251,7 @@ class MPCCController:
         w = np.asarray(output["x"]).ravel()
         accepted, message = self._judge(stats, w, np.asarray(output["g"]).ravel())
         if not accepted:
-            return self._fallback(state, stamp, started, message, iterations)
+            return self._fallback(state, stamp, started, message, iterations, guess)
         self._previous = _Previous(stamp, state, _Guess(w, np.asarray(output["lam_x"]).ravel(),
                                                         np.asarray(output["lam_g"]).ravel()))
         return self._result(state, w, "ok", message, started, iterations, stamp)
@@ -469,12 +469,18 @@ class MPCCController:
                           time.perf_counter() - started, iterations, stamp, self.config.dt)
 
     def _fallback(self, state: Optional[np.ndarray], stamp: float, started: float, reason: str,
-                  iterations: int = 0) -> MPCCResult:
-        """The shifted previous plan with a conservative command (or a rollout without a plan)."""
+                  iterations: int = 0, guess: Optional[_Guess] = None) -> MPCCResult:
+        """The shifted previous plan with a conservative command (or a rollout without a plan).
+
+        `guess` is `_initial_guess(state, stamp)` when the caller has already built it (a
+        failed solve); its slacks may have been set by `_initial_slacks`, which changes
+        nothing: the result reads no slacks, and the next solve, having no duals from a
+        fallback, sets them again."""
         LOG.warning("MPCC %s fallback at t=%.3f: %s", self.config.name, stamp, reason)
         if state is None:
             state = self._previous.state if self._previous is not None else np.zeros(NX)
-        guess, _ = self._initial_guess(state, stamp)
+        if guess is None:
+            guess, _ = self._initial_guess(state, stamp)
         self._previous = _Previous(stamp, state, _Guess(guess.w))
         return self._result(state, guess.w, "fallback", reason, started, iterations, stamp)
 
