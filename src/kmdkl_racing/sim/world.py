@@ -31,7 +31,7 @@ a collision, classified as exactly one of:
 - **minor** otherwise (any other contact, touching included).
 """
 import itertools
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -40,7 +40,7 @@ from ..config_files import dataclass_from_dict
 from ..errors import InputError
 from ..track import Track
 from ..vehicle import NX, VehicleModel, VehicleParams
-from .collision import footprint_contact, footprint_corners, resolve_contact
+from .collision import footprint_contact, resolve_contact
 
 
 @dataclass(frozen=True)
@@ -65,9 +65,6 @@ class WorldConfig:
         if not 0.0 <= config.restitution <= 1.0:
             raise InputError("%s: restitution must lie in [0, 1], got %r" % (where, config.restitution))
         return config
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass
@@ -195,9 +192,6 @@ class World:
     def left_track(self, name: str) -> bool:
         """Whether the car has been off the track at any physics step since the reset."""
         return self._cars[name].left_track
-
-    def corners(self, name: str) -> np.ndarray:
-        return footprint_corners(self._cars[name].state, self.params.length, self.params.width)
 
     def has_major_collision(self) -> bool:
         return any(episode.major for episode in self.episodes)
