@@ -200,6 +200,8 @@ class SensorSuite:
         self.imu_bias = np.array([imu_rng.normal(0.0, imu.accel_bias_sigma),
                                   imu_rng.normal(0.0, imu.accel_bias_sigma),
                                   imu_rng.normal(0.0, imu.gyro_bias_sigma)])
+        self._imu_bias_walk = (np.array([imu.accel_bias_walk, imu.accel_bias_walk, imu.gyro_bias_walk])
+                               * math.sqrt(self._clocks["imu"].period))  # per-sample bias random-walk step
 
     def observe(self, t0: float, state0, t1: float, state1) -> List[Tuple[float, Measurement]]:
         """Readings sampled in (t0, t1] as (arrival time, measurement), sorted by sample time.
@@ -245,9 +247,7 @@ class SensorSuite:
             return PoseMeasurement(t, float(x), float(y), float(wrap_angle(psi)))
         if name == "imu":
             imu = self.config.imu
-            period = self._clocks["imu"].period
-            walk = np.array([imu.accel_bias_walk, imu.accel_bias_walk, imu.gyro_bias_walk]) * math.sqrt(period)
-            self.imu_bias = self.imu_bias + walk * rng.normal(0.0, 1.0, 3)
+            self.imu_bias = self.imu_bias + self._imu_bias_walk * rng.normal(0.0, 1.0, 3)
             v_lon, v_lat, w_z = state[3:]
             true = np.array([rate_of_change[3] - v_lat * w_z, rate_of_change[4] + v_lon * w_z, w_z])
             noise = rng.normal(0.0, 1.0, 3) * (imu.accel_sigma, imu.accel_sigma, imu.gyro_sigma)
