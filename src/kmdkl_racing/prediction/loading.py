@@ -1,5 +1,6 @@
 """Rebuilding trained models from their model directories (`storage.py`) and wrapping them as predictors."""
-from typing import Tuple
+from functools import partial
+from typing import Callable, Tuple
 
 from ..track import Track
 from .base import Predictor
@@ -24,14 +25,19 @@ def _described(directory, metadata: dict, target_shape) -> Tuple[Normalization, 
     return normalization, spec
 
 
+def _network(directory, build: Callable, *args):
+    """build(*args) with the architecture of model.json; a bad one is a ModelFileError."""
+    try:
+        return build(*args)
+    except (TypeError, ValueError, KeyError) as error:
+        raise ModelFileError("%s/%s: bad architecture: %s" % (directory, METADATA_FILE, error)) from error
+
+
 def load_gp_model(directory, kind: str):
     """(GPDynamicsModel in eval mode, Normalization, FeatureSpec, metadata) of a kmdkl/dkl/gpr directory."""
     metadata, state = load_model_files(directory, kind)
     normalization, spec = _described(directory, metadata, (NUM_TARGETS,))
-    try:
-        model = GPDynamicsModel(kind, metadata.get("architecture"))
-    except (TypeError, ValueError, KeyError) as error:
-        raise ModelFileError("%s/%s: bad architecture: %s" % (directory, METADATA_FILE, error)) from error
+    model = _network(directory, GPDynamicsModel, kind, metadata.get("architecture"))
     apply_state(model, state, directory)
     return model.eval(), normalization, spec, metadata
 
@@ -39,10 +45,7 @@ def load_gp_model(directory, kind: str):
 def load_dnn_model(directory):
     """(MultiPathDNN in eval mode, Normalization, FeatureSpec, metadata) of a dnn directory."""
     metadata, state = load_model_files(directory, "dnn")
-    try:
-        model = MultiPathDNN(metadata.get("architecture"))
-    except (TypeError, ValueError, KeyError) as error:
-        raise ModelFileError("%s/%s: bad architecture: %s" % (directory, METADATA_FILE, error)) from error
+    model = _network(directory, MultiPathDNN, metadata.get("architecture"))
     normalization, spec = _described(directory, metadata, (model.horizon, NUM_TARGETS))
     apply_state(model, state, directory)
     return model.eval(), normalization, spec, metadata
@@ -57,12 +60,11 @@ def learned_predictor(kind: str, track: Track, options: dict) -> Predictor:
     samples, seed = int(options.get("samples", 25)), options.get("seed", 0)
     if kind in GP_KINDS:
         model, normalization, spec, _ = load_gp_model(directory, kind)
+        predictor = partial(SampledRolloutPredictor, name=kind, sample_noise=options.get("sample_noise", True))
     else:
         model, normalization, spec, _ = load_dnn_model(directory)
+        predictor = DNNPredictor
     try:
-        if kind in GP_KINDS:
-            return SampledRolloutPredictor(track, model, normalization, spec, kind, samples=samples, horizon=horizon,
-                                           dt=dt, sample_noise=bool(options.get("sample_noise", True)), seed=seed)
-        return DNNPredictor(track, model, normalization, spec, samples=samples, horizon=horizon, dt=dt, seed=seed)
+        return predictor(track, model, normalization, spec, samples=samples, horizon=horizon, dt=dt, seed=seed)
     except ValueError as error:  # the model's step or horizon does not fit the options
         raise ModelFileError("the model in %s cannot serve this predictor: %s" % (directory, error)) from error
