@@ -15,7 +15,7 @@ from ..data.dataset import RACE_ARRAYS, RaceRecord, load_windows, write_dataset
 from ..errors import InputError
 from ..paths import config_path
 from ..prediction.features import FeatureSpec
-from .parallel import available_cores, run_parallel, worker_racer
+from .parallel import run_parallel, worker_count, worker_racer
 from .race import POLICIES, RaceConfig, Racer
 from .race_command import config_from_args, writable_directory
 
@@ -57,7 +57,7 @@ def generate(base: RaceConfig, races: int, seed: int, out, workers: Optional[int
     if races < 1:
         raise InputError("--races must be at least 1, got %d" % races)
     configs = race_configs(base, races, seed)
-    workers = max(1, min(workers or available_cores(), races))
+    workers = worker_count(workers, races)
     started = time.perf_counter()
     finished = list(run_parallel(_race_record, configs, workers, "%s races" % base.policy, progress))
     records = [record for _, record in sorted(finished, key=lambda item: item[0])]

@@ -45,6 +45,11 @@ def available_cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
+def worker_count(workers: Optional[int], items: int) -> int:
+    """Worker processes for `items` races: `workers` (None or 0: one per available core), at most one per race."""
+    return max(1, min(workers or available_cores(), items))
+
+
 def run_parallel(function: Callable[[Item], Result], items: Iterable[Item], workers: Optional[int] = None,
                  description: str = "races", progress: bool = True) -> Iterator[Result]:
     """Yield function(item) for every item as workers finish them (order not kept), with a progress bar."""
@@ -53,7 +58,7 @@ def run_parallel(function: Callable[[Item], Result], items: Iterable[Item], work
     items = list(items)
     if not items:
         return
-    workers = max(1, min(workers or available_cores(), len(items)))
+    workers = worker_count(workers, len(items))
     context = multiprocessing.get_context("spawn")
     with context.Pool(workers, initializer=_init_worker) as pool:
         for result in tqdm(pool.imap_unordered(function, items), total=len(items), disable=not progress,
