@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from kmdkl_racing.control import MPCCConfig, MPCCController, MPCCResult
-from kmdkl_racing.control.controller import _shift_rows, ellipse_semi_axes, opponent_at_stages
+from kmdkl_racing.control.controller import _StageGroups, ellipse_semi_axes, opponent_at_stages
 from kmdkl_racing.control.problem import nominal_semi_axes
 from kmdkl_racing.errors import InputError
 from kmdkl_racing.paths import config_path
@@ -310,11 +310,16 @@ def test_non_finite_opponent_takes_the_fallback(controller, track):
     assert result.status == "fallback" and "not finite" in result.message
 
 
-def test_shift_rows_interpolates_and_holds_the_end():
+def test_stage_shift_interpolates_and_holds_the_end():
     rows = np.arange(4.0)[:, None] * np.array([[1.0, 10.0]])
-    np.testing.assert_allclose(_shift_rows(rows, 0.0), rows)
-    np.testing.assert_allclose(_shift_rows(rows, 0.5)[:, 0], [0.5, 1.5, 2.5, 3.0])
-    np.testing.assert_allclose(_shift_rows(rows, 1.0)[:, 1], [10.0, 20.0, 30.0, 30.0])
+    groups = _StageGroups(np.arange(rows.size).reshape(rows.shape))  # 4 stages x 2 slots, all present
+
+    def shift(by):
+        return groups.shift(rows.ravel(), by).reshape(rows.shape)
+
+    np.testing.assert_allclose(shift(0.0), rows)
+    np.testing.assert_allclose(shift(0.5)[:, 0], [0.5, 1.5, 2.5, 3.0])
+    np.testing.assert_allclose(shift(1.0)[:, 1], [10.0, 20.0, 30.0, 30.0])
 
 
 def test_a_failing_fallback_still_gives_a_coasting_command(controller, track, monkeypatch):

@@ -127,18 +127,9 @@ class _StageGroups:
             rows = vector[indices]
             if beyond is not None:
                 rows = np.vstack([rows, beyond[indices[-1]]])
-            shifted[indices] = _shift_rows(rows, shift)[:indices.shape[0]]
+            advanced = _resample(rows, np.arange(rows.shape[0]) + shift, extrapolate=False)
+            shifted[indices] = advanced[:indices.shape[0]]
         return shifted
-
-
-def _shift_rows(rows: np.ndarray, shift: float) -> np.ndarray:
-    """rows (stages x columns) advanced by `shift` stages: linear interpolation, held at the end."""
-    last = rows.shape[0] - 1
-    position = np.clip(np.arange(rows.shape[0]) + shift, 0.0, last)
-    low = np.floor(position).astype(int)
-    high = np.minimum(low + 1, last)
-    fraction = (position - low)[:, None]
-    return (1.0 - fraction) * rows[low] + fraction * rows[high]
 
 
 class MPCCController:
