@@ -12,7 +12,6 @@ import numpy as np
 
 from ..track import Track, wrap_angle
 
-FRENET_NAMES = ("s", "e_lat", "e_psi", "v_lon")
 FEATURE_NAMES = ("gap", "ov_e_lat", "ov_e_psi", "ov_v_lon", "ev_e_lat", "ev_e_psi", "ev_v_lon",
                  "curvature_0", "curvature_1", "curvature_2")
 TARGET_NAMES = ("ds", "de_lat", "de_psi", "dv_lon")
