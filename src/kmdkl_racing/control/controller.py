@@ -342,8 +342,7 @@ class MPCCController:
             distance = np.hypot(tx - x[0], ty - x[1])
             steering = np.arctan2(2.0 * p.wheelbase * np.sin(bearing), max(distance, 1e-3))
             force = p.mass * (target_speed - x[3]) / ROLLOUT_SPEED_TIME
-            control = np.array([np.clip(force, -p.max_force, p.max_force),
-                                np.clip(steering, -p.max_steering, p.max_steering)])
+            control = problem.model.clip_control([force, steering])
             x = problem.model.step(x, control)
             s_next = float(self.track.to_frenet(x[0], x[1], x[2], near_s=self.track.wrap(s + speed * config.dt))[0])
             rate = np.clip(self.track.gap(s_next, self.track.wrap(s)) / config.dt, 0.0, config.progress_rate_max)
@@ -451,8 +450,7 @@ class MPCCController:
         s, e_lat, e_psi = self.track.to_frenet(states[:, 0], states[:, 1], states[:, 2],
                                                near_s=self.track.wrap(progress))
         frenet = np.column_stack([s, e_lat, e_psi, states[:, 3]])
-        command = np.array([np.clip(inputs[0, 0], -self.params.max_force, self.params.max_force),
-                            np.clip(inputs[0, 1], -self.params.max_steering, self.params.max_steering)])
+        command = problem.model.clip_control(inputs[0])
         if status != "ok":
             command[0] = min(command[0], self.config.fallback.max_force)
         self._u_prev = command.copy()
