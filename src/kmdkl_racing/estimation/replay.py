@@ -6,13 +6,14 @@ and the sensor readings with their arrival times; `replay` delivers the readings
 node would publish (the prediction at a fixed rate); `accuracy` compares that with the
 truth. Used by bench/estimator.py and the tests.
 """
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..sim.sensors import SensorConfig, SensorFaults, SensorSuite
+from ..sim.sensors import SensorConfig, SensorFaults, SensorRig
 from ..sim.world import World, WorldConfig
 from ..track import Track, wrap_angle
 from ..vehicle import VehicleParams
@@ -48,22 +49,18 @@ def simulate_drive(track: Track, params: VehicleParams, duration: float, seed: i
     x, y, psi = (float(v) for v in track.to_cartesian(start_s, 0.0, 0.0))
     world.reset({"car": [x, y, psi, start_speed, 0.0, 0.0]})
     driver = driver or CenterlineFollower(track, params).command
-    suite = SensorSuite(sensors, seed=seed, faults=faults, start_time=0.0)
+    rig = SensorRig(world, sensors, seed=seed, faults={"car": faults})
     steps = int(round(duration / physics_dt))
     command_every = max(int(round(command_period / physics_dt)), 1)
     times = [0.0]
     states = [world.state("car")]
-    readings = []
     for step in range(steps):
         if step % command_every == 0:
             world.set_command("car", driver(world.time, world.state("car")))
-        before_time, before = world.time, world.state("car")
-        world.step()
-        after = world.state("car")
-        readings.extend(suite.observe(before_time, before, world.time, after))
+        rig.step()
         times.append(world.time)
-        states.append(after)
-    readings.sort(key=lambda item: item[0])
+        states.append(world.state("car"))
+    readings = [(arrival, reading) for arrival, (_, reading) in rig.queue.pop_due(math.inf)]
     return DriveRecord(np.array(times), np.array(states), readings)
 
 
