@@ -29,6 +29,7 @@ from kmdkl_racing.prediction.predictor_config import predictor_options, training
 from kmdkl_racing.prediction.registry import create_predictor
 from kmdkl_racing.prediction.rollout import SampledRolloutPredictor, constant_speed_plan
 from kmdkl_racing.prediction.storage import METADATA_FILE
+from kmdkl_racing.timing import summary_ms
 from kmdkl_racing.track import Track
 
 TARGETS_MS = {"p50_ms": 10.0, "p99_ms": 15.0}
@@ -58,13 +59,14 @@ def untrained_predictor(track: Track, options: dict) -> SampledRolloutPredictor:
 
 
 def timed(function, arguments):
+    """Wall and thread CPU time summaries (`summary_ms`) of function(argument) for each argument."""
     wall, cpu = [], []
     for argument in arguments:
         wall_start, cpu_start = time.perf_counter(), time.thread_time()
         function(argument)
         cpu.append(time.thread_time() - cpu_start)
         wall.append(time.perf_counter() - wall_start)
-    return 1e3 * np.array(wall), 1e3 * np.array(cpu)
+    return summary_ms(wall), summary_ms(cpu)
 
 
 def main(argv=None) -> int:
@@ -93,10 +95,9 @@ def main(argv=None) -> int:
     naive, _ = timed(lambda history: predictor.sample(history, draws, path="per_sample"), cases[:args.naive_calls])
 
     figures = {
-        "p50_ms": float(np.percentile(wall, 50)), "p99_ms": float(np.percentile(wall, 99)), "max_ms": float(wall.max()),
-        "cpu_p50_ms": float(np.percentile(cpu, 50)), "cpu_p99_ms": float(np.percentile(cpu, 99)),
-        "gpytorch_batched_p50_ms": float(np.percentile(batched, 50)),
-        "naive_p50_ms": float(np.percentile(naive, 50)),
+        "p50_ms": wall["p50"], "p99_ms": wall["p99"], "max_ms": wall["max"],
+        "cpu_p50_ms": cpu["p50"], "cpu_p99_ms": cpu["p99"],
+        "gpytorch_batched_p50_ms": batched["p50"], "naive_p50_ms": naive["p50"],
         "calls": args.calls, "samples": predictor.samples, "horizon": predictor.horizon,
         "inducing_points": int(predictor.model.architecture["inducing_points"]),
         "model": options["model_dir"] if trained else "untrained (no model in %s)" % options["model_dir"],
