@@ -17,7 +17,7 @@ from typing import Dict, List, Sequence
 import numpy as np
 
 from ..errors import InputError
-from ..track import Track
+from ..track import Track, wrap_angle
 from .dataset import RaceRecord
 
 LOG = logging.getLogger(__name__)
@@ -143,7 +143,7 @@ def _resample(track: Track, grid, stamps, states, laps):
         values = np.unwrap(states[:, i]) if i == 2 else states[:, i]
         columns.append(np.interp(grid, stamps, values))
     resampled = np.column_stack(columns)
-    resampled[:, 2] = (resampled[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    resampled[:, 2] = wrap_angle(resampled[:, 2])
     s, e_lat, e_psi = track.to_frenet(resampled[:, 0], resampled[:, 1], resampled[:, 2])
     frenet = np.column_stack([s, e_lat, e_psi, resampled[:, 3]])
     lap_index = np.clip(np.searchsorted(stamps, grid, side="right") - 1, 0, len(laps) - 1)
