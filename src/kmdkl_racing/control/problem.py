@@ -102,7 +102,8 @@ class MPCCProblem:
 
     `nlp` is the dict for `casadi.nlpsol`; `derivative_functions(backend)` the Jacobian,
     gradient and Hessian functions in the signatures that backend loads; `lbg`/`ubg` the
-    constant constraint bounds; `index[name]` the decision-vector index of variable
+    constant constraint bounds (`equality` marks the rows where they are equal: the gap
+    closing and initial constraints); `index[name]` the decision-vector index of variable
     `name` at every stage (-1 where the stage has none); `variable_table` and
     `constraint_table` (stages x slots, -1 where absent) the same for all of w and g,
     which is how primal and dual guesses are shifted stage by stage.
@@ -155,6 +156,7 @@ class MPCCProblem:
                 self.constraint_table[k, slots] = len(kinds) + np.arange(sizes[kind])
                 kinds.extend([kind] * sizes[kind])
         self.constraint_kind = np.array(kinds)
+        self.equality = (self.constraint_kind == "gap") | (self.constraint_kind == "initial")
         self.n_constraints = len(kinds)
 
     def slots(self, kind: str) -> slice:
@@ -306,5 +308,4 @@ class MPCCProblem:
     # ------------------------------------------------------------------ numeric helpers
     def dynamics_residual(self, g: np.ndarray) -> float:
         """Largest violation of the gap-closing and initial equalities in constraint values g."""
-        equality = (self.constraint_kind == "gap") | (self.constraint_kind == "initial")
-        return float(np.max(np.abs(np.asarray(g).ravel()[equality])))
+        return float(np.max(np.abs(np.asarray(g).ravel()[self.equality])))

@@ -68,14 +68,13 @@ def _ipopt_options(config: SolverConfig, warm: bool) -> Dict:
 def _fatrop_options(config: SolverConfig, problem: MPCCProblem, warm: bool) -> Dict:
     """fatrop (1.1) through CasADi takes no time cap and no dual warm start: the warm
     instance differs only by starting closer to the bounds of the given primal guess."""
-    equality = [bool(lower == upper) for lower, upper in zip(problem.lbg, problem.ubg)]
     fatrop = {"print_level": 0, "max_iter": int(config.max_iter), "tol": float(config.tol),
               "acceptable_iter": int(config.acceptable_iter),
               "constr_viol_tol": float(config.constraint_tolerance)}
     if warm:
         fatrop["bound_push"] = float(config.warm_start_push)
     return {"print_time": False, "error_on_fail": False, "structure_detection": "auto",
-            "equality": equality, "fatrop": fatrop}
+            "equality": problem.equality.tolist(), "fatrop": fatrop}
 
 
 def solver_options(config: SolverConfig, problem: MPCCProblem, warm: bool) -> Dict:
