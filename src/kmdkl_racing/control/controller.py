@@ -257,9 +257,9 @@ class MPCCController:
         status = "%s %s" % (self.config.solver.backend, stats.get("return_status", "unknown"))
         if not np.all(np.isfinite(w)):
             return False, "%s: non-finite solution" % status
-        residual = self.problem.dynamics_residual(g)
         if stats.get("success", False):
             return True, status
+        residual = self.problem.dynamics_residual(g)
         capped = (stats.get("unified_return_status") == "SOLVER_RET_LIMITED"
                   or int(stats.get("iter_count", 0)) >= self.config.solver.max_iter)
         if capped and residual <= self.config.solver.constraint_tolerance:
