@@ -6,6 +6,7 @@ last step N and the OV's actual state N steps after the prediction, counted only
 predictions made while 0 <= s_ov - s_ev <= 2 m (the EV close behind). NLL and calibration use
 the predicted Cartesian (x, y) Gaussian of a step against the actual (x, y).
 """
+import math
 from typing import Dict, Iterable, Sequence, Tuple
 
 import numpy as np
@@ -47,6 +48,15 @@ def last_step_errors(track: Track, predicted_last, actual_last) -> Tuple[np.ndar
     predicted = np.asarray(predicted_last, dtype=float)
     actual = np.asarray(actual_last, dtype=float)
     return track.gap(predicted[..., 0], actual[..., 0]), predicted[..., 1] - actual[..., 1]
+
+
+def covariance_ellipse(cov, k: float) -> Tuple[float, float, float]:
+    """Full axis lengths (diameters) and orientation (rad) of the k-sigma ellipse of a 2x2 covariance."""
+    values, vectors = np.linalg.eigh(np.asarray(cov, dtype=float))
+    values = np.clip(values, 0.0, None)
+    major = 2.0 * k * math.sqrt(values[1])
+    minor = 2.0 * k * math.sqrt(values[0])
+    return major, minor, math.atan2(vectors[1, 1], vectors[0, 1])
 
 
 def _regularised(cov) -> np.ndarray:

@@ -166,10 +166,9 @@ def plot_calibration(summary: dict, path: Path) -> Optional[Path]:
 def _ellipse(axis, mean, cov, k, color, alpha):
     from matplotlib.patches import Ellipse
 
-    values, vectors = np.linalg.eigh(np.asarray(cov) + 1e-9 * np.eye(2))
-    angle = math.degrees(math.atan2(vectors[1, 1], vectors[0, 1]))
-    width, height = 2 * k * math.sqrt(max(values[1], 0)), 2 * k * math.sqrt(max(values[0], 0))
-    axis.add_patch(Ellipse(mean, width, height, angle=angle, facecolor=color, edgecolor=color, alpha=alpha))
+    width, height, angle = metrics.covariance_ellipse(np.asarray(cov) + 1e-9 * np.eye(2), k)
+    axis.add_patch(Ellipse(mean, width, height, angle=math.degrees(angle), facecolor=color, edgecolor=color,
+                           alpha=alpha))
 
 
 def plot_snapshots(track: Track, jobs: Sequence[RaceJob], out, dt: float, count: int, proximity,

@@ -7,6 +7,7 @@ from geometry_msgs.msg import Point, Quaternion
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ..evaluation.metrics import covariance_ellipse
 from ..prediction.base import TrajectoryDistribution
 from ..track import Track
 
@@ -43,15 +44,6 @@ def track_markers(track: Track, frame_id: str, stamp) -> MarkerArray:
                _polyline(lines["right"], "track", 1, frame_id, stamp, TRACK_COLOR, 0.03),
                _polyline(lines["center"], "track", 2, frame_id, stamp, CENTERLINE_COLOR, 0.01)]
     return MarkerArray(markers=markers)
-
-
-def covariance_ellipse(cov: np.ndarray, k: float) -> Tuple[float, float, float]:
-    """Full axis lengths (diameters) and orientation of the k-sigma ellipse of a 2x2 covariance."""
-    values, vectors = np.linalg.eigh(np.asarray(cov, dtype=float))
-    values = np.clip(values, 0.0, None)
-    major = 2.0 * k * math.sqrt(values[1])
-    minor = 2.0 * k * math.sqrt(values[0])
-    return major, minor, math.atan2(vectors[1, 1], vectors[0, 1])
 
 
 def prediction_markers(prediction: TrajectoryDistribution, frame_id: str, stamp, namespace: str,
