@@ -142,8 +142,7 @@ class MPCCController:
         self.problem = MPCCProblem(track, vehicle_params, config.horizon, config.dt, config.substeps,
                                    config.obstacle.disks)
         self._warm_solver, self._cold_solver = build_solvers(self.problem, config.solver)
-        self._config = config
-        self.config = config
+        self._use_config(config)
         self._variable_groups = _StageGroups(self.problem.variable_table)
         self._constraint_groups = _StageGroups(self.problem.constraint_table)
         self.reset()
@@ -163,6 +162,10 @@ class MPCCController:
             raise InputError("MPCC %s: a different structure or solver setting needs a new MPCCController"
                              % config.name)
         self._check_reach(config)
+        self._use_config(config)
+
+    def _use_config(self, config: MPCCConfig) -> None:
+        """Take `config` (already checked) and derive the weights and bounds from it."""
         self._config = config
         self._weights = self._weight_vector()
         self._lbx, self._ubx = self._base_bounds()
