@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from kmdkl_racing.config_files import load_yaml
 from kmdkl_racing.control import MPCCConfig, MPCCController
 from kmdkl_racing.paths import config_path, default_track_path
 from kmdkl_racing.sim.race import Racer, RaceConfig
@@ -46,8 +47,7 @@ def _config_file(directory: Path, name: str, backend: str) -> str:
     """The shipped YAML, or a copy with another solver backend."""
     if backend == "ipopt":
         return name
-    with open(config_path(name)) as handle:
-        data = yaml.safe_load(handle)
+    data = load_yaml(config_path(name), "MPCC config")
     data["solver"]["backend"] = backend
     path = directory / name
     path.write_text(yaml.safe_dump(data))
