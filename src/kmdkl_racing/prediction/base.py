@@ -11,6 +11,7 @@ from typing import Optional
 import numpy as np
 
 from ..track import Track, wrap_angle
+from .features import interaction_features
 
 
 @dataclass
@@ -84,6 +85,45 @@ class Predictor(abc.ABC):
     @abc.abstractmethod
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
         """The distribution at steps 1..N; `computation_time` is filled in by the caller's clock."""
+
+
+class LearnedPredictor(Predictor):
+    """A sampling predictor around a trained model of interaction windows (the DNN and Algorithm 1).
+
+    The model must step `spec.dt` = dt and needs its `history_length` steps of history; the
+    `samples` (at least 2) draws come from a generator seeded with `seed`, restarted by `reset`.
+    """
+
+    def __init__(self, track: Track, model, normalization, spec, samples: int, horizon: int, dt: float,
+                 seed: Optional[int]):
+        super().__init__(track, horizon, dt)
+        if abs(spec.dt - self.dt) > 1e-9:
+            raise ValueError("the model steps %.3f s but the predictor was asked for %.3f s" % (spec.dt, self.dt))
+        if samples < 2:
+            raise ValueError("%s needs at least 2 samples for a covariance, got %d" % (self.name, samples))
+        self.model = model.eval()
+        self.normalization = normalization
+        self.spec = spec
+        self.samples = int(samples)
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+
+    @property
+    def history_length(self) -> int:
+        return self.model.history_length
+
+    def reset(self, seed: Optional[int] = None) -> None:
+        self.rng = np.random.default_rng(self.seed if seed is None else seed)
+
+    def _recent(self, history: InteractionHistory):
+        """The last `history_length` Frenet states (M, 4) of the OV and the EV and their z (M, 10)."""
+        if not self.ready(history):
+            raise ValueError("%s needs %d steps of history, got %d" % (self.name, self.history_length,
+                                                                       min(len(history.ov_frenet), len(history.ev_frenet))))
+        length = self.history_length
+        ov = np.asarray(history.ov_frenet, dtype=float)[-length:]
+        ev = np.asarray(history.ev_frenet, dtype=float)[-length:]
+        return ov, ev, interaction_features(self.track, ov, ev, self.spec.lookahead)
 
 
 def distribution_from_samples(track: Track, name: str, stamp: float, dt: float, samples) -> TrajectoryDistribution:

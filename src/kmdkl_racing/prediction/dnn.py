@@ -14,8 +14,8 @@ import torch
 from torch import nn
 
 from ..track import Track
-from .base import InteractionHistory, Predictor, TrajectoryDistribution, distribution_from_samples
-from .features import NUM_FEATURES, NUM_TARGETS, FeatureSpec, apply_targets, interaction_features
+from .base import InteractionHistory, LearnedPredictor, TrajectoryDistribution, distribution_from_samples
+from .features import NUM_FEATURES, NUM_TARGETS, FeatureSpec, apply_targets
 from .normalization import Normalization
 
 DEFAULT_ARCHITECTURE = {"history": 10, "hidden": 64, "horizon": 12}
@@ -52,42 +52,20 @@ def gaussian_nll(mean: torch.Tensor, log_variance: torch.Tensor, target: torch.T
     return 0.5 * (np.log(2.0 * np.pi) + log_variance + (target - mean) ** 2 * torch.exp(-log_variance)).mean()
 
 
-class DNNPredictor(Predictor):
+class DNNPredictor(LearnedPredictor):
     """Samples the DNN's per-step Gaussians Q times; mean and covariance by eq. (5)."""
 
     name = "dnn"
 
     def __init__(self, track: Track, model: MultiPathDNN, normalization: Normalization, spec: FeatureSpec,
                  samples: int = 25, horizon: int = 12, dt: float = 0.1, seed: Optional[int] = 0):
-        super().__init__(track, horizon, dt)
-        if abs(spec.dt - self.dt) > 1e-9:
-            raise ValueError("the model steps %.3f s but the predictor was asked for %.3f s" % (spec.dt, self.dt))
+        super().__init__(track, model, normalization, spec, samples, horizon, dt, seed)
         if self.horizon > model.horizon:
             raise ValueError("the DNN predicts %d steps; %d were asked for" % (model.horizon, self.horizon))
-        if samples < 2:
-            raise ValueError("need at least 2 samples for a covariance, got %d" % samples)
-        self.model = model.eval()
-        self.normalization = normalization
-        self.spec = spec
-        self.samples = int(samples)
-        self.seed = seed
-        self.rng = np.random.default_rng(seed)
-
-    @property
-    def history_length(self) -> int:
-        return self.model.history_length
-
-    def reset(self, seed: Optional[int] = None) -> None:
-        self.rng = np.random.default_rng(self.seed if seed is None else seed)
 
     def displacement(self, history: InteractionHistory):
         """Mean and variance (N, 4) of c(k+n) - c(k) in physical units."""
-        if not self.ready(history):
-            raise ValueError("dnn needs %d steps of history" % self.history_length)
-        length = self.history_length
-        ov = np.asarray(history.ov_frenet, dtype=float)[-length:]
-        ev = np.asarray(history.ev_frenet, dtype=float)[-length:]
-        window = self.normalization.windows(interaction_features(self.track, ov, ev, self.spec.lookahead))
+        window = self.normalization.windows(self._recent(history)[2])
         with torch.inference_mode():
             mean, log_variance = self.model(torch.as_tensor(window, dtype=torch.float32).unsqueeze(0))
         scale = self.normalization.y_std[:self.horizon]

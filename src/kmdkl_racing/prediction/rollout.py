@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from ..track import Track
-from .base import InteractionHistory, Predictor, TrajectoryDistribution, distribution_from_samples
+from .base import InteractionHistory, LearnedPredictor, TrajectoryDistribution, distribution_from_samples
 from .dkl import GPDynamicsModel
 from .fast import DTYPE, FastPredictive
 from .features import NUM_TARGETS, FeatureSpec, apply_targets, interaction_features
@@ -93,34 +93,17 @@ class _GPyTorchEngine:
         self.windows = torch.cat([self.windows[:, 1:], new], dim=1)
 
 
-class SampledRolloutPredictor(Predictor):
+class SampledRolloutPredictor(LearnedPredictor):
     """Algorithm 1 around a trained `GPDynamicsModel` (name: "kmdkl", "dkl" or "gpr")."""
 
     def __init__(self, track: Track, model: GPDynamicsModel, normalization: Normalization, spec: FeatureSpec,
                  name: str, samples: int = 25, horizon: int = 12, dt: float = 0.1, sample_noise: bool = True,
                  seed: Optional[int] = 0):
-        super().__init__(track, horizon, dt)
-        if abs(spec.dt - self.dt) > 1e-9:
-            raise ValueError("the model steps %.3f s but the predictor was asked for %.3f s" % (spec.dt, self.dt))
-        if samples < 2:
-            raise ValueError("Algorithm 1 needs at least 2 samples for a covariance, got %d" % samples)
         self.name = name
-        self.model = model.eval()
-        self.normalization = normalization
-        self.spec = spec
-        self.samples = int(samples)
+        super().__init__(track, model, normalization, spec, samples, horizon, dt, seed)
         self.sample_noise = bool(sample_noise)
-        self.seed = seed
-        self.rng = np.random.default_rng(seed)
         self._engine = _FastEngine(FastPredictive(self.model, normalization), self.samples, self.horizon)
         self._warned_no_plan = False
-
-    @property
-    def history_length(self) -> int:
-        return self.model.history_length
-
-    def reset(self, seed: Optional[int] = None) -> None:
-        self.rng = np.random.default_rng(self.seed if seed is None else seed)
 
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
         noise = self.rng.standard_normal((self.horizon, self.samples, NUM_TARGETS))
@@ -152,13 +135,7 @@ class SampledRolloutPredictor(Predictor):
             return self._rollout(self._engine, ov_now, z_history, plan, standard_normal)
 
     def _inputs(self, history: InteractionHistory):
-        if not self.ready(history):
-            raise ValueError("%s needs %d steps of history, got %d" % (self.name, self.history_length,
-                                                                       min(len(history.ov_frenet), len(history.ev_frenet))))
-        length = self.history_length
-        ov = np.asarray(history.ov_frenet, dtype=float)[-length:]
-        ev = np.asarray(history.ev_frenet, dtype=float)[-length:]
-        z_history = interaction_features(self.track, ov, ev, self.spec.lookahead)
+        ov, ev, z_history = self._recent(history)
         if history.ev_plan is None:
             if not self._warned_no_plan:
                 LOG.warning("%s: no EV plan given; assuming the EV holds its speed and offset", self.name)
