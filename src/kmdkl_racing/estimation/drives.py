@@ -144,10 +144,6 @@ class CommandArbiter:
         self._stamp = float(t)
         self._safe_stop = bool(safe_stop)
 
-    @property
-    def source(self) -> str:
-        return "commands" if self._command is not None else "own drive"
-
     def command(self, t: float, state: Sequence[float]) -> np.ndarray:
         if self._command is None:
             return self.fallback.command(t, state)
