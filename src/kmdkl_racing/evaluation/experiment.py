@@ -160,6 +160,14 @@ def prediction_rows(log: Dict[str, np.ndarray]) -> np.ndarray:
     return np.clip(np.searchsorted(log["t"], log["pred_t"] - 1e-9), 0, len(log["t"]) - 1)
 
 
+def close_behind(track: Track, log: Dict[str, np.ndarray], proximity: Sequence[float]) -> np.ndarray:
+    """For each prediction: whether the predictor itself made it (not a CAV stand-in) while the EV
+    was close behind the OV (proximity[0] <= s_ov - s_ev <= proximity[1])."""
+    rows = prediction_rows(log)
+    own = ~log["pred_fallback"].astype(bool)
+    return own & metrics.proximity_mask(track, log["ov_frenet"][rows, 0], log["ev_frenet"][rows, 0], tuple(proximity))
+
+
 def analyse_race(track: Track, log: Dict[str, np.ndarray], dt: float,
                  proximity: Sequence[float]) -> dict:
     """Prediction metrics of one race from its log (predictions that were CAV stand-ins excluded).
@@ -185,8 +193,7 @@ def analyse_race(track: Track, log: Dict[str, np.ndarray], dt: float,
     actual_xy = np.stack([np.interp(times, log["t"], log["ov_state"][:, i]) for i in range(2)], axis=-1)
     actual_xy[~np.isfinite(actual[..., 0])] = np.nan
 
-    rows = prediction_rows(log)[own]
-    close = metrics.proximity_mask(track, log["ov_frenet"][rows, 0], log["ev_frenet"][rows, 0], tuple(proximity))
+    close = close_behind(track, log, proximity)[own]
     valid_last = np.isfinite(actual[:, -1, 0])
     lon, lat = metrics.last_step_errors(track, mean_frenet[:, -1], actual[:, -1])
     chosen = close & valid_last

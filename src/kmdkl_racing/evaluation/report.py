@@ -11,7 +11,7 @@ import numpy as np
 from ..paths import package_root
 from ..track import Track
 from . import metrics
-from .experiment import TABLE, UNSEEN, RaceJob, load_race, prediction_rows
+from .experiment import TABLE, UNSEEN, RaceJob, close_behind, load_race, prediction_rows
 
 #: Table I of the paper (hardware races), for the side-by-side in the report.
 PAPER_TABLE = {
@@ -182,10 +182,7 @@ def plot_snapshots(track: Track, jobs: Sequence[RaceJob], out, dt: float, count:
         _, log = load_race(job, out)
         if not len(log["pred_t"]):
             continue
-        rows = prediction_rows(log)
-        own = ~log["pred_fallback"].astype(bool)
-        close = own & metrics.proximity_mask(track, log["ov_frenet"][rows, 0], log["ev_frenet"][rows, 0],
-                                             tuple(proximity))
+        close = close_behind(track, log, proximity)
         horizon = log["pred_xy_mean"].shape[1]
         close &= log["pred_t"] + horizon * dt <= log["t"][-1]
         candidates = np.flatnonzero(close)
