@@ -21,11 +21,11 @@ from ..config_files import load_yaml
 from ..errors import InputError
 from ..paths import config_path
 from ..prediction.registry import predictor_names
+from ..sim.race_command import LOG_FILE, RESULT_FILE
 from ..track import Track
 from . import metrics
 
 TABLE, UNSEEN = "table", "unseen"
-RESULT_FILE, LOG_FILE = "result.json", "log.npz"
 
 
 @dataclass(frozen=True)
