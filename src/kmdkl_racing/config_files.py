@@ -99,3 +99,11 @@ def dataclass_from_dict(cls, data: Optional[dict], where: str, required: bool = 
     values = {name: check_value(value, hints[name], "%s: %s" % (where, name), required)
               for name, value in data.items()}
     return cls(**values)
+
+
+def check_positive_fields(instance, where: str, names=None) -> None:
+    """Refuse a dataclass whose numeric fields (or `names` of them) are not all > 0."""
+    for name in names or [field.name for field in dataclasses.fields(instance)]:
+        value = getattr(instance, name)
+        if not value > 0:
+            raise InputError("%s: %s must be positive, got %r" % (where, name, value))

@@ -20,8 +20,7 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
-from .config_files import dataclass_from_dict, load_yaml
-from .errors import InputError
+from .config_files import check_positive_fields, dataclass_from_dict, load_yaml
 from .paths import config_path
 
 STATE_NAMES = ("x", "y", "psi", "v_lon", "v_lat", "w_z")
@@ -64,9 +63,7 @@ class VehicleParams:
     def from_dict(cls, data: dict, where: str = "vehicle parameters") -> "VehicleParams":
         """Every field required and a finite positive number (the model divides by most of them)."""
         params = dataclass_from_dict(cls, data, where, required=True)
-        for name, value in asdict(params).items():
-            if value <= 0.0:
-                raise InputError("%s: %s must be positive, got %r" % (where, name, value))
+        check_positive_fields(params, where)
         return params
 
     @classmethod

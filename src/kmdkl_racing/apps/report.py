@@ -18,7 +18,7 @@ from .. import metrics
 from . import tables
 from .experiment import TABLE, RaceJob, load_race
 from .scoring import close_behind, prediction_rows
-from .tables import DISPLAY_NAMES, display
+from .tables import display
 
 COLORS = {"nmpc": "tab:gray", "cav": "tab:brown", "dnn": "tab:purple", "gpr": "tab:green", "dkl": "tab:orange",
           "kmdkl": "tab:blue"}

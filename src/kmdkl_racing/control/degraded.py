@@ -37,12 +37,12 @@ so it keeps steering through a curve) and, once slower than `crawl_speed` + `CRA
 safe stop that holds the car. A safe stop commands braking with the steering held.
 """
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Optional, Tuple
 
 import numpy as np
 
-from ..config_files import dataclass_from_dict
+from ..config_files import check_positive_fields, dataclass_from_dict
 from ..errors import InputError
 from ..timing import OverrunMonitor
 from ..track import Track
@@ -85,10 +85,7 @@ class DegradedConfig:
     @classmethod
     def from_dict(cls, data: Any, where: str) -> "DegradedConfig":
         config = dataclass_from_dict(cls, data, where, required=True)
-        for field in fields(cls):
-            value = getattr(config, field.name)
-            if not value > 0:
-                raise InputError("%s: %s must be positive, got %r" % (where, field.name, value))
+        check_positive_fields(config, where)
         for name in ("overrun_share", "overrun_speed_factor"):
             if getattr(config, name) > 1.0:
                 raise InputError("%s: %s must be at most 1, got %r" % (where, name, getattr(config, name)))

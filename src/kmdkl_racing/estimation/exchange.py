@@ -24,8 +24,7 @@ from typing import Any, Deque, Dict, Optional
 
 import numpy as np
 
-from ..config_files import dataclass_from_dict
-from ..errors import InputError
+from ..config_files import check_positive_fields, dataclass_from_dict
 from ..vehicle_state import CarState
 
 REASONS = ("invalid", "too old", "from the future", "jump")
@@ -47,10 +46,7 @@ class ExchangeConfig:
     @classmethod
     def from_dict(cls, data: Any, where: str) -> "ExchangeConfig":
         config = dataclass_from_dict(cls, data, where, required=True)
-        for field in fields(cls):
-            value = getattr(config, field.name)
-            if not value > 0:
-                raise InputError("%s: %s must be a positive number, got %r" % (where, field.name, value))
+        check_positive_fields(config, where)
         return config
 
     @classmethod
