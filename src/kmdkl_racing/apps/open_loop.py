@@ -10,7 +10,9 @@ the EV had then: in a realistic log its own estimate and the OV's state as recei
 previous control tick as `ev_plan`, the OV's own plan as `ov_plan` (both made `plan_dt`
 apart). Predictions whose horizon runs past the end of the race are not made. The scores are against
 the OV's true states: Frenet longitudinal/lateral errors of the mean at every step, the 2-D
-NLL and whether the actual (x, y) lies inside the 1- and 2-sigma ellipses.
+NLL and whether the actual (x, y) lies inside the 1- and 2-sigma ellipses. As in the race, the
+predictor `observe`s the OV's state as the EV had it at every log row up to the prediction, so
+a recalibrated predictor scores its matured predictions and adapts its scales in the replay too.
 """
 from dataclasses import dataclass
 from typing import Dict
@@ -67,8 +69,15 @@ def replay(track: Track, log: Dict[str, np.ndarray], predictor, rows: np.ndarray
     t = log["t"]
     horizon, dt = predictor.horizon, predictor.dt
     means, covs, xy_means = [], [], []
-    stamps = log["ov_recv_stamp"][rows] if "ov_recv_stamp" in log else t[rows]
+    seen_stamps = log["ov_recv_stamp"] if "ov_recv_stamp" in log else t
+    stamps = seen_stamps[rows]
+    observed, next_row = -np.inf, 0
     for row, stamp in zip(rows, stamps):
+        for seen in range(next_row, row + 1):  # what the EV learnt of the OV up to this tick, as in the race
+            if np.isfinite(seen_stamps[seen]) and seen_stamps[seen] > observed:
+                predictor.observe(float(seen_stamps[seen]), ov_state_view[seen, :2])
+                observed = float(seen_stamps[seen])
+        next_row = row + 1
         window = row - stride * np.arange(predictor.history_length)[::-1]
         now = float(stamp)  # the time of the OV state the prediction starts from
         plans = {}

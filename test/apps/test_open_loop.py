@@ -1,0 +1,51 @@
+"""Open-loop replay: a predictor replayed on a recorded race makes the race's own predictions,
+recalibration included (it is fed the OV's states as the EV had them, as in the race)."""
+import numpy as np
+
+from kmdkl_racing.apps.open_loop import prediction_ticks, replay
+from kmdkl_racing.apps.race import RaceConfig, Racer
+from kmdkl_racing.prediction.base import Predictor
+from kmdkl_racing.prediction.registry import create_predictor
+
+
+class Recording(Predictor):
+    """Delegates to `inner` and keeps every distribution it returned and every observed stamp."""
+
+    def __init__(self, inner):
+        super().__init__(inner.track, inner.horizon, inner.dt)
+        self.inner, self.predictions, self.observed = inner, [], []
+
+    @property
+    def history_length(self):
+        return self.inner.history_length
+
+    def observe(self, stamp, xy):
+        self.observed.append(stamp)
+        return self.inner.observe(stamp, xy)
+
+    def predict(self, history):
+        distribution = self.inner.predict(history)
+        self.predictions.append(distribution)
+        return distribution
+
+
+def test_a_replayed_recalibrated_predictor_reproduces_the_races_own_predictions(track):
+    config = RaceConfig.from_yaml(None, policy="passive", predictor="cav", laps=1, max_duration=4.0, seed=7,
+                                  predictor_options={"calibration": "online"})
+    log = Racer().run(config).log
+    predictor = Recording(create_predictor("cav", track, {"calibration": "online"}))
+    predictor.reset(config.seed)
+    stride = config.controls_per_prediction
+    rows = prediction_ticks(log, stride, 1, predictor.horizon * predictor.dt)
+    scores = replay(track, log, predictor, rows, stride, plan_dt=1.0 / config.control_rate)
+    assert len(scores) == len(rows) > 10
+    # the race predicted at every stride-th tick from the start: the replayed rows are those of its predictions
+    made = {round(float(t), 6): i for i, t in enumerate(log["pred_t"])}
+    matched = [made[round(float(log["t"][row]), 6)] for row in rows]
+    replayed = np.array([p.xy_cov for p in predictor.predictions])
+    np.testing.assert_allclose(replayed, log["pred_xy_cov"][matched], rtol=1e-9, atol=1e-12)
+    scales = np.array([p.covariance_scale for p in predictor.predictions])
+    assert np.all(scales[-1, -3:] > 2.0)  # CAV's circle grew at the long steps, as in the race
+    # fed once per new OV state, in order, never one from after the prediction it preceded
+    assert np.all(np.diff(predictor.observed) > 0)
+    assert predictor.observed[-1] <= float(log["t"][rows[-1]]) + 1e-9
