@@ -106,6 +106,12 @@ def summary_line(result: dict) -> str:
 
 
 def run(args) -> int:
+    from .parallel import limit_threads
+
+    # one thread, as in evaluate's and generate's workers: a seed then gives the same race
+    # whichever command runs it, and two races side by side do not spin in torch's thread pools
+    # (on 2 cores that made a KM-DKL prediction 70x slower)
+    limit_threads()
     config = config_from_args(args, args.predictor)
     out = writable_directory(args.out)
     racer = Racer()
