@@ -34,6 +34,16 @@ open_loop:                # every predictor replayed on the same recorded races 
   races: 10               # held-out races per policy
   laps: 2
   seed: 5000              # held-out grids: seed + i (away from the Table I and dataset seeds)
+  # Entries replayed on the common logs only (no races of their own): every probabilistic
+  # predictor uncalibrated beside its (online-calibrated) Table I entry, and KM-DKL with more
+  # Monte-Carlo samples (Q) than the default 25, for the coverage and cost of Q.
+  variants:
+    - {name: kmdkl, label: kmdkl-uncal, options: {calibration: none}}
+    - {name: dkl, label: dkl-uncal, options: {calibration: none}}
+    - {name: gpr, label: gpr-uncal, options: {calibration: none}}
+    - {name: dnn, label: dnn-uncal, options: {calibration: none}}
+    - {name: kmdkl, label: kmdkl-q50, options: {samples: 50}}
+    - {name: kmdkl, label: kmdkl-q100, options: {samples: 100}}
 statistics:
   confidence: 0.95        # of every interval
   resamples: 2000         # bootstrap resamples (percentile intervals, races resampled within each policy)

@@ -262,6 +262,12 @@ def test_quick_evaluation_produces_a_complete_report(tmp_path):
             counts = {row["windows"] for row in group[window]["predictors"].values()}
             assert counts == {group[window]["windows"]}
     assert results["open_loop"]["groups"]["trained"]["all"]["windows"] > 0
+    # the variants are replayed on the same windows beside Table I's entries, and calibration shows in them
+    replayed = results["open_loop"]["groups"]["trained"]["all"]["predictors"]
+    assert set(replayed) == set(results["table"]) | {"kmdkl-uncal", "dkl-uncal", "gpr-uncal", "dnn-uncal",
+                                                       "kmdkl-q50", "kmdkl-q100"}
+    assert replayed["kmdkl"]["nll_last"]["value"] != replayed["kmdkl-uncal"]["nll_last"]["value"]
+    assert "kmdkl-uncal" in report and "kmdkl-q100" in report
     cell = results["table"]["kmdkl"]["overtaking_rate"]
     assert set(cell) == {"value", "low", "high", "n"} and cell["n"] == 2
     assert set(results["comparisons"]["table"]) == {"nmpc", "cav", "dnn", "gpr", "dkl"}

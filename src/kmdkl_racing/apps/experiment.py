@@ -124,6 +124,7 @@ class OpenLoopStudy:
     races: int
     laps: int
     seed: int
+    variants: Tuple[Any, ...]   # entries replayed on the common logs only (no races of their own)
 
 
 @dataclass(frozen=True)
@@ -192,6 +193,8 @@ class ExperimentConfig(ExperimentSettings):
         table = {entry.label: entry for entry in values["predictors"]}
         values["unseen"] = replace(settings.unseen, predictors=_entries(settings.unseen.predictors,
                                                                          "%s: unseen: predictors" % where, table))
+        values["open_loop"] = replace(settings.open_loop, variants=_entries(settings.open_loop.variants,
+                                                                             "%s: open_loop: variants" % where, {}))
         config = cls(**values)
         if quick:
             q = config.quick
@@ -212,7 +215,8 @@ class ExperimentConfig(ExperimentSettings):
         from .race import RaceConfig
 
         RaceConfig.from_yaml(self.sim_config, profile=self.profile)  # an unknown profile is refused here
-        for study, entries in ((TABLE, self.predictors), (UNSEEN, self.unseen.predictors)):
+        for study, entries in ((TABLE, self.predictors), (UNSEEN, self.unseen.predictors),
+                               ("open-loop", self.open_loop_entries)):
             labels = [entry.label for entry in entries]
             if len(set(labels)) != len(labels):
                 raise InputError("%s: the %s predictors have the same label twice: %s" % (source, study, labels))
@@ -243,6 +247,11 @@ class ExperimentConfig(ExperimentSettings):
             raise InputError("%s: statistics: confidence must lie in (0, 1) and resamples be >= 100" % source)
         if self.workers < 0:
             raise InputError("%s: workers must be 0 (one per core) or positive" % source)
+
+    @property
+    def open_loop_entries(self) -> Tuple[PredictorEntry, ...]:
+        """What the open-loop table replays on the common logs: Table I's entries and the variants."""
+        return self.predictors + self.open_loop.variants
 
     def entry(self, label: str) -> PredictorEntry:
         for entry in self.predictors + self.unseen.predictors:
@@ -345,7 +354,7 @@ def _file_digest(path) -> str:
 def protocol_identity(config: ExperimentConfig) -> dict:
     """Everything that defines the races of a results directory (not how many there are, nor how
     they are scored): races of two directories with the same identity are interchangeable."""
-    entries = {entry.label: entry for entry in config.predictors + config.unseen.predictors}
+    entries = {entry.label: entry for entry in config.predictors + config.unseen.predictors + config.open_loop.variants}
     return {
         "protocol_version": PROTOCOL_VERSION,
         "profile": config.profile,
@@ -465,6 +474,7 @@ def config_summary(config: ExperimentConfig) -> dict:
     values = asdict(config)
     values["predictors"] = [entry.to_dict() for entry in config.predictors]
     values["unseen"]["predictors"] = [entry.to_dict() for entry in config.unseen.predictors]
+    values["open_loop"]["variants"] = [entry.to_dict() for entry in config.open_loop.variants]
     for key in ("quick", "scheduler", "workers"):  # how the races ran, not what they are
         values.pop(key, None)
     return values

@@ -99,14 +99,14 @@ def store_replay(source: RaceJob, arrays: Dict[str, np.ndarray], out) -> Path:
 
 
 def run_replays(config, sources: Sequence[RaceJob], out, progress: bool = True) -> List[RaceJob]:
-    """Replay every entry of Table I on every common log not replayed yet (in parallel)."""
+    """Replay every open-loop entry (Table I's and the variants) on every common log not replayed yet (in parallel)."""
     from .parallel import run_tasks
 
     pending = [source for source in sources if not replay_path(source, out).is_file()]
 
     def jobs():
         for source in pending:
-            yield ReplayJob(source, tuple(config.predictors), (source.directory(out) / LOG_FILE).read_bytes())
+            yield ReplayJob(source, config.open_loop_entries, (source.directory(out) / LOG_FILE).read_bytes())
 
     for source, arrays in run_tasks(replay_task, jobs(), config.workers or None, "open-loop replays", progress,
                                     scheduler=config.scheduler):

@@ -189,7 +189,7 @@ def open_loop_units(config: ExperimentConfig, sources: Sequence[RaceJob], replay
     (`replays` and `results` keyed by the race's directory relative to the output)."""
     unseen_name = policy_name(config.unseen.policy)
     units = []
-    labels = [entry.label for entry in config.predictors]
+    labels = [entry.label for entry in config.open_loop_entries]
     for source in sources:
         key = str(source.directory("."))
         arrays = replays[key]
@@ -252,7 +252,7 @@ def _open_loop_group(units: Sequence[dict], labels: Sequence[str], compare: str,
 
 
 def open_loop_summary(config: ExperimentConfig, units: Sequence[dict], bootstrap: Bootstrap) -> dict:
-    labels = [entry.label for entry in config.predictors]
+    labels = [entry.label for entry in config.open_loop_entries]
     compare = config.statistics.compare
     trained = {policy_name(p) for p in config.policies}
     groups = {"trained": [u for u in units if u["policy"] in trained]}

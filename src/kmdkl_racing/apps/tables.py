@@ -45,6 +45,13 @@ def labels(results: dict, study: str = "table") -> List[str]:
     return [entry["label"] for entry in entries if entry["label"] in results[study]]
 
 
+def open_loop_labels(results: dict, data: dict) -> List[str]:
+    """The open-loop entries (Table I's, then the variants) that `data` has."""
+    config = results["config"]
+    entries = config["predictors"] + config["open_loop"].get("variants", [])
+    return [entry["label"] for entry in entries if entry["label"] in data]
+
+
 def _finite(value) -> bool:
     return value is not None and isinstance(value, (int, float)) and math.isfinite(value)
 
@@ -94,7 +101,7 @@ def _markdown(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 def open_loop_markdown(results: dict, group: str = "trained", window: str = "band") -> str:
     """The accuracy table: every entry on the same windows of the common logs."""
     data = results["open_loop"]["groups"][group][window]["predictors"]
-    names = [label for label in labels(results) if label in data]
+    names = open_loop_labels(results, data)
     rows = [
         ("Longitudinal MSE at step 12 (m²)", lambda r: cell(r["mse_lon"][-1], 4)),
         ("Lateral MSE at step 12 (m²)", lambda r: cell(r["mse_lat"][-1], 4)),
@@ -110,7 +117,7 @@ def open_loop_markdown(results: dict, group: str = "trained", window: str = "ban
 def open_loop_steps_markdown(results: dict, group: str = "trained", window: str = "band") -> str:
     """Longitudinal / lateral MSE (m²) at every step 1..12 on the common windows."""
     data = results["open_loop"]["groups"][group][window]["predictors"]
-    names = [label for label in labels(results) if label in data]
+    names = open_loop_labels(results, data)
     steps = len(data[names[0]]["mse_lon"]) if names else 0
     rows = [["%d (%.1f s)" % (h + 1, 0.1 * (h + 1))]
             + ["%s / %s" % (number(data[n]["mse_lon"][h]["value"], 4), number(data[n]["mse_lat"][h]["value"], 4))
