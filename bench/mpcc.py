@@ -10,12 +10,17 @@ activation distance; the share of such solves is printed too, with the OV's figu
 solver's compile-or-load time and the machine's load average (the figures are wall time
 on a shared machine: compare runs made under similar load).
 
-    python bench/mpcc.py                 # table
+A candidate (another --backend, or solver settings changed with --set, in the EV's and the
+OV's YAML alike) is raced beside the shipped reference in the same run, race by race on the
+same seeds, so both see the same load: the table shows both and the candidate's ratios.
+--profile realistic races on the drawn plants (model mismatch), the shipped one on the nominal car.
+
+    python bench/mpcc.py                 # the shipped MPCC
     python bench/mpcc.py --json          # one JSON object: p50_ms, p99_ms, max_ms, success_rate, ...
-    python bench/mpcc.py --backend fatrop --steps 600
+    python bench/mpcc.py --set solver.warm_start_mu=1e-3 --set solver.max_iter=20
+    python bench/mpcc.py --backend fatrop --steps 600 --profile realistic
 """
 import argparse
-import dataclasses
 import json
 import os
 import sys
@@ -28,6 +33,7 @@ import yaml
 
 from kmdkl_racing.config_files import load_yaml
 from kmdkl_racing.control import MPCCConfig, MPCCController
+from kmdkl_racing.errors import InputError
 from kmdkl_racing.control.policies import policy_file, shipped_policies
 from kmdkl_racing.paths import config_path, default_track_path
 from kmdkl_racing.apps.race import Racer, RaceConfig
@@ -44,77 +50,141 @@ def _percentiles(seconds, ok):
             "success_rate": float(np.mean(ok))}
 
 
-def _config_file(directory: Path, shipped: Path, backend: str) -> str:
-    """The path of the shipped YAML, or of a copy with another solver backend."""
-    if backend == "ipopt":
+def _override(data: dict, key: str, value) -> None:
+    """data[a][b] = value for key "a.b" (the key must exist: a typo is an error, not a no-op)."""
+    *sections, name = key.split(".")
+    for section in sections:
+        data = data[section]
+    if name not in data:
+        raise KeyError(key)
+    data[name] = value
+
+
+def _value(text: str):
+    """A YAML value; '1e-3' too (YAML 1.1 reads it as a string)."""
+    value = yaml.safe_load(text)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def _config_file(directory: Path, shipped: Path, label: str, backend: str, overrides) -> str:
+    """The path of the shipped YAML, or of a copy with another backend and the overrides."""
+    if backend == "ipopt" and not overrides:
         return str(shipped)
     data = load_yaml(shipped, "MPCC config")
     data["solver"]["backend"] = backend
-    path = directory / shipped.name
+    for key, value in overrides:
+        _override(data, key, value)
+    path = directory / label
+    path.mkdir(exist_ok=True)
+    path = path / shipped.name
     path.write_text(yaml.safe_dump(data))
     return str(path)
+
+
+def _race_figures(racer, args, seed, ego_file, opponent_file, figures) -> None:
+    config = RaceConfig.from_yaml(policy=opponent_file, predictor="cav", seed=seed, laps=3, profile=args.profile,
+                                  max_duration=RACE_SECONDS, solver_time_limit=None, ego_mpcc=ego_file)
+    outcome = racer.run(config)
+    log = outcome.log
+    figures["ev_time"].extend(log["ev_solve_time"])
+    figures["ev_ok"].extend(log["ev_solve_ok"])
+    figures["ov_time"].extend(log["ov_solve_time"])
+    figures["ov_ok"].extend(log["ov_solve_ok"])
+    gap = np.hypot(*(log["ev_state"][:, :2] - log["ov_state"][:, :2]).T)
+    figures["near"].extend(gap <= figures["activation"])
+    figures["races"].append({key: outcome.result[key] for key in ("seed", "end_reason", "overtakes",
+                                                                  "collisions_minor", "collisions_major",
+                                                                  "ev_left_track")})
 
 
 def run(args) -> dict:
     track = Track.from_yaml(default_track_path())
     params = VehicleParams.from_yaml()
+    overrides = [(key, _value(value)) for key, value in (item.split("=", 1) for item in args.set)]
+    variants = {"candidate": (args.backend, overrides)}
+    if args.backend != "ipopt" or overrides:
+        variants = {"reference": ("ipopt", []), **variants}
     with tempfile.TemporaryDirectory() as scratch:
-        ego_file = _config_file(Path(scratch), config_path("mpcc_ego.yaml"), args.backend)
-        opponent_file = _config_file(Path(scratch), policy_file(args.policy), args.backend)
-        started = time.perf_counter()
-        ego_config = MPCCConfig.from_yaml(ego_file)
-        MPCCController(track, params, ego_config)  # compiles the solver into the cache if needed
-        build_s = time.perf_counter() - started
-
+        files, figures = {}, {}
+        for label, (backend, changes) in variants.items():
+            files[label] = (_config_file(Path(scratch), config_path("mpcc_ego.yaml"), label, backend, changes),
+                            _config_file(Path(scratch), policy_file(args.policy), label, backend, changes))
+            started = time.perf_counter()
+            ego_config = MPCCConfig.from_yaml(files[label][0])
+            MPCCController(track, params, ego_config)  # compiles the solver into the cache if needed
+            figures[label] = {"ev_time": [], "ev_ok": [], "ov_time": [], "ov_ok": [], "near": [], "races": [],
+                              "activation": ego_config.obstacle.activation_distance,
+                              "build_s": time.perf_counter() - started}
         racer = Racer()
-        ev_time, ev_ok, ov_time, ov_ok, near = [], [], [], [], []
-        outcomes = []
         seed = args.seed
-        while len(ev_time) < args.steps:
-            config = RaceConfig.from_yaml(policy=opponent_file, predictor="cav", seed=seed, laps=3,
-                                          max_duration=RACE_SECONDS, solver_time_limit=None, ego_mpcc=ego_file)
-            outcome = racer.run(config)
-            log = outcome.log
-            ev_time.extend(log["ev_solve_time"])
-            ev_ok.extend(log["ev_solve_ok"])
-            ov_time.extend(log["ov_solve_time"])
-            ov_ok.extend(log["ov_solve_ok"])
-            gap = np.hypot(*(log["ev_state"][:, :2] - log["ov_state"][:, :2]).T)
-            near.extend(gap <= ego_config.obstacle.activation_distance)
-            outcomes.append({key: outcome.result[key] for key in ("seed", "end_reason", "overtakes",
-                                                                  "collisions_minor", "collisions_major",
-                                                                  "ev_left_track")})
+        while len(figures["candidate"]["ev_time"]) < args.steps:
+            for label in variants:  # the same seed back to back: both under the same load
+                _race_figures(racer, args, seed, *files[label], figures[label])
             seed += 1
-    report = _percentiles(ev_time, ev_ok)
-    report.update({
-        "backend": args.backend, "policy": args.policy, "predictor": "cav",
-        "ellipse_active_share": float(np.mean(near)),
-        "opponent": _percentiles(ov_time, ov_ok),
-        "build_or_load_s": build_s,
-        "races": outcomes,
-        "load_average": list(os.getloadavg()),
-        "machine": {"cpus": os.cpu_count()},
-    })
+    reports = {}
+    for label, (backend, changes) in variants.items():
+        data = figures[label]
+        report = _percentiles(data["ev_time"], data["ev_ok"])
+        report.update({"backend": backend, "settings": {key: value for key, value in changes},
+                       "ellipse_active_share": float(np.mean(data["near"])),
+                       "opponent": _percentiles(data["ov_time"], data["ov_ok"]),
+                       "build_or_load_s": data["build_s"], "races": data["races"]})
+        reports[label] = report
+    report = dict(reports["candidate"], policy=args.policy, predictor="cav", profile=args.profile,
+                  load_average=list(os.getloadavg()), machine={"cpus": os.cpu_count()})
+    if "reference" in reports:
+        reference = reports["reference"]
+        report["reference"] = reference
+        report["ratio"] = {key: report[key] / reference[key] for key in ("p50_ms", "p99_ms", "max_ms", "mean_ms")}
     return report
 
 
+TARGETS = (("p50_ms", 4.0), ("p99_ms", 12.0), ("max_ms", 20.0))  # issue 15, EV solves
+TARGET_SUCCESS = 0.995
+
+
+def _rows(name: str, report: dict):
+    for car, figures in (("EV", report), ("OV", report["opponent"])):
+        print("  %-10s %-4s %8.1f %8.1f %8.1f %8.1f %8.1f %8.1f%%" % (
+            name, car, figures["p50_ms"], figures["p95_ms"], figures["p99_ms"], figures["max_ms"],
+            figures["mean_ms"], 100.0 * figures["success_rate"]))
+
+
+def _outcomes(report: dict) -> str:
+    races = report["races"]
+    return "%d races: %d overtakes, %d minor / %d major collision(s), EV left the track in %d" % (
+        len(races), sum(r["overtakes"] for r in races), sum(r["collisions_minor"] for r in races),
+        sum(r["collisions_major"] for r in races), sum(bool(r["ev_left_track"]) for r in races))
+
+
 def print_table(report: dict) -> None:
-    print("MPCC solve time, %s backend, EV vs %s OV (CAV predictor), %d EV solves in %d races"
-          % (report["backend"], report["policy"], report["n"], len(report["races"])))
+    settings = ", ".join("%s=%s" % item for item in report["settings"].items()) or "shipped settings"
+    print("MPCC solve time, %s backend (%s), EV vs %s OV (CAV predictor), %s profile, %d EV solves"
+          % (report["backend"], settings, report["policy"], report["profile"], report["n"]))
     print("  load average %.2f %.2f %.2f on %d CPUs; solver build/load %.1f s"
           % (*report["load_average"], report["machine"]["cpus"], report["build_or_load_s"]))
     print("  EV ellipse constraints live in %.0f%% of the solves" % (100.0 * report["ellipse_active_share"]))
-    print("  %-4s %8s %8s %8s %8s %8s %9s" % ("car", "p50 ms", "p95 ms", "p99 ms", "max ms", "mean ms", "success"))
-    for name, figures in (("EV", report), ("OV", report["opponent"])):
-        print("  %-4s %8.1f %8.1f %8.1f %8.1f %8.1f %8.1f%%" % (name, figures["p50_ms"], figures["p95_ms"],
-                                                             figures["p99_ms"], figures["max_ms"],
-                                                             figures["mean_ms"], 100.0 * figures["success_rate"]))
-    targets = [("p50_ms", 10.0), ("p99_ms", 40.0), ("max_ms", 50.0)]
+    print("  %-10s %-4s %8s %8s %8s %8s %8s %9s" % ("", "car", "p50 ms", "p95 ms", "p99 ms", "max ms", "mean ms",
+                                                   "success"))
+    if "reference" in report:
+        _rows("reference", report["reference"])
+    _rows("candidate" if "reference" in report else "shipped", report)
+    if "reference" in report:
+        print("  candidate / reference (EV): " + ", ".join("%s %.2f" % (key[:-3], value)
+                                                          for key, value in report["ratio"].items()))
+        print("  reference: " + _outcomes(report["reference"]))
+    print("  %s: %s" % ("candidate" if "reference" in report else "races", _outcomes(report)))
     verdict = ["%s %.1f %s %.0f" % (key, report[key], "<=" if report[key] <= limit else ">", limit)
-               for key, limit in targets]
-    verdict.append("success %.1f%% %s 99%%" % (100.0 * report["success_rate"],
-                                             ">=" if report["success_rate"] >= 0.99 else "<"))
-    print("  targets: " + ", ".join(verdict))
+               for key, limit in TARGETS]
+    verdict.append("success %.1f%% %s %.1f%%" % (100.0 * report["success_rate"],
+                                               ">=" if report["success_rate"] >= TARGET_SUCCESS else "<",
+                                               100.0 * TARGET_SUCCESS))
+    print("  targets (EV): " + ", ".join(verdict))
 
 
 def main(argv=None) -> int:
@@ -123,11 +193,21 @@ def main(argv=None) -> int:
     parser.add_argument("--policy", default="aggressive", choices=shipped_policies())
     parser.add_argument("--backend", default="ipopt", choices=("ipopt", "fatrop"))
     parser.add_argument("--seed", type=int, default=1, help="first race seed (default 1)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a candidate's MPCC setting, e.g. solver.max_iter=20 (repeatable; YAML values)")
+    parser.add_argument("--profile", default="ideal", help="simulation profile of the races (default ideal)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     args = parser.parse_args(argv)
     if args.steps < 1:
         parser.error("--steps must be positive")
-    report = run(args)
+    if any("=" not in item for item in args.set):
+        parser.error("--set takes KEY=VALUE, e.g. solver.max_iter=20")
+    try:
+        report = run(args)
+    except KeyError as error:
+        parser.error("--set: the MPCC config has no setting %s" % error)
+    except InputError as error:
+        parser.error(str(error))
     if args.json:
         print(json.dumps(report))
     else:

@@ -44,6 +44,7 @@ solver:
   acceptable_iter: 1
   constraint_tolerance: 1.0e-3  # m, rad, m/s of dynamics violation a plan may have
   warm_start_push: 1.0e-2
+  warm_start_mu: null
   force_failure: false
 fallback:
   max_force: 0.0        # N: coast on the previous plan's steering

@@ -60,6 +60,7 @@ def test_policies_follow_the_design():
     (lambda d: d.update(horizon=12.5), "horizon must be an integer"),
     (lambda d: d.update(progress_rate_max=1.0), "progress_rate_max"),
     (lambda d: d["obstacle"].pop("k_sigma"), "obstacle: missing key(s) ['k_sigma']"),
+    (lambda d: d["solver"].update(warm_start_mu=0.0), "solver.warm_start_mu must be positive"),
 ])
 def test_bad_configs_name_the_key(edit, message):
     data = copy.deepcopy(_raw())
@@ -151,3 +152,13 @@ def test_missing_compiler_is_an_input_error(monkeypatch, tmp_path):
     monkeypatch.setenv("KMDKL_RACING_CACHE", str(tmp_path))
     with pytest.raises(InputError, match="compile: false"):
         cache.compiled_library("tiny", {"n": 4}, _tiny_source([]), "no-such-compiler-kmdkl", [])
+
+
+def test_the_warm_start_barrier_reaches_only_the_warm_ipopt_instance():
+    from kmdkl_racing.control.solver import solver_options
+
+    solver = MPCCConfig.from_yaml(config_path("mpcc_ego.yaml")).solver
+    low = dataclasses.replace(solver, warm_start_mu=1e-3)
+    assert solver_options(low, None, warm=True)["ipopt.mu_init"] == 1e-3
+    assert "ipopt.mu_init" not in solver_options(low, None, warm=False)
+    assert "ipopt.mu_init" not in solver_options(dataclasses.replace(solver, warm_start_mu=None), None, warm=True)

@@ -100,6 +100,9 @@ class SolverConfig:
         stopped by the iteration or time cap (status "ok") instead of the fallback.
     warm_start_push: how far a warm start's variables and multipliers are pushed off their
         bounds (Ipopt's warm_start_*_push): large enough to let active sets change quickly.
+    warm_start_mu: the barrier parameter a warm-started Ipopt solve begins with (mu_init;
+        null: Ipopt's 0.1, meant for a cold start). Near the previous solution a small one
+        saves the iterations that only bring the barrier down.
     force_failure: make every solve fail (tests and drills of the fallback path).
     """
 
@@ -115,6 +118,7 @@ class SolverConfig:
     acceptable_iter: int
     constraint_tolerance: float
     warm_start_push: float
+    warm_start_mu: Optional[float]
     force_failure: bool
 
     def solver_settings(self) -> Dict[str, Any]:
@@ -216,6 +220,8 @@ class MPCCConfig:
                     "solver.objective_scale": self.solver.objective_scale,
                     "solver.constraint_tolerance": self.solver.constraint_tolerance,
                     "solver.warm_start_push": self.solver.warm_start_push, "blocking.range": self.blocking.range}
+        if self.solver.warm_start_mu is not None:
+            positive["solver.warm_start_mu"] = self.solver.warm_start_mu
         for key, value in positive.items():
             if value <= 0:
                 fail("%s must be positive, got %r" % (key, value))

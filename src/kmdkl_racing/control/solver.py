@@ -63,6 +63,8 @@ def _ipopt_options(config: SolverConfig, warm: bool) -> Dict:
             "ipopt.warm_start_slack_bound_push": push,
             "ipopt.warm_start_mult_bound_push": push,
         })
+        if config.warm_start_mu is not None:
+            options["ipopt.mu_init"] = float(config.warm_start_mu)
     return options
 
 
