@@ -18,6 +18,9 @@ mpcc_node:
   state_timeout: 0.25     # s: an older own state commands a safe stop
   safe_stop_force: 2.0    # N of braking during a safe stop
   frame_id: map
+  sim_profile: ""         # in simulation, config/sim.yaml's profile: with its `driver` part the opponent's
+                          # policy parameters are drawn from driver_seed (as a headless race of that seed draws them)
+  driver_seed: 0
   degraded:               # when an input is missing or wrong, solves fail or overrun (kmdkl_racing.control.degraded)
     prediction_timeout: 0.25  # s: an older opponent prediction (the OV: the EV's plan) is not used as is
     state_timeout: 0.2        # s: an older opponent state does not make the CAV stand-in

@@ -10,6 +10,8 @@
   <arg name="sim" default="false" doc="true: sensors and actuation come from sim_node"/>
   <arg name="policy" default="aggressive" doc="a shipped policy (config/mpcc_opponent_NAME.yaml) or a policy YAML file"/>
   <arg name="max_wall_time" default="" doc="MPCC solver time cap in s (default: the MPCC YAML's)"/>
+  <arg name="sim_profile" default="" doc="in simulation, config/sim.yaml's profile: with its driver part the policy's parameters are drawn from driver_seed"/>
+  <arg name="driver_seed" default="0"/>
   <arg name="track" default="$(find kmdkl_racing)/config/tracks/l_shape.yaml"/>
   <arg name="pose_topic" default="tracked_pose"/>
   <arg name="imu_topic" default="imu"/>
@@ -36,6 +38,8 @@
       <param name="policy" value="$(arg policy)"/>
       <param name="track" value="$(arg track)"/>
       <param if="$(eval max_wall_time != '')" name="max_wall_time" value="$(arg max_wall_time)"/>
+      <param name="sim_profile" value="$(arg sim_profile)"/>
+      <param name="driver_seed" value="$(arg driver_seed)"/>
       <remap from="opponent/plan" to="/$(arg other)/plan"/>
     </node>
     <node if="$(arg ackermann)" pkg="kmdkl_racing" type="ackermann_adapter" name="ackermann_adapter" output="screen"

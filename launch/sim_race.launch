@@ -13,7 +13,9 @@
   <arg name="laps" default="1" doc="the race ends after the EV's laps"/>
   <arg name="time_limit" default="90" doc="s of simulated time after which the race ends anyway"/>
   <arg name="out" default="" doc="directory for result.json and race.png (empty: only print)"/>
-  <arg name="seed" default="0" doc="sensor noise seed"/>
+  <arg name="seed" default="0" doc="sensor noise seed, and the race seed of the profile's draws"/>
+  <arg name="profile" default="ideal"
+       doc="simulation profile (config/sim.yaml): realistic draws the plant, the actuation and the OV's driver from seed as `kmdkl-racing race --profile realistic --seed N` does"/>
   <arg name="real_time_factor" default="" doc="sim-time seconds per wall second; below 1 gives a slow machine time to keep up"/>
   <arg name="rviz" default="false"/>
   <arg name="ackermann" default="false"
@@ -29,6 +31,7 @@
 
   <include file="$(find kmdkl_racing)/launch/sim.launch">
     <arg name="seed" value="$(arg seed)"/>
+    <arg name="profile" value="$(arg profile)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
     <arg name="input" value="$(eval 'ackermann' if ackermann else 'command')"/>
   </include>
@@ -52,6 +55,8 @@
     <arg name="ackermann" value="$(arg ackermann)"/>
     <arg name="policy" value="$(arg policy)"/>
     <arg name="max_wall_time" value="$(arg max_wall_time)"/>
+    <arg name="sim_profile" value="$(arg profile)"/>
+    <arg name="driver_seed" value="$(arg seed)"/>
   </include>
   <node pkg="kmdkl_racing" type="track_publisher" name="track_publisher"/>
   <node if="$(arg monitor)" pkg="kmdkl_racing" type="race_monitor" name="race_monitor" output="screen" required="true">

@@ -64,7 +64,7 @@ from ..sim.overtake import OvertakeDetector
 from ..sim.plant import ProcessNoise
 from ..sim.world import World, WorldConfig
 from .realism import (DRIVER_STREAM, NOISE_STREAM, PLANT_STREAM, RaceSenses, SimulationProfile, exchange_checks,
-                      observer_configs, profiles_from_dict, realism_summary, stream_rng)
+                      observer_configs, profile_named, profiles_from_dict, realism_summary, stream_rng)
 
 MAX_START_DRAWS = 100
 NOT_SCORED = -1.0  # log pred_ood_score of a prediction no recalibrator scored (as in TrajectoryPrediction)
@@ -180,10 +180,7 @@ class RaceConfig(RaceSettings):
         values = dict({f.name: getattr(sim.race, f.name) for f in fields(RaceSettings)}, world=sim.world,
                       start=sim.start)
         values.update(choices)
-        if values["profile"] not in profiles:
-            raise InputError("%s: unknown simulation profile %r; choose one of %s"
-                             % (path, values["profile"], ", ".join(profiles)))
-        config = cls(simulation=profiles[values["profile"]], **values)
+        config = cls(simulation=profile_named(profiles, values["profile"], path), **values)
         config.validate()
         return config
 

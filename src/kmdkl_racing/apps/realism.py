@@ -27,7 +27,7 @@ from typing import Deque, List, Optional, Tuple
 
 import numpy as np
 
-from ..config_files import dataclass_from_dict
+from ..config_files import dataclass_from_dict, load_yaml
 from ..errors import InputError
 from ..estimation.config import EstimatorConfig
 from ..estimation.estimator import StateEstimator
@@ -92,6 +92,20 @@ def profiles_from_dict(data, where: str) -> dict:
     if not isinstance(data, dict) or not data:
         raise InputError("%s must map profile names to their parts" % where)
     return {str(name): SimulationProfile.from_dict(part, "%s: %s" % (where, name)) for name, part in data.items()}
+
+
+def profile_named(profiles: dict, name: str, path) -> SimulationProfile:
+    """The profile `name` of a simulator file's `profiles` (see profiles_from_dict)."""
+    if name not in profiles:
+        raise InputError("%s: unknown simulation profile %r; choose one of %s" % (path, name, ", ".join(profiles)))
+    return profiles[name]
+
+
+def load_profile(name: str, path) -> SimulationProfile:
+    """The profile `name` of the simulator YAML at `path` (config/sim.yaml's layout)."""
+    data = load_yaml(path, "simulator config")
+    profiles = profiles_from_dict(data.get("profiles") if isinstance(data, dict) else None, "%s: profiles" % path)
+    return profile_named(profiles, name, path)
 
 
 class CarObserver:

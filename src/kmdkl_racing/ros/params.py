@@ -44,6 +44,8 @@ class MPCCNodeSettings:
     safe_stop_force: float  # N of braking during a safe stop
     frame_id: str
     degraded: dict          # the degraded modes: control.degraded.DegradedConfig.from_dict checks them
+    sim_profile: str        # a simulation profile of config/sim.yaml ("" on a car: the policy's nominal driver)
+    driver_seed: int        # the race seed the opponent's driver is drawn from when sim_profile has `driver`
 
 
 @dataclass

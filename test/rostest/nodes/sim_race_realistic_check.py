@@ -1,0 +1,79 @@
+#!/usr/bin/env python3
+"""rostest node: in the realistic profile the simulator runs the plant and the OV the driver that a
+headless race of the same seed draws (their diagnostics), the cars race on it without a major
+collision, and what each car drives on is its estimate: off the ground truth by the estimator's
+error (millimetres to centimetres), not zero."""
+import sys
+import unittest
+
+import numpy as np
+import rospy
+import rostest
+
+from kmdkl_racing.apps.realism import DRIVER_STREAM, PLANT_STREAM, load_profile, stream_rng
+from kmdkl_racing.control.policies import load_policy
+from kmdkl_racing.msg import Collision, TrajectoryPrediction, VehicleState
+from kmdkl_racing.paths import config_path, default_track_path
+from kmdkl_racing.track import Track
+from kmdkl_racing.vehicle import VehicleParams
+
+sys.path.insert(0, __file__.rsplit("/", 1)[0])
+from rostest_helpers import Collector, Diagnostics, values, wait_until  # noqa: E402
+
+STARTUP_S = 200.0   # wall s: model loading, solvers built or loaded
+RACE_S = 12.0       # s of simulated racing after both MPCCs plan
+MIN_PROGRESS_M = 8.0  # the EV's centre-line progress over RACE_S (about 1.5 m/s and more)
+
+
+class RealisticRace(unittest.TestCase):
+    def test_the_race_runs_on_the_drawn_plant_and_driver_with_estimated_states(self):
+        seed = int(rospy.get_param("~seed"))
+        profile = load_profile("realistic", config_path("sim.yaml"))
+        plant = profile.plant.draw(VehicleParams.from_yaml(), stream_rng(seed, PLANT_STREAM))
+        _, driver = load_policy(rospy.get_param("~policy")).drawn_driver(stream_rng(seed, DRIVER_STREAM))
+        truth = {car: Collector("/sim/%s/ground_truth" % car, VehicleState) for car in ("ego", "opp")}
+        states = {car: Collector("/%s/state" % car, VehicleState) for car in ("ego", "opp")}
+        collisions = Collector("/sim/collisions", Collision)
+        plans = {car: Collector("/%s/plan" % car, TrajectoryPrediction) for car in ("ego", "opp")}
+        diagnostics = Diagnostics()
+        self.assertTrue(wait_until(lambda: all(p.items for p in plans.values()), STARTUP_S),
+                        "the MPCC nodes never published a plan")
+        start = rospy.get_time()
+        begin = truth["ego"].items[-1][1]
+        self.assertTrue(wait_until(lambda: rospy.get_time() >= start + RACE_S, RACE_S * 6.0),
+                        "simulated time did not advance %.0f s" % RACE_S)
+        majors = [m for _, m in collisions.since(0.0) if m.severity == "major"]
+        self.assertEqual(majors, [], "major collision(s): %s" % [(m.reasons, m.header.stamp.to_sec()) for m in majors])
+        end = truth["ego"].items[-1][1]
+        progress = (end.lap - begin.lap) * Track.from_yaml(default_track_path()).length + end.s - begin.s
+        self.assertGreater(progress, MIN_PROGRESS_M, "the EV made %.1f m of progress in %.0f s" % (progress, RACE_S))
+
+        clock = [status for _, status in diagnostics.matching("sim clock")]
+        self.assertTrue(clock, "no diagnostics from sim_node")
+        shown = values(clock[-1])
+        self.assertEqual(shown["profile"], "realistic")
+        self.assertEqual(shown["plant friction"], "%.3f" % plant.params.friction)
+        self.assertEqual(shown["motor gain"], "%.3f" % plant.motor_gain)
+        opponent = [status for _, status in diagnostics.matching("mpcc") if status.hardware_id == "opp"]
+        self.assertTrue(opponent, "no diagnostics from the OV's MPCC")
+        expected = ", ".join("%s %.3g" % item for item in sorted(driver.items()))
+        self.assertEqual(values(opponent[-1])["driver"], expected)
+
+        for car in ("ego", "opp"):
+            true = [m for _, m in truth[car].since(start)]
+            times = np.array([m.header.stamp.to_sec() for m in true])
+            estimates = [m for _, m in states[car].since(start) if times[0] <= m.header.stamp.to_sec() <= times[-1]]
+            self.assertGreater(len(estimates), 100, "%s: too few state estimates during the race" % car)
+            stamps = np.array([m.header.stamp.to_sec() for m in estimates])
+            errors = np.hypot([m.x for m in estimates] - np.interp(stamps, times, [m.x for m in true]),
+                              [m.y for m in estimates] - np.interp(stamps, times, [m.y for m in true]))
+            rmse = float(np.sqrt(np.mean(np.square(errors))))
+            rospy.loginfo("sim_race_realistic_check: %s drives on its estimate, %.1f mm off the truth (RMSE, %d states)",
+                          car, 1e3 * rmse, len(estimates))
+            self.assertGreater(rmse, 1e-4, "%s: its state is the ground truth, not an estimate" % car)
+            self.assertLess(rmse, 0.05, "%s: its estimate is %.3f m off the truth" % (car, rmse))
+
+
+if __name__ == "__main__":
+    rospy.init_node("sim_race_realistic_check")
+    rostest.rosrun("kmdkl_racing", "sim_race_realistic_check", RealisticRace)
