@@ -35,9 +35,12 @@ class RealisticRace(unittest.TestCase):
         states = {car: Collector("/%s/state" % car, VehicleState) for car in ("ego", "opp")}
         collisions = Collector("/sim/collisions", Collision)
         plans = {car: Collector("/%s/plan" % car, TrajectoryPrediction) for car in ("ego", "opp")}
+        predictions = Collector("/ego/opponent/prediction", TrajectoryPrediction)
         diagnostics = Diagnostics()
-        self.assertTrue(wait_until(lambda: all(p.items for p in plans.values()), STARTUP_S),
-                        "the MPCC nodes never published a plan")
+        # the race starts with the EV's whole stack: both MPCCs planning and the predictor, which
+        # loads its model last (until then the EV's MPCC holds back near the OV, as on the car)
+        self.assertTrue(wait_until(lambda: all(p.items for p in plans.values()) and predictions.items, STARTUP_S),
+                        "the MPCC nodes never published a plan, or the predictor no prediction")
         start = rospy.get_time()
         begin = truth["ego"].items[-1][1]
         self.assertTrue(wait_until(lambda: rospy.get_time() >= start + RACE_S, RACE_S * 6.0),
@@ -46,7 +49,11 @@ class RealisticRace(unittest.TestCase):
         self.assertEqual(majors, [], "major collision(s): %s" % [(m.reasons, m.header.stamp.to_sec()) for m in majors])
         end = truth["ego"].items[-1][1]
         progress = (end.lap - begin.lap) * Track.from_yaml(default_track_path()).length + end.s - begin.s
-        self.assertGreater(progress, MIN_PROGRESS_M, "the EV made %.1f m of progress in %.0f s" % (progress, RACE_S))
+        ego_mpcc = [status for _, status in diagnostics.matching("mpcc") if status.hardware_id == "ego"]
+        rospy.loginfo("sim_race_realistic_check: the EV made %.1f m of progress in %.0f s; its MPCC says %s", progress,
+                      RACE_S, sorted({status.message for status in ego_mpcc}))
+        self.assertGreater(progress, MIN_PROGRESS_M, "the EV made %.1f m of progress in %.0f s (its MPCC: %s)"
+                           % (progress, RACE_S, sorted({status.message for status in ego_mpcc})))
 
         clock = [status for _, status in diagnostics.matching("sim clock")]
         self.assertTrue(clock, "no diagnostics from sim_node")
