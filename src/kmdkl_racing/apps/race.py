@@ -61,10 +61,9 @@ from ..vehicle import VehicleParams
 from ..vehicle_state import EV, OV
 from ..sim.collision import footprint_contact
 from ..sim.overtake import OvertakeDetector
-from ..sim.plant import ProcessNoise
 from ..sim.world import World, WorldConfig
-from .realism import (DRIVER_STREAM, NOISE_STREAM, PLANT_STREAM, RaceSenses, SimulationProfile, exchange_checks,
-                      observer_configs, profile_named, profiles_from_dict, realism_summary, stream_rng)
+from .realism import (RaceSenses, SimulationProfile, drawn_driver, drawn_plant, exchange_checks, observer_configs,
+                      profile_named, profiles_from_dict, realism_summary)
 
 MAX_START_DRAWS = 100
 NOT_SCORED = -1.0  # log pred_ood_score of a prediction no recalibrator scored (as in TrajectoryPrediction)
@@ -312,9 +311,7 @@ class Racer:
             ev_ctl.config = ev_nominal
         reactions = {}  # (reacting near the OV or not) -> the EV's config while reacting
         ov_ctl, ov_nominal = self._controller(config, OV, policy_file(config.policy), lambda: load_policy(config.policy))
-        ov_config, driver = ov_nominal, {}
-        if config.simulation.uses("driver"):
-            ov_config, driver = ov_nominal.drawn_driver(stream_rng(config.seed, DRIVER_STREAM))
+        ov_config, driver = drawn_driver(config.simulation, ov_nominal, config.seed)
         if ov_ctl.config is not ov_config:  # a drawn driver, or the nominal one back after it
             ov_ctl.config = ov_config
         predictor.predictor.reset(config.seed)
@@ -397,11 +394,7 @@ class Racer:
     def _world(self, config: RaceConfig, track: Track, params: VehicleParams):
         """The race's world (the drawn plant, process noise) and a maker of its RaceSenses."""
         profile = config.simulation
-        drawn = None
-        noise = None
-        if profile.uses("plant"):
-            drawn = profile.plant.draw(params, stream_rng(config.seed, PLANT_STREAM))
-            noise = ProcessNoise(profile.plant.acceleration_noise, stream_rng(config.seed, NOISE_STREAM))
+        drawn, noise = drawn_plant(profile, params, config.seed)
         world = World(track, params if drawn is None else drawn.params, config.world, process_noise=noise)
         estimator_config = sensor_config = checks = None
         if profile.uses("estimation"):

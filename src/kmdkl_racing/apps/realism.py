@@ -34,7 +34,7 @@ from ..estimation.estimator import StateEstimator
 from ..estimation.exchange import ExchangeConfig, ExchangeMonitor
 from ..sim.actuation import ActuationConfig, Actuator
 from ..sim.link import DelayedLink, LinkConfig
-from ..sim.plant import PlantVariation
+from ..sim.plant import PlantVariation, ProcessNoise
 from ..sim.sensors import SensorConfig, SensorRig
 from ..track import Track
 from ..vehicle_state import OV, CarState, ProgressTracker
@@ -193,6 +193,23 @@ PLANT_STREAM, NOISE_STREAM, SENSOR_STREAM, LINK_STREAM, DRIVER_STREAM = range(1,
 
 def stream_rng(seed: int, stream: int) -> np.random.Generator:
     return np.random.default_rng(_stream_seed(seed, stream))
+
+
+def drawn_plant(profile: SimulationProfile, nominal, seed: int):
+    """(DrawnPlant, ProcessNoise) of the race `seed` (None, None without the plant part): the one
+    draw the headless race and sim_node make, so that one seed is one car wherever it races."""
+    if not profile.uses("plant"):
+        return None, None
+    return (profile.plant.draw(nominal, stream_rng(seed, PLANT_STREAM)),
+            ProcessNoise(profile.plant.acceleration_noise, stream_rng(seed, NOISE_STREAM)))
+
+
+def drawn_driver(profile: SimulationProfile, policy, seed: int):
+    """(MPCC config, drawn values) of the opponent's driver in race `seed` (the policy's own
+    config and {} without the driver part), as the headless race and mpcc_node draw it."""
+    if not profile.uses("driver"):
+        return policy, {}
+    return policy.drawn_driver(stream_rng(seed, DRIVER_STREAM))
 
 
 class RaceSenses:

@@ -10,7 +10,7 @@ import numpy as np
 import rospy
 import rostest
 
-from kmdkl_racing.apps.realism import DRIVER_STREAM, PLANT_STREAM, load_profile, stream_rng
+from kmdkl_racing.apps.realism import drawn_driver, drawn_plant, load_profile
 from kmdkl_racing.control.policies import load_policy
 from kmdkl_racing.msg import Collision, TrajectoryPrediction, VehicleState
 from kmdkl_racing.paths import config_path, default_track_path
@@ -29,8 +29,8 @@ class RealisticRace(unittest.TestCase):
     def test_the_race_runs_on_the_drawn_plant_and_driver_with_estimated_states(self):
         seed = int(rospy.get_param("~seed"))
         profile = load_profile("realistic", config_path("sim.yaml"))
-        plant = profile.plant.draw(VehicleParams.from_yaml(), stream_rng(seed, PLANT_STREAM))
-        _, driver = load_policy(rospy.get_param("~policy")).drawn_driver(stream_rng(seed, DRIVER_STREAM))
+        plant, _ = drawn_plant(profile, VehicleParams.from_yaml(), seed)
+        _, driver = drawn_driver(profile, load_policy(rospy.get_param("~policy")), seed)
         truth = {car: Collector("/sim/%s/ground_truth" % car, VehicleState) for car in ("ego", "opp")}
         states = {car: Collector("/%s/state" % car, VehicleState) for car in ("ego", "opp")}
         collisions = Collector("/sim/collisions", Collision)
