@@ -24,6 +24,9 @@ common:
   calibration_step_size: 0.05      # gamma: change of log(scale) per matured prediction and unit miss
   calibration_bounds: [0.25, 25.0] # the covariance scale stays within these times the offline one
                                    # (the ellipse's axes within x0.5 .. x5 of the offline ones)
+  calibration_local_window: 0.0    # s: > 0 multiplies every step's scale by the recent short-step
+                                   # scores' median over their validation median, when above 1 (0: off)
+  calibration_local_steps: 6       # the first steps whose scores drive that local inflation
   ood_window: 1.0        # s of matured scores the out-of-distribution score looks at
   ood_thresholds: [0.5, 0.25]      # the OOD flag is raised at this score and cleared at this one
 

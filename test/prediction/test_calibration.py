@@ -3,6 +3,7 @@ overconfident predictor, leaves a calibrated one alone, tracks a sudden shift, k
 bounds, restarts per race and at a clock jump; the offline fit; the OOD score and its flag."""
 import ast
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -286,3 +287,36 @@ def test_calibration_imports_only_base_modules():
         if isinstance(node, ast.ImportFrom) and node.level:
             imported.add(node.module)
     assert imported <= {"metrics", "trajectory"}, imported
+
+
+LOCAL = replace(SETTINGS, local_window=0.5, local_steps=6)
+
+
+def test_local_inflation_widens_every_step_within_a_second_of_a_burst():
+    """Step 12's own misses arrive 1.2 s after a burst; the short steps' ones within tenths of a
+    second: with local inflation the ellipses of every step widen before step 12 has seen a miss
+    (over seeds 0-4 the multiplier passes 2 after 0.6-0.7 s, and 7-15 after 0.8 s: the 0.5-s
+    window's median turns when half its scores are from after the burst)."""
+    plain, local = (Stream(OnlineRecalibrator(settings, N), seed=3).run(400, spread=1.0) for settings in (SETTINGS, LOCAL))
+    for stream in (plain, local):
+        stream.run(10, spread=4.0)  # 1.0 s of a 16x larger variance
+    assert local.recalibrator.local_multiplier > 4.0
+    assert local.issued[-1][1][N - 1] > 4.0 * plain.issued[-1][1][N - 1]
+    assert local.recalibrator.status()["local_multiplier"] == local.recalibrator.local_multiplier
+
+
+def test_local_inflation_leaves_a_calibrated_predictor_nominal_never_shrinks_and_keeps_the_bound():
+    calibrated = Stream(OnlineRecalibrator(LOCAL, N), seed=4).run(1100, spread=1.0)
+    for step in (0, 5, 11):
+        assert_nominal(calibrated.coverage(100, 1100, step), 5.0)
+    exact = Stream(OnlineRecalibrator(LOCAL, N), seed=4).run(100, spread=0.01)
+    assert exact.recalibrator.local_multiplier == 1.0
+    wild = Stream(OnlineRecalibrator(LOCAL, N), seed=4).run(50, spread=100.0)
+    assert wild.recalibrator.local_multiplier > 25.0
+    assert np.all(wild.recalibrator.scales <= 25.0 + 1e-9)
+
+
+def test_local_inflation_is_off_by_default_and_outside_online_mode():
+    for settings in (SETTINGS, replace(LOCAL, mode="offline")):
+        stream = Stream(OnlineRecalibrator(settings, N)).run(100, spread=4.0)
+        assert stream.recalibrator.local_multiplier == 1.0

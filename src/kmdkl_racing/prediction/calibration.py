@@ -38,6 +38,16 @@ ones) keep a burst of outliers from blowing the ellipse up without limit. The sc
 distribution carries on (`TrajectoryDistribution.covariance_scale` says by how much); its
 samples stay the predictor's own.
 
+**Local inflation** (mode "online", `local_window` > 0): the scores are heavy-tailed in time (in the
+closed-loop races of the committed run, 2-s blocks of KM-DKL's step-12 scores have medians from
+0.35 to 11, q10 to q90) and the update above sees a step-h miss only h steps later. The first
+`local_steps` steps mature within a few tenths of a second and are hard when the later ones will
+be, so each prediction's scales are multiplied by m = max(1, median of the recent short-step
+scores, each divided by the validation median of its step), the median over those matured in
+the last `local_window` s (at least `LOCAL_MIN_SCORES` of them, else m = 1), and capped at the
+upper bound. It only inflates: m = 1 when the world looks like the validation data. The update
+scores the ellipse actually issued (c_h m), so the bound above still holds for what the EV got.
+
 **Offline start.** A model's model.json may hold an `OfflineCalibration` fitted on its
 validation split (`fit_offline`, written by `kmdkl-racing train` and `kmdkl-racing calibrate`):
 the per-step scale at the same fixed point, and the quantiles of the validation scores. The
@@ -86,6 +96,8 @@ STALE_AFTER = 3.0
 OOD_QUANTILE = 0.9
 #: recent scores needed before the OOD score moves
 OOD_MIN_SCORES = 12
+#: recent short-step scores needed before the local inflation moves
+LOCAL_MIN_SCORES = 3
 #: pending predictions kept at most (a caller that never observes must not grow memory)
 MAX_PENDING = 64
 #: quantile levels of the validation scores kept in an OfflineCalibration
@@ -103,6 +115,8 @@ class CalibrationSettings:
     scale_bounds: Tuple[float, float]      # [low, high] of the covariance scale, times the offline scale
     ood_window: float                      # s of matured scores the OOD score looks at
     ood_thresholds: Tuple[float, float]    # (raise, clear) of the OOD flag
+    local_window: float = 0.0              # s of short-step scores the local inflation looks at (0: off)
+    local_steps: int = 6                   # the first steps whose scores drive the local inflation
 
     def check(self, where: str = "calibration settings") -> None:
         """Raise ValueError (naming `where`) for settings no recalibrator can run with."""
@@ -116,6 +130,10 @@ class CalibrationSettings:
         if not 0.0 < low <= 1.0 <= high:
             problems.append("calibration_bounds must be [low, high] with 0 < low <= 1 <= high, got %r"
                             % (list(self.scale_bounds),))
+        if not self.local_window >= 0.0:
+            problems.append("calibration_local_window must be >= 0 (0: off), got %r" % self.local_window)
+        if not (isinstance(self.local_steps, int) and self.local_steps >= 1):
+            problems.append("calibration_local_steps must be a positive integer, got %r" % (self.local_steps,))
         if not self.ood_window > 0.0:
             problems.append("ood_window must be positive, got %r" % self.ood_window)
         if not 0.0 <= clear_at < raise_at <= 1.0:
@@ -293,6 +311,7 @@ class OnlineRecalibrator:
         self._log_low = (np.log(self._start) + math.log(low)).tolist()
         self._log_high = (np.log(self._start) + math.log(high)).tolist()
         self._threshold = self.offline.threshold()[:self.horizon].tolist()
+        self._typical = self.offline.threshold(0.5)[:self.horizon].tolist()
         self.restarts = 0  # at clock jumps (not at `reset`)
         self.reset()
 
@@ -307,6 +326,8 @@ class OnlineRecalibrator:
         self.inside = {k: np.zeros(self.horizon, dtype=int) for k in LEVELS}
         self.unscored = 0
         self._recent = deque()
+        self._short = deque()  # (time, score / validation median) of the first local_steps steps
+        self.local_multiplier = 1.0
         self.ood_score = 0.0
         self.ood_flag = False
 
@@ -316,10 +337,12 @@ class OnlineRecalibrator:
 
     @property
     def scales(self) -> np.ndarray:
-        """(N,) the covariance scale each step's next prediction gets."""
+        """(N,) the covariance scale each step's next prediction gets (the local inflation included)."""
         if self.settings.mode == "none":
             return np.ones(self.horizon)
-        return np.exp(self._log_scale)
+        if self.local_multiplier == 1.0:
+            return np.exp(self._log_scale)
+        return np.exp(np.minimum(self._log_scale + math.log(self.local_multiplier), self._log_high))
 
     def coverage(self) -> Dict[int, np.ndarray]:
         """{k: (N,)} running coverage of the issued k-sigma ellipses this race (NaN before any matured)."""
@@ -333,6 +356,7 @@ class OnlineRecalibrator:
         return {"mode": self.mode, "scales": self.scales.tolist(), "matured": self.matured.tolist(),
                 "coverage": {k: coverage[k].tolist() for k in LEVELS}, "unscored": self.unscored,
                 "ood_score": self.ood_score, "ood_flag": self.ood_flag, "restarts": self.restarts,
+                "local_multiplier": self.local_multiplier,
                 "offline": self.offline.source}
 
     def _restart(self, why: str) -> None:
@@ -357,6 +381,7 @@ class OnlineRecalibrator:
         stamp = float(distribution.stamp)
         self._clock(stamp)
         self._update_ood(stamp)
+        self._update_local(stamp)
         n = min(self.horizon, distribution.horizon)
         scales = np.ones(distribution.horizon)
         scales[:n] = self.scales[:n]
@@ -439,7 +464,20 @@ class OnlineRecalibrator:
             self._log_scale[step] = min(max(self._log_scale[step] + self.settings.step_size * signal,
                                             self._log_low[step]), self._log_high[step])
         self._recent.append((target, score > self._threshold[step]))
+        if self.settings.local_window > 0.0 and step < self.settings.local_steps:
+            self._short.append((target, score / self._typical[step]))
         return 1
+
+    def _update_local(self, now: float) -> None:
+        if self.settings.local_window <= 0.0 or self.settings.mode != "online":
+            return
+        short = self._short
+        while short and short[0][0] < now - self.settings.local_window:
+            short.popleft()
+        if len(short) < LOCAL_MIN_SCORES:
+            self.local_multiplier = 1.0
+            return
+        self.local_multiplier = max(1.0, float(np.median([score for _, score in short])))
 
     def _update_ood(self, now: float) -> None:
         recent = self._recent

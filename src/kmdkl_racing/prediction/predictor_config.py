@@ -87,7 +87,8 @@ def calibration_settings(options: PredictorOptions, where: str = "predictor opti
     """The recalibration settings of a predictor's options; values no recalibrator can run with
     (an unknown mode, bounds that exclude 1, ...) are an InputError naming `where`."""
     settings = CalibrationSettings(options.calibration, options.calibration_step_size, options.calibration_bounds,
-                                   options.ood_window, options.ood_thresholds)
+                                   options.ood_window, options.ood_thresholds, options.calibration_local_window,
+                                   options.calibration_local_steps)
     try:
         settings.check(where)
     except ValueError as error:

@@ -22,6 +22,8 @@ class PredictorOptions:
     calibration: str      # "online", "offline" or "none" (`calibration.py`)
     calibration_step_size: float              # gamma of the online update of log(scale)
     calibration_bounds: Tuple[float, float]   # [low, high] of the covariance scale, times the offline one
+    calibration_local_window: float           # s of short-step scores the local inflation looks at (0: off)
+    calibration_local_steps: int              # the first steps whose scores drive the local inflation
     ood_window: float                         # s of matured scores the OOD score looks at
     ood_thresholds: Tuple[float, float]       # [raise, clear] of the OOD flag
 
