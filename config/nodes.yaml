@@ -50,6 +50,9 @@ state_exchange:
   max_speed: 5.0          # m/s, faster than any 1/10 car: a bigger jump is impossible
   jump_margin: 0.1        # m, added to max_speed x elapsed
   check_rate: 50.0        # Hz of the staleness check
+  sim_profile: ""         # in simulation, config/sim.yaml's profile: with its `exchange` part each received state
+                          # is delayed by a drawn latency or dropped, as in the headless race (from link_seed)
+  link_seed: 0
 estimator_node:
   rate: 100.0             # Hz of odom and state
   frame_id: map

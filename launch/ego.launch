@@ -23,6 +23,8 @@
   <arg name="drive_topic" default="vesc/high_level/ackermann_cmd_mux/input/nav_0"
        doc="AckermannDriveStamped topic of the VESC stack; relative: in the car's namespace (start the VESC stack in it)"/>
   <arg name="other_state_topic" default="/$(arg other)/state" doc="where the opponent's state arrives"/>
+  <arg name="sim_profile" default="" doc="in simulation, config/sim.yaml's profile: its exchange part is emulated on the received states (from seed)"/>
+  <arg name="seed" default="0" doc="the race seed of the emulated link"/>
 
   <include file="$(find kmdkl_racing)/launch/estimator.launch">
     <arg name="car" value="$(arg car)"/>
@@ -33,6 +35,8 @@
     <arg name="imu_topic" value="$(arg imu_topic)"/>
     <arg name="wheel_topic" value="$(arg wheel_topic)"/>
     <arg name="other_state_topic" value="$(arg other_state_topic)"/>
+    <arg name="sim_profile" value="$(arg sim_profile)"/>
+    <arg name="link_seed" value="$(arg seed)"/>
   </include>
 
   <group ns="$(arg car)">

@@ -31,6 +31,8 @@
   <arg name="tracked_frame" default="" doc="frame whose pose the localisation reports (default: base_link)"/>
   <arg name="lap_timer" default="true" doc="time the car's laps from its estimated state (laps, lap_marker)"/>
   <arg name="other_state_topic" default="/$(arg other)/state" doc="where the other car's state arrives"/>
+  <arg name="sim_profile" default="" doc="in simulation, config/sim.yaml's profile: with its exchange part the received states are delayed and dropped as over Wi-Fi (from link_seed)"/>
+  <arg name="link_seed" default="0"/>
 
   <group ns="$(arg car)">
     <rosparam command="load" file="$(arg car_config)/nodes.yaml"/>
@@ -58,6 +60,8 @@
       <param name="car_id" value="$(arg car)"/>
       <param name="other" value="$(arg other)"/>
       <param if="$(eval stale_after != '')" name="stale_after" value="$(arg stale_after)"/>
+      <param if="$(eval sim_profile != '')" name="sim_profile" value="$(arg sim_profile)"/>
+      <param if="$(eval sim_profile != '')" name="link_seed" value="$(arg link_seed)"/>
       <param if="$(eval diagnostic_period != '')" name="diagnostic_period" value="$(arg diagnostic_period)"/>
       <remap from="/$(arg other)/state" to="$(arg other_state_topic)"/>
     </node>

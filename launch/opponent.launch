@@ -1,5 +1,6 @@
 <!-- Everything the opponent car (OV) runs: state estimation and exchange and its MPCC under a
-     driving policy. The OV reads the EV's plan (/<other>/plan) to block or yield.
+     driving policy. The OV reads the EV's plan (/<other>/plan) to block or yield (in a simulation
+     profile that is not ideal, as in the headless race, only the EV's exchanged state).
        roslaunch kmdkl_racing opponent.launch policy:=passive
        roslaunch kmdkl_racing opponent.launch policy:=/path/to/my_policy.yaml -->
 <launch>
@@ -10,7 +11,7 @@
   <arg name="sim" default="false" doc="true: sensors and actuation come from sim_node"/>
   <arg name="policy" default="aggressive" doc="a shipped policy (config/mpcc_opponent_NAME.yaml) or a policy YAML file"/>
   <arg name="max_wall_time" default="" doc="MPCC solver time cap in s (default: the MPCC YAML's)"/>
-  <arg name="sim_profile" default="" doc="in simulation, config/sim.yaml's profile: with its driver part the policy's parameters are drawn from driver_seed"/>
+  <arg name="sim_profile" default="" doc="in simulation, config/sim.yaml's profile: with its driver part the policy's parameters are drawn from driver_seed; with its exchange part the received states are delayed and dropped as over Wi-Fi, and the OV knows the EV only by them"/>
   <arg name="driver_seed" default="0"/>
   <arg name="track" default="$(find kmdkl_racing)/config/tracks/l_shape.yaml"/>
   <arg name="pose_topic" default="tracked_pose"/>
@@ -29,6 +30,8 @@
     <arg name="pose_topic" value="$(arg pose_topic)"/>
     <arg name="imu_topic" value="$(arg imu_topic)"/>
     <arg name="wheel_topic" value="$(arg wheel_topic)"/>
+    <arg name="sim_profile" value="$(arg sim_profile)"/>
+    <arg name="link_seed" value="$(arg driver_seed)"/>
   </include>
 
   <group ns="$(arg car)">

@@ -46,6 +46,8 @@
     <arg name="model_dir" value="$(arg model_dir)"/>
     <arg name="max_wall_time" value="$(arg max_wall_time)"/>
     <arg name="other_state_topic" value="$(arg ego_opponent_state_topic)"/>
+    <arg name="sim_profile" value="$(arg profile)"/>
+    <arg name="seed" value="$(arg seed)"/>
   </include>
   <include file="$(find kmdkl_racing)/launch/opponent.launch">
     <arg name="car" value="$(arg opp)"/>

@@ -6,7 +6,7 @@ import pytest
 import yaml
 
 from kmdkl_racing.apps.race import RaceConfig, Racer
-from kmdkl_racing.apps.realism import RaceSenses, SimulationProfile
+from kmdkl_racing.apps.realism import ArrivalBuffer, RaceSenses, SimulationProfile, drawn_link, load_profile
 from kmdkl_racing.control.policies import load_policy
 from kmdkl_racing.errors import InputError
 from kmdkl_racing.paths import config_path
@@ -151,3 +151,32 @@ def test_bad_driver_ranges_are_refused_with_the_file_and_key(tmp_path, driver, m
     with pytest.raises(InputError, match=message) as error:
         load_policy(str(path))
     assert str(error.value).startswith(str(path) + ": ")
+
+
+def test_the_ros_race_draws_one_link_per_car_from_its_seed_and_none_in_the_ideal_profile():
+    realistic = load_profile("realistic", config_path("sim.yaml"))
+
+    def draws(seed, car):
+        link = drawn_link(realistic, seed, car)
+        for i in range(200):
+            link.send(0.01 * i, i)
+        arrived = link.receive(10.0)
+        return link.dropped, [latency for latency, _ in arrived]
+
+    assert draws(3, "ego") == draws(3, "ego")
+    assert draws(3, "ego") != draws(3, "opp") and draws(3, "ego") != draws(4, "ego")
+    _, latencies = draws(3, "ego")
+    assert min(latencies) >= realistic.exchange.latency[0] and max(latencies) <= realistic.exchange.latency[1]
+    assert drawn_link(load_profile("ideal", config_path("sim.yaml")), 3, "ego") is None
+
+
+def test_a_reader_with_a_reaction_delay_gets_the_newest_state_that_had_arrived_that_long_ago():
+    arrivals = ArrivalBuffer()
+    assert arrivals.newest(1.0) is None
+    for arrival in (1.0, 1.02, 1.04, 1.06):
+        arrivals.add(arrival, "state at %.2f" % arrival)
+    assert arrivals.newest(1.06) == "state at 1.06"
+    assert arrivals.newest(1.06, delay=0.03) == "state at 1.02"
+    assert arrivals.newest(1.06, delay=0.5) is None
+    arrivals.clear()
+    assert arrivals.newest(2.0) is None

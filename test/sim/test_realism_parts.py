@@ -48,6 +48,14 @@ def test_nothing_arrives_before_its_latency():
     assert link.receive(1.029) == [] and link.receive(1.03) == [(pytest.approx(0.03), "a")]
 
 
+def test_a_cleared_link_forgets_what_was_in_flight_and_keeps_its_counts():
+    link = DelayedLink(LinkConfig(True, latency=(0.03, 0.03), drop_rate=0.0, publish_rate=50.0),
+                       np.random.default_rng(0))
+    link.send(5.0, "on the old clock")
+    link.clear()
+    assert link.receive(10.0) == [] and link.sent == 1
+
+
 def test_the_same_seed_draws_the_same_plant_and_another_seed_another(vehicle_params):
     variation = PlantVariation(True, {"friction": (0.65, 0.95), "mass": (2.2, 2.5)}, (0.9, 1.1), (0.2, 0.1, 0.5))
     variation.check("test")

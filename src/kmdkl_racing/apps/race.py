@@ -62,8 +62,8 @@ from ..vehicle_state import EV, OV
 from ..sim.collision import footprint_contact
 from ..sim.overtake import OvertakeDetector
 from ..sim.world import World, WorldConfig
-from .realism import (RaceSenses, SimulationProfile, drawn_driver, drawn_plant, exchange_checks, observer_configs,
-                      profile_named, profiles_from_dict, realism_summary)
+from .realism import (RaceSenses, SimulationProfile, cav_view, drawn_driver, drawn_plant, exchange_checks,
+                      observer_configs, profile_named, profiles_from_dict, realism_summary)
 
 MAX_START_DRAWS = 100
 NOT_SCORED = -1.0  # log pred_ood_score of a prediction no recalibrator scored (as in TrajectoryPrediction)
@@ -425,10 +425,8 @@ class Racer:
             return None if ev_last is None else ev_last.as_distribution(track)
         if ev_seen is None:
             return None
-        cav = self._get(("ov_view", self._track_path(config)), lambda: create_predictor("cav", track, {}))
-        frenet = np.array([[ev_seen.s, ev_seen.e_lat, ev_seen.e_psi, ev_seen.state[3]]])
-        return cav.predict(InteractionHistory(stamp=ev_seen.stamp, ev_frenet=frenet, ov_frenet=frenet,
-                                              ov_state=ev_seen.state))
+        return cav_view(self._get(("ov_view", self._track_path(config)), lambda: create_predictor("cav", track, {})),
+                        ev_seen)
 
     @staticmethod
     def _history(track, recorder, ov_seen, predictor, stride, now, ev_last, ov_last) -> InteractionHistory:

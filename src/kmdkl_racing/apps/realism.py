@@ -21,6 +21,7 @@ Every draw comes from the race's seed and is written to the result.
 """
 import dataclasses
 import math
+import zlib
 from dataclasses import dataclass
 from collections import deque
 from typing import Deque, List, Optional, Tuple
@@ -36,7 +37,9 @@ from ..sim.actuation import ActuationConfig, Actuator
 from ..sim.link import DelayedLink, LinkConfig
 from ..sim.plant import PlantVariation, ProcessNoise
 from ..sim.sensors import SensorConfig, SensorRig
+from ..prediction.base import InteractionHistory
 from ..track import Track
+from ..trajectory import TrajectoryDistribution
 from ..vehicle_state import OV, CarState, ProgressTracker
 
 
@@ -132,6 +135,35 @@ class CarObserver:
 ACCEPTED_KEPT = 64  # accepted states a channel keeps: > the longest reaction delay x the publish rate
 
 
+class ArrivalBuffer:
+    """States kept with their arrival time, so that a reader can act on what it had `delay` s ago
+    (a driver's reaction delay), on the headless race's exchange and in mpcc_node alike."""
+
+    def __init__(self, kept: int = ACCEPTED_KEPT):
+        self._arrived: Deque[Tuple[float, CarState]] = deque(maxlen=kept)
+
+    def add(self, arrival: float, state: CarState) -> None:
+        self._arrived.append((arrival, state))
+
+    def clear(self) -> None:
+        self._arrived.clear()
+
+    def newest(self, now: float, delay: float = 0.0) -> Optional[CarState]:
+        """The newest state that had arrived by `now - delay` (None until one had)."""
+        for arrival, state in reversed(self._arrived):
+            if arrival <= now - delay + 1e-9:
+                return state
+        return None
+
+
+def cav_view(cav, state: CarState) -> TrajectoryDistribution:
+    """What a car that knows the other only by its exchanged `state` plans against: the `cav`
+    predictor's constant-velocity rollout from it (the realistic OV's view of the EV: the EV's
+    plan does not go over the air)."""
+    frenet = np.array([[state.s, state.e_lat, state.e_psi, state.state[3]]])
+    return cav.predict(InteractionHistory(stamp=state.stamp, ev_frenet=frenet, ov_frenet=frenet, ov_state=state.state))
+
+
 class StateChannel:
     """One direction of the state exchange: the sender's estimates over a lossy link, checked on arrival."""
 
@@ -140,7 +172,7 @@ class StateChannel:
         self.monitor = ExchangeMonitor(checks)
         self.period = 1.0 / link.publish_rate
         self._next_send = -math.inf
-        self._accepted: Deque[Tuple[float, CarState]] = deque(maxlen=ACCEPTED_KEPT)  # (arrival, state)
+        self._accepted = ArrivalBuffer()
         self.latencies: List[float] = []
 
     def due(self, now: float) -> bool:
@@ -164,12 +196,9 @@ class StateChannel:
         """The newest state accepted by `now - delay` (None until one is)."""
         for latency, state in self.link.receive(now):
             if self.monitor.check(state, now) is None:
-                self._accepted.append((now, state))
+                self._accepted.add(now, state)
                 self.latencies.append(latency)
-        for arrival, state in reversed(self._accepted):
-            if arrival <= now - delay + 1e-9:
-                return state
-        return None
+        return self._accepted.newest(now, delay)
 
 
 def exchange_checks(node_settings) -> ExchangeConfig:
@@ -202,6 +231,15 @@ def drawn_plant(profile: SimulationProfile, nominal, seed: int):
         return None, None
     return (profile.plant.draw(nominal, stream_rng(seed, PLANT_STREAM)),
             ProcessNoise(profile.plant.acceleration_noise, stream_rng(seed, NOISE_STREAM)))
+
+
+def drawn_link(profile: SimulationProfile, seed: int, car_id: str) -> Optional[DelayedLink]:
+    """The lossy link into car `car_id`'s state_exchange in the ROS race `seed` (None without the
+    exchange part): the profile's latency and drop rate, drawn from a stream of its own per car."""
+    if not profile.uses("exchange"):
+        return None
+    stream = np.random.SeedSequence([int(seed), LINK_STREAM, zlib.crc32(car_id.encode())])
+    return DelayedLink(profile.exchange, np.random.default_rng(stream))
 
 
 def drawn_driver(profile: SimulationProfile, policy, seed: int):

@@ -56,6 +56,8 @@ class StateExchangeSettings:
     max_speed: float
     jump_margin: float
     check_rate: float       # Hz of the staleness check
+    sim_profile: str        # a simulation profile of config/sim.yaml ("" on a car): its exchange part is emulated
+    link_seed: int          # the race seed the emulated link's latencies and drops are drawn from
 
 
 @dataclass

@@ -53,6 +53,10 @@ class DelayedLink:
             return
         heapq.heappush(self._in_flight, (now + latency, next(self._order), latency, message))
 
+    def clear(self) -> None:
+        """Forget what is in flight (a clock that jumped back: it would arrive on the old clock)."""
+        self._in_flight.clear()
+
     def receive(self, now: float) -> List[Tuple[float, Any]]:
         """(latency, message) of every message that has arrived by `now`, in arrival order."""
         arrived = []

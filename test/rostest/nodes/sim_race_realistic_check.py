@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """rostest node: in the realistic profile the simulator runs the plant and the OV the driver that a
 headless race of the same seed draws (their diagnostics), the cars race on it without a major
-collision, and what each car drives on is its estimate: off the ground truth by the estimator's
-error (millimetres to centimetres), not zero."""
+collision, each car receives the other's state over the emulated Wi-Fi (its latency, its
+drops), the OV knows the EV only by that state, and what each car drives on is its estimate: off
+the ground truth by the estimator's error (millimetres to centimetres), not zero."""
 import sys
 import unittest
 
@@ -65,6 +66,23 @@ class RealisticRace(unittest.TestCase):
         self.assertTrue(opponent, "no diagnostics from the OV's MPCC")
         expected = ", ".join("%s %.3g" % item for item in sorted(driver.items()))
         self.assertEqual(values(opponent[-1])["driver"], expected)
+        self.assertTrue(values(opponent[-1])["knows the EV by"].startswith("its exchanged state"),
+                        values(opponent[-1])["knows the EV by"])
+
+        low, high = profile.exchange.latency
+        for car, other in (("ego", "opp"), ("opp", "ego")):
+            exchange = [status for _, status in diagnostics.matching("%s state of %s" % (car, other))]
+            self.assertTrue(exchange, "no diagnostics from %s's state exchange" % car)
+            shown = values(exchange[-1])
+            latency, sent, dropped = (float(shown["latency mean (s)"]), int(shown["emulated link sent"]),
+                                      int(shown["emulated link dropped"]))
+            rospy.loginfo("sim_race_realistic_check: %s receives %s's state %.1f ms late on average, %d of %d dropped",
+                          car, other, 1e3 * latency, dropped, sent)
+            # the drawn latency (uniform in [low, high]) plus the estimator's and ROS's share (a few ms)
+            self.assertTrue(low <= latency <= high + 0.01, "%s: mean latency %.4f s, not the link's" % (car, latency))
+            self.assertGreater(sent, 500, "%s: the emulated link carried %d states" % (car, sent))
+            self.assertGreater(dropped, 0, "%s: the link dropped none of %d states (drop rate %.2f)"
+                               % (car, sent, profile.exchange.drop_rate))
 
         for car in ("ego", "opp"):
             true = [m for _, m in truth[car].since(start)]
