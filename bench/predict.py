@@ -13,13 +13,15 @@ a shared machine take the core. Targets (issue 4): p50 <= 10 ms, p99 <= 15 ms (w
 It also times the prediction for each sample count of --samples (Algorithm 1's Q; default 25,
 50, 100), and what the online recalibrator (`prediction.calibration`) adds to a prediction:
 scaling its covariances and keeping it, plus scoring the matured steps of the two OV states
-that arrive per prediction at 20 Hz (target, issue 17: <= 0.5 ms).
+that arrive per prediction at 20 Hz (target, issue 17: <= 0.5 ms), without and with its local
+inflation.
 
     python bench/predict.py [--calls 300] [--naive-calls 3] [--model-dir DIR] [--samples 25,50,100] [--json]
 """
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +43,7 @@ from kmdkl_racing.track import Track
 
 TARGETS_MS = {"p50_ms": 10.0, "p99_ms": 15.0}
 RECALIBRATOR_TARGET_MS = 0.5
+LOCAL_WINDOW_S = 0.5  # the recalibrator's local inflation, timed beside it (config/experiment_calibration.yaml's)
 
 
 def histories(track: Track, count: int, steps: int):
@@ -134,6 +137,8 @@ def main(argv=None) -> int:
         sized_wall, sized_cpu = timed(sized.predict, calls[:max(args.calls // 3, 20)])
         per_samples[count] = {"p50_ms": sized_wall["p50"], "p99_ms": sized_wall["p99"], "cpu_p50_ms": sized_cpu["p50"]}
     recal_wall, recal_cpu = recalibrator_cost(predictor, options, cases, args.calls + 50)
+    local_wall, _ = recalibrator_cost(predictor, replace(options, calibration_local_window=LOCAL_WINDOW_S), cases,
+                                      args.calls + 50)
 
     figures = {
         "p50_ms": wall["p50"], "p99_ms": wall["p99"], "max_ms": wall["max"],
@@ -146,9 +151,11 @@ def main(argv=None) -> int:
         "per_samples": per_samples,
         "recalibrator_p50_ms": recal_wall["p50"], "recalibrator_p99_ms": recal_wall["p99"],
         "recalibrator_cpu_p50_ms": recal_cpu["p50"],
+        "recalibrator_local_p50_ms": local_wall["p50"], "recalibrator_local_p99_ms": local_wall["p99"],
     }
     figures["meets_targets"] = all(figures[key] <= limit for key, limit in TARGETS_MS.items())
-    figures["recalibrator_meets_target"] = figures["recalibrator_p50_ms"] <= RECALIBRATOR_TARGET_MS
+    figures["recalibrator_meets_target"] = max(figures["recalibrator_p50_ms"],
+                                               figures["recalibrator_local_p50_ms"]) <= RECALIBRATOR_TARGET_MS
     if args.json:
         print(json.dumps(figures, sort_keys=True))
         return 0
@@ -166,6 +173,8 @@ def main(argv=None) -> int:
     print("  recalibrator  wall p50 %6.3f ms  p99 %6.3f ms  cpu p50 %6.3f ms per prediction (target <= %.1f): %s"
           % (figures["recalibrator_p50_ms"], figures["recalibrator_p99_ms"], figures["recalibrator_cpu_p50_ms"],
              RECALIBRATOR_TARGET_MS, "met" if figures["recalibrator_meets_target"] else "NOT met"))
+    print("    with local inflation (%.1f s window)  wall p50 %6.3f ms  p99 %6.3f ms"
+          % (LOCAL_WINDOW_S, figures["recalibrator_local_p50_ms"], figures["recalibrator_local_p99_ms"]))
     return 0
 
 

@@ -305,10 +305,16 @@ def test_local_inflation_widens_every_step_within_a_second_of_a_burst():
     assert local.recalibrator.status()["local_multiplier"] == local.recalibrator.local_multiplier
 
 
-def test_local_inflation_leaves_a_calibrated_predictor_nominal_never_shrinks_and_keeps_the_bound():
-    calibrated = Stream(OnlineRecalibrator(LOCAL, N), seed=4).run(1100, spread=1.0)
-    for step in (0, 5, 11):
-        assert_nominal(calibrated.coverage(100, 1100, step), 5.0)
+def test_local_inflation_only_adds_to_a_calibrated_predictor_never_shrinks_and_keeps_the_bound():
+    """The conformal scales are those without inflation, so a calibrated predictor covers at
+    least nominally; the median of the ~30 recent short-step scores is above its validation
+    median half the time, which widens the ellipses a little (seeds 4-6: 2-6 points over at
+    1 sigma, 1-4 at 2 sigma)."""
+    for seed in (4, 5, 6):
+        calibrated = Stream(OnlineRecalibrator(LOCAL, N), seed=seed).run(1100, spread=1.0)
+        for step in (0, 5, 11):
+            for k, value in calibrated.coverage(100, 1100, step).items():
+                assert NOMINAL_COVERAGE[k] - 0.03 <= value <= NOMINAL_COVERAGE[k] + 0.08, (seed, step, k, value)
     exact = Stream(OnlineRecalibrator(LOCAL, N), seed=4).run(100, spread=0.01)
     assert exact.recalibrator.local_multiplier == 1.0
     wild = Stream(OnlineRecalibrator(LOCAL, N), seed=4).run(50, spread=100.0)
@@ -320,3 +326,14 @@ def test_local_inflation_is_off_by_default_and_outside_online_mode():
     for settings in (SETTINGS, replace(LOCAL, mode="offline")):
         stream = Stream(OnlineRecalibrator(settings, N)).run(100, spread=4.0)
         assert stream.recalibrator.local_multiplier == 1.0
+
+
+def test_the_conformal_scales_are_those_without_inflation_and_the_issued_ones_never_smaller():
+    plain, local = (Stream(OnlineRecalibrator(settings, N), seed=7) for settings in (SETTINGS, LOCAL))
+    for spread in (1.0, 4.0, 1.0, 0.5):
+        for stream in (plain, local):
+            stream.run(100, spread=spread)
+        assert np.allclose(local.recalibrator.conformal_scales, plain.recalibrator.scales, rtol=1e-12)
+    issued_plain = np.array([scale for _, scale, *_ in plain.issued])
+    issued_local = np.array([scale for _, scale, *_ in local.issued])
+    assert np.all(issued_local >= issued_plain * (1.0 - 1e-12)) and np.any(issued_local > issued_plain)

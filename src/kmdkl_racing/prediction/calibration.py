@@ -20,8 +20,8 @@ step-h prediction matures,
 
     log c_h <- clip(log c_h + gamma * sum_k (miss_k - alpha_k), log c_min, log c_max)
 
-where miss_k = [d2 > k^2 c_h'] is whether the k-sigma ellipse the EV was given (c_h' the scale
-that prediction was issued with) missed, alpha_k = 1 - NOMINAL_COVERAGE[k] (0.607 at k = 1,
+where miss_k = [d2 > k^2 c_h'] is whether the k-sigma ellipse of the scale c_h' that prediction
+was issued with missed (without the local inflation below: then the EV's ellipse), alpha_k = 1 - NOMINAL_COVERAGE[k] (0.607 at k = 1,
 0.135 at k = 2) and gamma = `step_size` (default 0.05: a scale moves by at most ~7 % per
 matured prediction; a 2x overconfident predictor, c = 4, is corrected from c = 1 in about 50
 matured predictions, 5 s at 10 Hz; see test/prediction/test_calibration.py). One scale serves
@@ -45,8 +45,13 @@ closed-loop races of the committed run, 2-s blocks of KM-DKL's step-12 scores ha
 be, so each prediction's scales are multiplied by m = max(1, median of the recent short-step
 scores, each divided by the validation median of its step), the median over those matured in
 the last `local_window` s (at least `LOCAL_MIN_SCORES` of them, else m = 1), and capped at the
-upper bound. It only inflates: m = 1 when the world looks like the validation data. The update
-scores the ellipse actually issued (c_h m), so the bound above still holds for what the EV got.
+upper bound. It only inflates: m = 1 when the world looks like the validation data, and the
+update above scores the ellipses of c_h alone, so the conformal scales are what they would be
+without it and the EV's ellipses are never smaller than those (the bound above holds for the
+c_h ellipses; the issued ones cover at least as often). Scoring the issued ellipses instead
+(c_h m) let the update shrink c_h while m was up, and in closed loop against the unseen policy
+the ellipses then fell short once m was down (2-sigma coverage 0.63 over all its predictions,
+against 0.77 without inflation; config/experiment_calibration.yaml, 2026-12-16).
 
 **Offline start.** A model's model.json may hold an `OfflineCalibration` fitted on its
 validation split (`fit_offline`, written by `kmdkl-racing train` and `kmdkl-racing calibrate`):
@@ -273,17 +278,20 @@ def raw_scores(xy_mean, xy_cov, actual_xy) -> np.ndarray:
 
 
 class _Pending:
-    """A prediction waiting for its steps to mature: the inverse raw covariances, the scales it was issued with."""
+    """A prediction waiting for its steps to mature: the inverse raw covariances, the scales it was
+    issued with and the conformal scales under them (without the local inflation)."""
 
-    __slots__ = ("stamp", "dt", "xy", "inverse", "scales", "next")
+    __slots__ = ("stamp", "dt", "xy", "inverse", "scales", "base", "next")
 
-    def __init__(self, stamp: float, dt: float, xy: np.ndarray, cov: np.ndarray, scales: np.ndarray):
+    def __init__(self, stamp: float, dt: float, xy: np.ndarray, cov: np.ndarray, scales: np.ndarray,
+                 base: np.ndarray):
         self.stamp, self.dt = stamp, dt
         self.xy = xy.tolist()
         a, b, d = cov[:, 0, 0], 0.5 * (cov[:, 0, 1] + cov[:, 1, 0]), cov[:, 1, 1]
         det = a * d - b * b
         self.inverse = np.column_stack([d / det, -b / det, a / det]).tolist()
         self.scales = scales.tolist()
+        self.base = base.tolist()
         self.next = 0
 
     def target(self) -> float:
@@ -344,6 +352,13 @@ class OnlineRecalibrator:
             return np.exp(self._log_scale)
         return np.exp(np.minimum(self._log_scale + math.log(self.local_multiplier), self._log_high))
 
+    @property
+    def conformal_scales(self) -> np.ndarray:
+        """(N,) the scales the conformal update tracks: `scales` without the local inflation."""
+        if self.settings.mode == "none":
+            return np.ones(self.horizon)
+        return np.exp(self._log_scale)
+
     def coverage(self) -> Dict[int, np.ndarray]:
         """{k: (N,)} running coverage of the issued k-sigma ellipses this race (NaN before any matured)."""
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -388,7 +403,7 @@ class OnlineRecalibrator:
         xy_cov = np.asarray(distribution.xy_cov, dtype=float)
         if np.all(np.isfinite(xy_cov)) and np.all(np.isfinite(distribution.xy_mean)):
             self._pending.append(_Pending(stamp, float(distribution.dt), np.asarray(distribution.xy_mean, float)[:n],
-                                          xy_cov[:n], scales[:n]))
+                                          xy_cov[:n], scales[:n], self.conformal_scales[:n]))
         return replace(distribution, xy_cov=xy_cov * scales[:, None, None],
                        frenet_cov=np.asarray(distribution.frenet_cov, dtype=float) * scales[:, None, None],
                        covariance_scale=scales, ood_score=self.ood_score, ood_flag=self.ood_flag,
@@ -453,13 +468,12 @@ class OnlineRecalibrator:
         if not math.isfinite(score):
             self.unscored += 1
             return 0
-        issued = pending.scales[step]
+        issued, base = pending.scales[step], pending.base[step]
         self.matured[step] += 1
         signal = 0.0
         for k in LEVELS:
-            miss = score > k * k * issued
-            self.inside[k][step] += not miss
-            signal += miss - TARGET_MISS[k]
+            self.inside[k][step] += score <= k * k * issued
+            signal += (score > k * k * base) - TARGET_MISS[k]
         if self.settings.mode == "online":
             self._log_scale[step] = min(max(self._log_scale[step] + self.settings.step_size * signal,
                                             self._log_low[step]), self._log_high[step])
