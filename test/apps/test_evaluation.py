@@ -101,6 +101,24 @@ def test_the_default_protocol(track):
     assert race_jobs(ideal)[0].race_config().simulation.ideal
 
 
+def test_the_calibration_study_races_kmdkl_calibrated_uncalibrated_and_inflated_on_the_table_seeds():
+    config = ExperimentConfig.from_yaml(experiment.config_path("experiment_calibration.yaml"))
+    default = ExperimentConfig.from_yaml()
+    options = {entry.label: entry.options for entry in config.predictors}
+    assert options == {"kmdkl": {}, "kmdkl-uncal": {"calibration": "none"},
+                       "kmdkl-local": {"calibration_local_window": 0.5}}
+    assert [e.label for e in config.unseen.predictors] == list(options) and config.statistics.compare == "kmdkl"
+    jobs = race_jobs(config)
+    seeds = {label: sorted((j.policy, j.seed) for j in jobs if j.study == "table" and j.label == label)
+             for label in options}
+    assert all(s == seeds["kmdkl"] for s in seeds.values())
+    # the same races as the default protocol's KM-DKL column
+    assert seeds["kmdkl"] == sorted((j.policy, j.seed) for j in race_jobs(default)
+                                    if j.study == "table" and j.label == "kmdkl")
+    local = next(j for j in jobs if j.label == "kmdkl-local")
+    assert local.race_config().predictor_options == {"calibration_local_window": 0.5}
+
+
 def _write_config(tmp_path, edit):
     data = yaml.safe_load(experiment.config_path("experiment.yaml").read_text())
     edit(data)

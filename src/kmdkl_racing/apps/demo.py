@@ -25,8 +25,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--policy", default="aggressive", help="the OV's policy: %s or a policy YAML file "
                         "(default: aggressive)" % ", ".join(shipped_policies()))
     parser.add_argument("--laps", type=int, default=1, help="EV laps (default: 1)")
-    parser.add_argument("--real-time-factor", type=float, default=0.5,
-                        help="simulated seconds per wall second (default 0.5: room for every node on 2 cores)")
+    parser.add_argument("--real-time-factor", type=float, default=1.0,
+                        help="simulated seconds per wall second (default 1.0, real time, as on the cars; 0.5 gives "
+                        "a loaded machine room)")
     parser.add_argument("--timeout", type=float, default=900.0, help="wall-clock seconds before giving up")
 
 
