@@ -7,8 +7,10 @@
 # `options` change the predictor's options of config/predictor.yaml for this entry only (passed
 # to the race as RaceConfig.predictor_options), `label` names the entry in every table, race
 # directory and comparison (it defaults to the name), so variants of one predictor can stand
-# side by side, e.g. {name: kmdkl, label: kmdkl-f, options: {sample_noise: false}}, or a calibrated
-# variant {name: kmdkl, label: kmdkl+aci, options: {calibration: online}} once the predictors take that option.
+# side by side, e.g. {name: kmdkl, label: kmdkl-f, options: {sample_noise: false}}, or an uncalibrated
+# variant {name: kmdkl, label: kmdkl-uncal, options: {calibration: none}}; `ood_reaction`
+# ({k_sigma, speed_limit, near}) sets the EV's reaction to the OOD flag in that entry's races
+# (RaceConfig.ood_reaction; none by default), e.g. config/experiment_ood.yaml.
 profile: realistic        # simulation profile of every race (config/sim.yaml profiles; --profile ideal)
 predictors: [nmpc, cav, dnn, gpr, dkl, kmdkl]   # Table I, in the paper's column order
 policies: [passive, aggressive]                  # the trained policies

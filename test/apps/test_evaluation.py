@@ -119,6 +119,23 @@ def test_the_calibration_study_races_kmdkl_calibrated_uncalibrated_and_inflated_
     assert local.race_config().predictor_options == {"calibration_local_window": 0.5}
 
 
+def test_an_entry_carries_the_evs_reaction_to_the_ood_flag_into_its_races(tmp_path):
+    config = ExperimentConfig.from_yaml(experiment.config_path("experiment_ood.yaml"))
+    reactions = {entry.label: entry.ood_reaction for entry in config.predictors}
+    assert reactions == {"kmdkl": {}, "kmdkl-ood-k3": {"k_sigma": 3.0}, "kmdkl-ood-slow": {"speed_limit": 1.2}}
+    by_label = {job.label: job.race_config() for job in race_jobs(config)}
+    assert not by_label["kmdkl"].ood_reaction.active
+    assert by_label["kmdkl-ood-k3"].ood_reaction.k_sigma == 3.0 and by_label["kmdkl-ood-k3"].ood_reaction.speed_limit is None
+    assert by_label["kmdkl-ood-slow"].ood_reaction.speed_limit == 1.2
+    # an entry without one keeps the identity it had before entries could carry one
+    assert "ood_reaction" not in config.predictors[0].to_dict() and "ood_reaction" in config.predictors[1].to_dict()
+    for bad, message in (({"k_sigma": -1.0}, "ood_reaction.k_sigma must be a positive number"),
+                         ({"k_sigmaa": 3.0}, "unknown")):
+        with pytest.raises(InputError, match=message):
+            ExperimentConfig.from_yaml(_write_config(tmp_path, lambda d: d.update(
+                predictors=["nmpc", "kmdkl", {"name": "kmdkl", "label": "kmdkl-r", "ood_reaction": bad}])))
+
+
 def _write_config(tmp_path, edit):
     data = yaml.safe_load(experiment.config_path("experiment.yaml").read_text())
     edit(data)

@@ -12,10 +12,11 @@ Three sets of races, all in the config's simulation profile (`realistic` by defa
   against every policy of `open_loop.policies` (grids from `open_loop.seed`), beside the
   reference's own Table I races; every entry is replayed on all of them (`open_loop_study`).
 
-A predictor entry is a registry name or {name, label, options}: the label names it everywhere
-(tables, race directories, comparisons), the options go to the race as
-`RaceConfig.predictor_options`, so variants of one predictor (say, calibrated and not) can be
-listed side by side.
+A predictor entry is a registry name or {name, label, options, ood_reaction}: the label names it
+everywhere (tables, race directories, comparisons), the options go to the race as
+`RaceConfig.predictor_options` and ood_reaction ({k_sigma, speed_limit, near}) as its
+`RaceConfig.ood_reaction` (the EV's reaction to the OOD flag), so variants of one predictor (say,
+calibrated and not, reacting and not) can be listed side by side.
 
 Each race is written to `OUT/races/<study>/<label>/<policy name>_<i>/` (result.json, log.npz,
 race.png) through a `.partial` directory that is renamed when the race is complete, so a killed
@@ -57,6 +58,7 @@ class PredictorEntry:
     name: str
     label: str
     options: Dict[str, Any] = field(default_factory=dict)
+    ood_reaction: Dict[str, Any] = field(default_factory=dict)  # RaceConfig.ood_reaction's fields; {}: none
 
     @classmethod
     def parse(cls, value, where: str) -> "PredictorEntry":
@@ -65,7 +67,7 @@ class PredictorEntry:
             entry = cls(value, value, {})
         elif isinstance(value, dict):
             read = dataclass_from_dict(_EntryFile, value, where)
-            entry = cls(read.name, read.label or read.name, dict(read.options or {}))
+            entry = cls(read.name, read.label or read.name, dict(read.options or {}), dict(read.ood_reaction or {}))
         else:
             raise InputError("%s must be a predictor name or a mapping {name, label, options}, got %r"
                              % (where, value))
@@ -81,12 +83,25 @@ class PredictorEntry:
             raise InputError("%s: label %r must be letters, digits and _ . + - (it names directories)"
                              % (where, self.label))
         predictor_options(self.name, overrides=self.options)  # unknown or mistyped options are refused here
+        self.reaction()
+
+    def reaction(self):
+        """The entry's `RaceConfig.ood_reaction` (an InputError for unknown or bad fields)."""
+        from .race import OODReaction
+
+        reaction = dataclass_from_dict(OODReaction, self.ood_reaction, "predictor %s: ood_reaction" % self.label)
+        reaction.check()
+        return reaction
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "label": self.label, "options": dict(self.options)}
+        entry = {"name": self.name, "label": self.label, "options": dict(self.options)}
+        if self.ood_reaction:  # (only then: the identity of results made before the field is unchanged)
+            entry["ood_reaction"] = dict(self.ood_reaction)
+        return entry
 
     def __hash__(self) -> int:  # options is a dict: hash its JSON
-        return hash((self.name, self.label, json.dumps(self.options, sort_keys=True, default=str)))
+        return hash((self.name, self.label, json.dumps(self.options, sort_keys=True, default=str),
+                     json.dumps(self.ood_reaction, sort_keys=True, default=str)))
 
 
 @dataclass(frozen=True)
@@ -94,6 +109,7 @@ class _EntryFile:
     name: str
     label: Optional[str] = None
     options: Optional[Dict] = None
+    ood_reaction: Optional[Dict] = None
 
 
 @dataclass(frozen=True)
@@ -301,6 +317,8 @@ class RaceJob:
 
         overrides = dict(policy=self.policy, predictor=self.predictor, seed=self.seed, laps=self.laps,
                          profile=self.profile, predictor_options=dict(self.entry.options))
+        if self.entry.ood_reaction:
+            overrides["ood_reaction"] = self.entry.reaction()
         if self.max_duration is not None:
             overrides["max_duration"] = self.max_duration
         return RaceConfig.from_yaml(self.sim_config, **overrides)
