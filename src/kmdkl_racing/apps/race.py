@@ -117,7 +117,8 @@ class OODReaction:
     `RaceConfig.ood_reaction`; `prediction.calibration`): its MPCC keeps `k_sigma` standard
     deviations around the OV instead of its file's, and/or drives at most `speed_limit` m/s
     while the OV is within `near` m of centreline ahead or behind. None: no change (the default:
-    no reaction). The experiment chooses; the MPCC file's numbers come back when the flag drops."""
+    no reaction, as config/experiment_ood.yaml chose). The MPCC file's numbers come back when the
+    flag drops."""
 
     k_sigma: Optional[float] = None
     speed_limit: Optional[float] = None
