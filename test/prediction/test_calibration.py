@@ -326,6 +326,7 @@ def test_local_inflation_is_off_by_default_and_outside_online_mode():
     for settings in (SETTINGS, replace(LOCAL, mode="offline")):
         stream = Stream(OnlineRecalibrator(settings, N)).run(100, spread=4.0)
         assert stream.recalibrator.local_multiplier == 1.0
+        assert not stream.recalibrator._short  # nothing kept that no inflation reads
 
 
 def test_the_conformal_scales_are_those_without_inflation_and_the_issued_ones_never_smaller():

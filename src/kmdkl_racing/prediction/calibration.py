@@ -21,10 +21,11 @@ step-h prediction matures,
     log c_h <- clip(log c_h + gamma * sum_k (miss_k - alpha_k), log c_min, log c_max)
 
 where miss_k = [d2 > k^2 c_h'] is whether the k-sigma ellipse of the scale c_h' that prediction
-was issued with missed (without the local inflation below: then the EV's ellipse), alpha_k = 1 - NOMINAL_COVERAGE[k] (0.607 at k = 1,
-0.135 at k = 2) and gamma = `step_size` (default 0.05: a scale moves by at most ~7 % per
-matured prediction; a 2x overconfident predictor, c = 4, is corrected from c = 1 in about 50
-matured predictions, 5 s at 10 Hz; see test/prediction/test_calibration.py). One scale serves
+was issued with missed (without the local inflation below: then the EV's ellipse),
+alpha_k = 1 - NOMINAL_COVERAGE[k] (0.607 at k = 1, 0.135 at k = 2) and gamma = `step_size`
+(default 0.05: a scale moves by at most ~7 % per matured prediction; a 2x overconfident
+predictor, c = 4, is corrected from c = 1 in about 50 matured predictions, 5 s at 10 Hz; see
+test/prediction/test_calibration.py). One scale serves
 both levels: the update's fixed point is where the misses of the 1- and 2-sigma ellipses add up
 to their nominal sum. When the scores are chi-square(2) up to a factor (the predictor's
 Gaussians have the right shape but the wrong size), that is nominal coverage at both levels;
@@ -346,11 +347,13 @@ class OnlineRecalibrator:
     @property
     def scales(self) -> np.ndarray:
         """(N,) the covariance scale each step's next prediction gets (the local inflation included)."""
-        if self.settings.mode == "none":
-            return np.ones(self.horizon)
+        return self._inflated(self.conformal_scales)
+
+    def _inflated(self, conformal: np.ndarray) -> np.ndarray:
+        """`conformal` scales times the local multiplier, at most the upper bound."""
         if self.local_multiplier == 1.0:
-            return np.exp(self._log_scale)
-        return np.exp(np.minimum(self._log_scale + math.log(self.local_multiplier), self._log_high))
+            return conformal
+        return np.minimum(conformal * self.local_multiplier, np.exp(self._log_high))
 
     @property
     def conformal_scales(self) -> np.ndarray:
@@ -398,12 +401,13 @@ class OnlineRecalibrator:
         self._update_ood(stamp)
         self._update_local(stamp)
         n = min(self.horizon, distribution.horizon)
+        conformal = self.conformal_scales
         scales = np.ones(distribution.horizon)
-        scales[:n] = self.scales[:n]
+        scales[:n] = self._inflated(conformal)[:n]
         xy_cov = np.asarray(distribution.xy_cov, dtype=float)
         if np.all(np.isfinite(xy_cov)) and np.all(np.isfinite(distribution.xy_mean)):
             self._pending.append(_Pending(stamp, float(distribution.dt), np.asarray(distribution.xy_mean, float)[:n],
-                                          xy_cov[:n], scales[:n], self.conformal_scales[:n]))
+                                          xy_cov[:n], scales[:n], conformal[:n]))
         return replace(distribution, xy_cov=xy_cov * scales[:, None, None],
                        frenet_cov=np.asarray(distribution.frenet_cov, dtype=float) * scales[:, None, None],
                        covariance_scale=scales, ood_score=self.ood_score, ood_flag=self.ood_flag,
@@ -478,7 +482,7 @@ class OnlineRecalibrator:
             self._log_scale[step] = min(max(self._log_scale[step] + self.settings.step_size * signal,
                                             self._log_low[step]), self._log_high[step])
         self._recent.append((target, score > self._threshold[step]))
-        if self.settings.local_window > 0.0 and step < self.settings.local_steps:
+        if self.settings.mode == "online" and self.settings.local_window > 0.0 and step < self.settings.local_steps:
             self._short.append((target, score / self._typical[step]))
         return 1
 
