@@ -212,16 +212,17 @@ def observer_configs(settings: EstimationSettings, config_path):
             SensorConfig.from_yaml(config_path(settings.sensors)))
 
 
-def _stream_seed(seed: int, stream: int) -> int:
-    """An independent integer seed per random stream of a race (plant, noise, sensors, links, driver)."""
-    return int(np.random.SeedSequence([int(seed), stream]).generate_state(1)[0])
+def _stream_seed(seed: int, stream: int, *key: int) -> int:
+    """An independent integer seed per random stream of a race (plant, noise, sensors, links,
+    driver), and per `key` within a stream (a car's own link in the ROS race)."""
+    return int(np.random.SeedSequence([int(seed), stream, *key]).generate_state(1)[0])
 
 
 PLANT_STREAM, NOISE_STREAM, SENSOR_STREAM, LINK_STREAM, DRIVER_STREAM = range(1, 6)
 
 
-def stream_rng(seed: int, stream: int) -> np.random.Generator:
-    return np.random.default_rng(_stream_seed(seed, stream))
+def stream_rng(seed: int, stream: int, *key: int) -> np.random.Generator:
+    return np.random.default_rng(_stream_seed(seed, stream, *key))
 
 
 def drawn_plant(profile: SimulationProfile, nominal, seed: int):
@@ -238,8 +239,7 @@ def drawn_link(profile: SimulationProfile, seed: int, car_id: str) -> Optional[D
     exchange part): the profile's latency and drop rate, drawn from a stream of its own per car."""
     if not profile.uses("exchange"):
         return None
-    stream = np.random.SeedSequence([int(seed), LINK_STREAM, zlib.crc32(car_id.encode())])
-    return DelayedLink(profile.exchange, np.random.default_rng(stream))
+    return DelayedLink(profile.exchange, stream_rng(seed, LINK_STREAM, zlib.crc32(car_id.encode())))
 
 
 def drawn_driver(profile: SimulationProfile, policy, seed: int):
