@@ -26,7 +26,10 @@ class SimCommands(unittest.TestCase):
         imu = Collector("/ego/imu", Imu)
         wheel = Collector("/ego/wheel_odom", Odometry)
         publisher = rospy.Publisher("/ego/command", VehicleCommand, queue_size=5)
-        self.assertTrue(wait_until(lambda: truth.items, 30.0), "no ground truth")
+        sensors = (truth, poses, imu, wheel)
+        # The rate count starts once every subscription is connected: a connection still being
+        # set up when counting starts (the CI machine is loaded) would look like a slow sensor.
+        self.assertTrue(wait_until(lambda: all(c.items for c in sensors), 30.0), "a sensor topic never came")
         start = rospy.get_time()
         self.assertTrue(wait_until(lambda: rospy.get_time() > start + 2.0, 30.0))
         held = [m for _, m in truth.since(start)]
