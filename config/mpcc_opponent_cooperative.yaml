@@ -20,6 +20,7 @@ track_bounds:
   margin: 0.15
   slack_linear: 2000.0
   slack_quadratic: 10000.0
+  hard_margin: null     # soft bounds only (the drivers the predictors were trained on)
 obstacle:
   enabled: true         # avoid the EV (collision constraints)
   k_sigma: 0.0          # the EV's plan is deterministic

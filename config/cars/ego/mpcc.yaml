@@ -22,6 +22,7 @@ track_bounds:
   margin: 0.15          # m kept between the CG and the edge: half the car's diagonal footprint
   slack_linear: 2000.0
   slack_quadratic: 10000.0
+  hard_margin: 0.05     # m the planned CG always keeps from the edge (hard; the ellipse gives way first)
 obstacle:
   enabled: true
   k_sigma: 2.0          # standard deviations of the predicted OV position added to the ellipse

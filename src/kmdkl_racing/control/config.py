@@ -43,11 +43,20 @@ class CostWeights:
 @dataclass(frozen=True)
 class TrackBoundsConfig:
     """Soft track bounds |e_lat| <= width/2 - margin; violations cost slack_linear * slack +
-    slack_quadratic * slack^2 (an exact L1 penalty plus a quadratic that keeps it smooth)."""
+    slack_quadratic * slack^2 (an exact L1 penalty plus a quadratic that keeps it smooth).
+
+    hard_margin (m, or null for soft bounds only): the planned CG never comes closer to the edge
+    than this (the slack is bounded by margin - hard_margin at every stage after the first).
+    Where the soft bound and the other car's ellipse conflict, the ellipse's slack then gives
+    way instead of the track: the ellipse holds k_sigma standard deviations of margin, the
+    edge none. A car already beyond the hard line is given a way back at
+    `controller.HARD_BOUND_RECOVERY` m/s, so the problem stays feasible.
+    """
 
     margin: float
     slack_linear: float
     slack_quadratic: float
+    hard_margin: Optional[float]
 
 
 @dataclass(frozen=True)
@@ -246,6 +255,10 @@ class MPCCConfig:
         for key, value in non_negative.items():
             if value < 0:
                 fail("%s must not be negative, got %r" % (key, value))
+        hard = self.track_bounds.hard_margin
+        if hard is not None and not 0.0 <= hard <= self.track_bounds.margin:
+            fail("track_bounds.hard_margin must be null or in [0, track_bounds.margin = %g], got %r"
+                 % (self.track_bounds.margin, hard))
 
     def drawn_driver(self, rng) -> Tuple["MPCCConfig", Dict[str, float]]:
         """This config with its driver's numbers drawn from `driver`'s ranges (uniform, in the

@@ -9,6 +9,7 @@ returned with a conservative command and status "fallback", so the race loop and
 node always get something safe to apply.
 """
 import logging
+import math
 import time
 from dataclasses import dataclass
 from typing import Dict, Optional, Tuple
@@ -34,6 +35,8 @@ ROLLOUT_SPEED_FRACTION = 0.8   # of the speed limit
 ROLLOUT_SPEED_TIME = 0.5       # s, time constant of the speed loop
 BRAKING_SHARE = 0.8            # of the maximum deceleration assumed when relaxing the speed bound
 JUMP_DISTANCE = 1.0            # m between the car and its last plan beyond which the plan is dropped
+HARD_BOUND_RECOVERY = 0.5      # m/s at which a plan starting beyond the hard track line must come back
+HARD_BOUND_HOLD = 2             # stages a plan starting beyond the hard track line may stay there (time to steer)
 
 
 @dataclass
@@ -240,7 +243,7 @@ class MPCCController:
             self._initial_slacks(guess.w, parameters)
         if config.solver.force_failure:
             return self._fallback(state, stamp, started, "forced failure (solver.force_failure)", guess=guess)
-        lbx, ubx = self._bounds(state, speed_limit)
+        lbx, ubx = self._bounds(state, speed_limit, s0)
         solver = self._warm_solver if guess.lam_x is not None else self._cold_solver
         arguments = dict(x0=guess.w, p=parameters, lbx=lbx, ubx=ubx, lbg=self.problem.lbg, ubg=self.problem.ubg)
         if guess.lam_x is not None:
@@ -384,17 +387,33 @@ class MPCCController:
             index = problem.index[name][problem.index[name] >= 0]
             lower[index], upper[index] = low, high
         upper[problem.index["v_lon"][1:]] = config.speed_limit
+        if config.track_bounds.hard_margin is not None:
+            upper[problem.index["track_slack"][1:]] = self._hard_slack()
         return lower, upper
 
-    def _bounds(self, state: np.ndarray, speed_limit: Optional[float] = None):
+    def _hard_slack(self) -> float:
+        """The largest track slack of a stage after the first: up to the hard line."""
+        return self.config.track_bounds.margin - self.config.track_bounds.hard_margin
+
+    def _bounds(self, state: np.ndarray, speed_limit: Optional[float] = None, s0: float = 0.0):
         """Variable bounds; the speed limit (the config's, or a lower one for this solve) is
         relaxed along a braking ramp when the car is already faster than it (after a push, or a
-        lowered limit), so the problem stays feasible."""
+        lowered limit), and the hard track line along a ramp back when the car (at progress s0)
+        is already beyond it, so the problem stays feasible."""
         upper = self._ubx
+        if self.config.track_bounds.hard_margin is not None:
+            x_ref, y_ref, heading = self.track.centreline(s0)
+            offset = abs(-math.sin(heading) * (state[0] - x_ref) + math.cos(heading) * (state[1] - y_ref))
+            beyond = offset - (self.track.width / 2.0 - self.config.track_bounds.margin)
+            if beyond > self._hard_slack():
+                upper = upper.copy()
+                stages = np.arange(1, self.config.horizon + 1)
+                ramp = beyond - HARD_BOUND_RECOVERY * self.config.dt * np.maximum(0, stages - HARD_BOUND_HOLD)
+                upper[self.problem.index["track_slack"][1:]] = np.maximum(self._hard_slack(), ramp)
         limit = self.config.speed_limit if speed_limit is None else min(float(speed_limit), self.config.speed_limit)
         speed = state[3]
         if speed > limit or limit < self.config.speed_limit:
-            upper = upper.copy()
+            upper = upper.copy() if upper is self._ubx else upper
             braking = BRAKING_SHARE * self.params.max_force / self.params.mass
             ramp = speed - braking * self.config.dt * np.arange(1, self.config.horizon + 1)
             upper[self.problem.index["v_lon"][1:]] = np.maximum(limit, ramp)
