@@ -168,6 +168,38 @@ def test_ego_passes_a_parked_car_on_the_open_side(controller, track, model, vehi
     assert np.mean([r.ok for r in results]) >= 0.95
 
 
+def test_the_hard_track_line_holds_where_the_ellipse_leaves_room_only_beyond_it(track, vehicle_params, model):
+    """An uncertain parked car whose ellipse leaves a gap only beyond the hard line: with the
+    track slack made cheap, soft bounds let the plan leave the track width to pass; the hard line
+    keeps every planned and driven stage inside it (the EV stays behind instead)."""
+    config = _config("mpcc_ego.yaml")
+    cheap = dataclasses.replace(config.track_bounds, slack_linear=1.0, slack_quadratic=1.0)
+    line = track.width / 2.0 - config.track_bounds.hard_margin
+    obstacle_s = STRAIGHT[0] + 1.6
+
+    def opponent(stamp):
+        return _straight_line(track, obstacle_s, 0.0, 0.0, stamp, variance=0.3 ** 2)
+
+    reach = {}
+    for name, bounds in (("soft", dataclasses.replace(cheap, hard_margin=None)), ("hard", cheap)):
+        controller = MPCCController(track, vehicle_params, dataclasses.replace(config, track_bounds=bounds))
+        states, results = _drive(controller, model, _state_at(track, STRAIGHT[0] - 0.3, 0.3, 1.5), 2.5, opponent)
+        assert np.mean([r.ok for r in results]) >= 0.95, name
+        driven = np.abs(track.to_frenet(states[:, 0], states[:, 1], states[:, 2])[1])
+        reach[name] = (max(np.max(np.abs(r.plan_frenet[1:, 1])) for r in results if r.ok), np.max(driven))
+    assert reach["soft"][0] > line + 0.05, "the scenario does not push a soft plan beyond the line"
+    assert reach["hard"][0] <= line + 0.005 and reach["hard"][1] <= line + 0.01, reach["hard"]
+
+
+def test_a_car_already_beyond_the_hard_line_is_given_a_way_back(controller, track):
+    ego = controller("ego")
+    line = track.width / 2.0 - ego.config.track_bounds.hard_margin
+    result = ego.solve(_state_at(track, STRAIGHT[0] + 0.3, line + 0.04, 1.5), stamp=0.0)
+    assert result.ok, result.message
+    e_lat = result.plan_frenet[:, 1]
+    assert e_lat[-1] < line and np.all(np.diff(e_lat[2:]) < 0.0), np.round(e_lat, 3)
+
+
 def test_semi_axes_add_standard_deviations_not_variances(vehicle_params):
     config = _config("mpcc_ego.yaml").obstacle
     a0, b0 = ellipse_semi_axes(vehicle_params, config, 0.1, 0.0, 0.0)
