@@ -35,11 +35,8 @@ ROLLOUT_SPEED_FRACTION = 0.8   # of the speed limit
 ROLLOUT_SPEED_TIME = 0.5       # s, time constant of the speed loop
 BRAKING_SHARE = 0.8            # of the maximum deceleration assumed when relaxing the speed bound
 JUMP_DISTANCE = 1.0            # m between the car and its last plan beyond which the plan is dropped
-# Where the car can be kept inside the hard track line: its lateral motion towards the edge goes
-# on for HARD_BOUND_STEER_TIME, then is reversed at HARD_BOUND_LATERAL_DECELERATION (conservative
-# for this car: at 1.9 m/s full steering turns it at ~2.6 rad/s).
-HARD_BOUND_STEER_TIME = 0.1            # s
-HARD_BOUND_LATERAL_DECELERATION = 3.0  # m/s^2
+HARD_BOUND_RECOVERY = 0.5      # m/s at which a plan starting beyond the hard track line must come back
+HARD_BOUND_HOLD = 2             # stages a plan starting beyond the hard track line may stay there (time to steer)
 
 
 @dataclass
@@ -394,20 +391,6 @@ class MPCCController:
             upper[problem.index["track_slack"][1:]] = self._hard_slack()
         return lower, upper
 
-    def _least_offsets(self, state: np.ndarray, s0: float) -> np.ndarray:
-        """(N,) the smallest |e_lat| the car can have at stages 1..N: its motion towards the nearer
-        edge goes on for the steering time, then is reversed (an already stopped or inward one
-        comes back at the same deceleration)."""
-        x_ref, y_ref, heading = self.track.centreline(s0)
-        sin_h, cos_h = math.sin(heading), math.cos(heading)
-        offset = -sin_h * (state[0] - x_ref) + cos_h * (state[1] - y_ref)
-        heading_error = float(wrap_angle(state[2] - heading))
-        rate = state[3] * math.sin(heading_error) + state[4] * math.cos(heading_error)
-        outward = rate if offset >= 0.0 else -rate
-        t = self.config.dt * np.arange(1, self.config.horizon + 1)
-        turning = np.maximum(0.0, t - HARD_BOUND_STEER_TIME)
-        return abs(offset) + outward * t - 0.5 * HARD_BOUND_LATERAL_DECELERATION * turning ** 2
-
     def _hard_slack(self) -> float:
         """The largest track slack of a stage after the first: up to the hard line."""
         return self.config.track_bounds.margin - self.config.track_bounds.hard_margin
@@ -415,14 +398,18 @@ class MPCCController:
     def _bounds(self, state: np.ndarray, speed_limit: Optional[float] = None, s0: float = 0.0):
         """Variable bounds; the speed limit (the config's, or a lower one for this solve) is
         relaxed along a braking ramp when the car is already faster than it (after a push, or a
-        lowered limit), and the hard track line where the car (at progress s0) cannot be kept
-        inside it, so the problem stays feasible."""
+        lowered limit), and the hard track line along a ramp back when the car (at progress s0)
+        is already beyond it, so the problem stays feasible."""
         upper = self._ubx
         if self.config.track_bounds.hard_margin is not None:
-            reach = self._least_offsets(state, s0) - (self.track.width / 2.0 - self.config.track_bounds.margin)
-            if np.any(reach > self._hard_slack()):
+            x_ref, y_ref, heading = self.track.centreline(s0)
+            offset = abs(-math.sin(heading) * (state[0] - x_ref) + math.cos(heading) * (state[1] - y_ref))
+            beyond = offset - (self.track.width / 2.0 - self.config.track_bounds.margin)
+            if beyond > self._hard_slack():
                 upper = upper.copy()
-                upper[self.problem.index["track_slack"][1:]] = np.maximum(self._hard_slack(), reach)
+                stages = np.arange(1, self.config.horizon + 1)
+                ramp = beyond - HARD_BOUND_RECOVERY * self.config.dt * np.maximum(0, stages - HARD_BOUND_HOLD)
+                upper[self.problem.index["track_slack"][1:]] = np.maximum(self._hard_slack(), ramp)
         limit = self.config.speed_limit if speed_limit is None else min(float(speed_limit), self.config.speed_limit)
         speed = state[3]
         if speed > limit or limit < self.config.speed_limit:
