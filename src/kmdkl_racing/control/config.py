@@ -49,8 +49,8 @@ class TrackBoundsConfig:
     than this (the slack is bounded by margin - hard_margin at every stage after the first).
     Where the soft bound and the other car's ellipse conflict, the ellipse's slack then gives
     way instead of the track: the ellipse holds k_sigma standard deviations of margin, the
-    edge none. A car already beyond the hard line is given a way back at
-    `controller.HARD_BOUND_RECOVERY` m/s, so the problem stays feasible.
+    edge none. A car already beyond the hard line may stay there `controller.HARD_BOUND_HOLD`
+    stages, then comes back at `controller.HARD_BOUND_RECOVERY` m/s, so the problem stays feasible.
     """
 
     margin: float

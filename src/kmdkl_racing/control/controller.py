@@ -9,7 +9,6 @@ returned with a conservative command and status "fallback", so the race loop and
 node always get something safe to apply.
 """
 import logging
-import math
 import time
 from dataclasses import dataclass
 from typing import Dict, Optional, Tuple
@@ -237,13 +236,13 @@ class MPCCController:
     # ------------------------------------------------------------------ the solve
     def _solve(self, state: np.ndarray, opponent, stamp: float, started: float, speed_limit=None) -> MPCCResult:
         config = self.config
-        guess, s0 = self._initial_guess(state, stamp)
+        guess, s0, e_lat0 = self._initial_guess(state, stamp)
         parameters = self._parameters(state, s0, guess.w, opponent, stamp)
         if guess.lam_x is None:
             self._initial_slacks(guess.w, parameters)
         if config.solver.force_failure:
             return self._fallback(state, stamp, started, "forced failure (solver.force_failure)", guess=guess)
-        lbx, ubx = self._bounds(state, speed_limit, s0)
+        lbx, ubx = self._bounds(state, speed_limit, e_lat0)
         solver = self._warm_solver if guess.lam_x is not None else self._cold_solver
         arguments = dict(x0=guess.w, p=parameters, lbx=lbx, ubx=ubx, lbg=self.problem.lbg, ubg=self.problem.ubg)
         if guess.lam_x is not None:
@@ -282,7 +281,8 @@ class MPCCController:
     def _initial_guess(self, state: np.ndarray, stamp: float):
         """The shifted previous solution (or a cold rollout), made consistent with the
         measured state: X_0, s_0 (projected near where the plan expected it), u_{-1}, and
-        s_1..s_N re-integrated from the progress rates."""
+        s_1..s_N re-integrated from the progress rates; with s_0 and the car's lateral offset
+        there."""
         problem = self.problem
         elapsed = None if self._previous is None else stamp - self._previous.stamp
         guess = self._shifted(elapsed)
@@ -295,7 +295,7 @@ class MPCCController:
         near_s = None
         if guess is not None:
             near_s = self.track.wrap(guess.w[problem.index["progress"][0]])
-        s0 = float(self.track.to_frenet(state[0], state[1], state[2], near_s=near_s)[0])
+        s0, e_lat0, _ = (float(v) for v in self.track.to_frenet(state[0], state[1], state[2], near_s=near_s))
         if guess is None:
             guess = self._cold_guess(state, s0)
         w = guess.w
@@ -305,7 +305,7 @@ class MPCCController:
         w[problem.index["previous_force"][0]], w[problem.index["previous_steering"][0]] = self._u_prev
         w[problem.index["previous_force"][1:]] = w[problem.index["force"][:-1]]
         w[problem.index["previous_steering"][1:]] = w[problem.index["steering"][:-1]]
-        return guess, s0
+        return guess, s0, e_lat0
 
     def _shifted(self, elapsed: Optional[float]) -> Optional[_Guess]:
         """The previous solution advanced by `elapsed` seconds, or None when there is none or it is stale.
@@ -395,16 +395,14 @@ class MPCCController:
         """The largest track slack of a stage after the first: up to the hard line."""
         return self.config.track_bounds.margin - self.config.track_bounds.hard_margin
 
-    def _bounds(self, state: np.ndarray, speed_limit: Optional[float] = None, s0: float = 0.0):
+    def _bounds(self, state: np.ndarray, speed_limit: Optional[float] = None, e_lat0: float = 0.0):
         """Variable bounds; the speed limit (the config's, or a lower one for this solve) is
         relaxed along a braking ramp when the car is already faster than it (after a push, or a
-        lowered limit), and the hard track line along a ramp back when the car (at progress s0)
-        is already beyond it, so the problem stays feasible."""
+        lowered limit), and the hard track line along a ramp back when the car (at lateral offset
+        e_lat0) is already beyond it, so the problem stays feasible."""
         upper = self._ubx
         if self.config.track_bounds.hard_margin is not None:
-            x_ref, y_ref, heading = self.track.centreline(s0)
-            offset = abs(-math.sin(heading) * (state[0] - x_ref) + math.cos(heading) * (state[1] - y_ref))
-            beyond = offset - (self.track.width / 2.0 - self.config.track_bounds.margin)
+            beyond = abs(e_lat0) - (self.track.width / 2.0 - self.config.track_bounds.margin)
             if beyond > self._hard_slack():
                 upper = upper.copy()
                 stages = np.arange(1, self.config.horizon + 1)
@@ -489,7 +487,7 @@ class MPCCController:
         if state is None:
             state = self._previous.state if self._previous is not None else np.zeros(NX)
         if guess is None:
-            guess, _ = self._initial_guess(state, stamp)
+            guess = self._initial_guess(state, stamp)[0]
         self._previous = _Previous(stamp, state, _Guess(guess.w))
         return self._result(state, guess.w, "fallback", reason, started, iterations, stamp)
 
