@@ -26,8 +26,12 @@ float64 computation_time # s, wall time spent producing this prediction
 # existed read as not calibrated.
 string calibration           # "online", "offline" or "none"; empty: not recalibrated (and plans)
 float64[] covariance_scale   # per step: the factor the predictor's own covariances were multiplied
-                             # by to give those above (ellipse axes grow by its square root);
+                             # by to give those above (ellipse axes grow by its square root):
+                             # their 2-sigma ellipses are the calibrated 86 % sets;
                              # empty: not recalibrated
+float64[] one_sigma_scale    # per step: the calibrated 39 % set is the 1-sigma ellipse of the
+                             # covariances above with the variance times this (at most 4);
+                             # empty: 1 (not recalibrated, or recorded before this field)
 float64 ood_score            # [0, 1]: how far the OV's recent positions lie from what the model's
                              # validation data would have them; -1: not scored
 bool out_of_distribution     # the OOD flag (raised and cleared with hysteresis)

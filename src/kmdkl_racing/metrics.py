@@ -89,24 +89,33 @@ def mahalanobis_squared(mean, cov, actual) -> np.ndarray:
     return _mahalanobis(residual, _regularised(cov))
 
 
-def ellipse_counts(mean, cov, actual, levels: Sequence[int] = (1, 2)) -> Tuple[np.ndarray, Dict[int, np.ndarray]]:
-    """Per horizon step: how many actual points there are, and how many lie inside each k-sigma ellipse.
+def inside_sets(d2, one_sigma_scale=1.0) -> Dict[int, np.ndarray]:
+    """{k: bools} whether points of squared Mahalanobis distance d2 lie in the predicted k-sigma
+    sets (k = 1, 2) of the uncertainty contract (`TrajectoryDistribution`): the 2-sigma ellipse,
+    and the 1-sigma ellipse with the variance times `one_sigma_scale` (broadcast to d2). NaN: outside."""
+    d2 = np.asarray(d2, dtype=float)
+    return {1: d2 <= np.asarray(one_sigma_scale, dtype=float), 2: d2 <= 4.0}
 
-    mean, actual: (K, N, 2); cov: (K, N, 2, 2). Rows with NaN (horizon past the race's end)
-    are not counted. Returns (valid (N,), {k: inside (N,)}).
+
+def ellipse_counts(mean, cov, actual, one_sigma_scale=1.0) -> Tuple[np.ndarray, Dict[int, np.ndarray]]:
+    """Per horizon step: how many actual points there are, and how many lie inside each k-sigma set
+    (`inside_sets`).
+
+    mean, actual: (K, N, 2); cov: (K, N, 2, 2); one_sigma_scale (K, N) or a number. Rows with NaN
+    (horizon past the race's end) are not counted. Returns (valid (N,), {k: inside (N,)}).
     """
     d2 = mahalanobis_squared(mean, cov, actual)
     valid = np.isfinite(d2)
-    return valid.sum(axis=0), {k: np.where(valid, d2 <= k * k, False).sum(axis=0) for k in levels}
+    return valid.sum(axis=0), {k: inside.sum(axis=0) for k, inside in inside_sets(d2, one_sigma_scale).items()}
 
 
-def ellipse_coverage(mean, cov, actual, levels: Sequence[int] = (1, 2)) -> Dict[int, np.ndarray]:
-    """Fraction of actual points inside the predicted k-sigma ellipse, per horizon step.
+def ellipse_coverage(mean, cov, actual, one_sigma_scale=1.0) -> Dict[int, np.ndarray]:
+    """Fraction of actual points inside the predicted k-sigma sets, per horizon step.
 
     Compare with NOMINAL_COVERAGE[k]; see `ellipse_counts` for the shapes.
     """
-    valid, inside = ellipse_counts(mean, cov, actual, levels)
-    return {k: inside[k] / np.maximum(valid, 1) for k in levels}
+    valid, inside = ellipse_counts(mean, cov, actual, one_sigma_scale)
+    return {k: inside[k] / np.maximum(valid, 1) for k in inside}
 
 
 def mean_std(values: Iterable[float]) -> Tuple[float, float]:

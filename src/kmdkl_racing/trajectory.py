@@ -8,6 +8,9 @@ import numpy as np
 
 from .track import Track, wrap_angle
 
+#: the largest one_sigma_scale: the 1-sigma set (radius sqrt(r)) stays inside the 2-sigma one (radius 2)
+MAX_ONE_SIGMA_SCALE = 4.0
+
 
 @dataclass
 class TrajectoryDistribution:
@@ -18,8 +21,10 @@ class TrajectoryDistribution:
     (Q, N, 4) when the predictor is sample-based.
 
     Calibration (`prediction.calibration`): a recalibrated prediction's covariances are the
-    predictor's own multiplied per step by covariance_scale (N,) (None: not recalibrated);
-    ood_score in [0, 1] and ood_flag say how far the recent outcomes are from the validation
+    predictor's own multiplied per step by covariance_scale (N,) (None: not recalibrated), which
+    makes their 2-sigma ellipses the calibrated 86 % sets; the calibrated 39 % sets are their
+    1-sigma ellipses with the variance multiplied by one_sigma_scale (N,) (None: 1; see
+    `one_sigma_scales`); ood_score in [0, 1] and ood_flag say how far the recent outcomes are from the validation
     data (None / False when not scored); calibration names the mode ("online", "offline",
     "none"). The samples stay the predictor's own.
     """
@@ -35,6 +40,7 @@ class TrajectoryDistribution:
     computation_time: float = 0.0
     samples: Optional[np.ndarray] = None
     covariance_scale: Optional[np.ndarray] = None
+    one_sigma_scale: Optional[np.ndarray] = None
     ood_score: Optional[float] = None
     ood_flag: bool = False
     calibration: str = "none"
@@ -42,6 +48,12 @@ class TrajectoryDistribution:
     @property
     def horizon(self) -> int:
         return self.frenet_mean.shape[0]
+
+    def one_sigma_scales(self) -> np.ndarray:
+        """(N,) one_sigma_scale, ones when there is none."""
+        if self.one_sigma_scale is None:
+            return np.ones(self.horizon)
+        return np.asarray(self.one_sigma_scale, dtype=float)
 
 
 def align_plan(track: Track, plan_stamp: float, plan_dt: float, plan_frenet, stamp: float,

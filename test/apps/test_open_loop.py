@@ -45,7 +45,9 @@ def test_a_replayed_recalibrated_predictor_reproduces_the_races_own_predictions(
     replayed = np.array([p.xy_cov for p in predictor.predictions])
     np.testing.assert_allclose(replayed, log["pred_xy_cov"][matched], rtol=1e-9, atol=1e-12)
     scales = np.array([p.covariance_scale for p in predictor.predictions])
-    assert np.all(scales[-1, -3:] > 2.0)  # CAV's circle grew at the long steps, as in the race
+    # CAV's circle grew at the long steps, as in the race (its 2-sigma level's scale: 1.7-1.8 here,
+    # while the short steps' shrank)
+    assert np.all(scales[-1, -3:] > 1.5) and np.all(scales[-1, :3] < 1.0)
     # fed once per new OV state, in order, never one from after the prediction it preceded
     assert np.all(np.diff(predictor.observed) > 0)
     assert predictor.observed[-1] <= float(log["t"][rows[-1]]) + 1e-9

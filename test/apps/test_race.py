@@ -284,7 +284,11 @@ def test_a_recalibrated_predictor_learns_from_the_race_and_restarts_for_the_next
     scale = log["pred_covariance_scale"]
     assert scale.shape == (len(log["pred_t"]), 12)
     np.testing.assert_array_equal(scale[0], np.ones(12))              # CAV has no offline calibration
-    assert np.all(scale[-1, :3] < 0.5) and np.all(scale[-1, -3:] > 2.0)   # learnt during the race
+    # learnt during the race: the 2-sigma level's scale shrank at the short steps and grew at the
+    # long ones (0.77 / 2.6 here: a hit lowers it by 0.7 %, the 1-sigma level's by 3 %)
+    one_sigma = log["pred_one_sigma_scale"]
+    assert np.all(scale[-1, :3] < 0.8) and np.all(scale[-1, -3:] > 2.0)
+    assert np.all(scale[-1, :3] * one_sigma[-1, :3] < 0.5)
     np.testing.assert_allclose(log["pred_xy_cov"], 0.01 * np.eye(2) * scale[:, :, None, None])
     calibration = result["prediction_calibration"]
     assert calibration["mode"] == "online" and calibration["final_scale"][-1] > 2.0

@@ -11,7 +11,7 @@ import pytest
 
 from kmdkl_racing.metrics import NOMINAL_COVERAGE
 from kmdkl_racing.prediction.calibration import (CalibrationSettings, OfflineCalibration, OnlineRecalibrator,
-                                                 chi2_2_quantile, fit_offline, offline_scale, raw_scores)
+                                                 chi2_2_quantile, fit_offline, offline_scales, raw_scores)
 from kmdkl_racing.trajectory import TrajectoryDistribution
 
 N, DT = 12, 0.1
@@ -25,24 +25,32 @@ def truth(t):
 
 
 class Stream:
-    """Predictions every 0.1 s whose step-h mean misses the truth by N(0, (spread * SIGMA)^2 I),
-    with the predictor's covariance SIGMA^2 I; the OV observed at 20 Hz."""
+    """Predictions every 0.1 s whose step-h mean misses the truth by N(0, (spread * SIGMA)^2 I)
+    (or, with `tail_df`, by a 2-D Student t of that scale: heavier tails than the Gaussian), with
+    the predictor's covariance SIGMA^2 I; the OV observed at 20 Hz."""
 
-    def __init__(self, recalibrator, seed=0):
+    def __init__(self, recalibrator, seed=0, tail_df=None):
         self.recalibrator = recalibrator
         self.rng = np.random.default_rng(seed)
+        self.tail_df = tail_df
         self.t = 0.0
-        self.issued = []   # (stamp, scale (N,), mean (N, 2))
+        self.issued = []   # (stamp, scale (N,), mean (N, 2), OOD flag, OOD score, one-sigma scale (N,))
+
+    def error(self, spread):
+        error = spread * SIGMA * self.rng.standard_normal((N, 2))
+        if self.tail_df is not None:
+            error /= np.sqrt(self.rng.chisquare(self.tail_df, (N, 1)) / self.tail_df)
+        return error
 
     def run(self, predictions, spread, observe=True):
         for _ in range(predictions):
             times = self.t + DT * np.arange(1, N + 1)
-            mean = np.array([truth(t) for t in times]) + spread * SIGMA * self.rng.standard_normal((N, 2))
+            mean = np.array([truth(t) for t in times]) + self.error(spread)
             distribution = TrajectoryDistribution("synthetic", self.t, DT, np.zeros((N, 4)), np.zeros((N, 4, 4)),
                                                   mean, np.zeros(N), np.tile(SIGMA ** 2 * np.eye(2), (N, 1, 1)))
             calibrated = self.recalibrator.calibrate(distribution)
             self.issued.append((self.t, calibrated.covariance_scale.copy(), mean, calibrated.ood_flag,
-                                calibrated.ood_score))
+                                calibrated.ood_score, calibrated.one_sigma_scales().copy()))
             for half in (0.0, 0.05):
                 if observe:
                     self.recalibrator.observe(self.t + half, truth(self.t + half))
@@ -50,13 +58,13 @@ class Stream:
         return self
 
     def coverage(self, start, stop, step=N - 1):
-        """Coverage of the issued step ellipses of predictions start..stop, scored against the truth."""
+        """Coverage of the issued step sets of predictions start..stop, scored against the truth."""
         inside = {1: [], 2: []}
-        for stamp, scale, mean, _, _ in self.issued[start:stop]:
+        for stamp, scale, mean, _, _, one_sigma in self.issued[start:stop]:
             residual = mean[step] - truth(stamp + DT * (step + 1))
-            d2 = residual @ residual / SIGMA ** 2
-            for k in inside:
-                inside[k].append(d2 <= k * k * scale[step])
+            d2 = residual @ residual / (SIGMA ** 2 * scale[step])
+            inside[1].append(d2 <= one_sigma[step])
+            inside[2].append(d2 <= 4.0)
         return {k: float(np.mean(v)) for k, v in inside.items()}
 
 
@@ -78,6 +86,15 @@ def test_a_2x_overconfident_predictor_is_within_5_points_of_nominal_after_100_pr
     assert np.all(uncalibrated.recalibrator.scales == 1.0)
 
 
+def test_heavy_tailed_errors_are_put_at_nominal_coverage_at_both_levels():
+    """Student-t errors (3 degrees of freedom, 2x the predicted spread): no single scale of a
+    Gaussian ellipse holds both levels' nominal share; the per-level scales do."""
+    stream = Stream(OnlineRecalibrator(SETTINGS, N), seed=4, tail_df=3).run(1100, spread=2.0)
+    for step in (0, 5, 11):
+        assert_nominal(stream.coverage(100, 1100, step), 5.0)
+    assert np.all(stream.recalibrator.one_sigma_scales < 1.0)   # the 1-sigma set is the tighter one
+
+
 def test_the_running_coverage_the_recalibrator_reports_is_that_of_the_issued_ellipses():
     stream = Stream(OnlineRecalibrator(SETTINGS, N)).run(600, spread=2.0)
     recalibrator = stream.recalibrator
@@ -92,7 +109,7 @@ def test_the_running_coverage_the_recalibrator_reports_is_that_of_the_issued_ell
 def test_a_calibrated_predictor_is_left_alone():
     stream = Stream(OnlineRecalibrator(SETTINGS, N), seed=1).run(1000, spread=1.0)
     assert_nominal(stream.coverage(0, 1000), 5.0)
-    scales = np.array([scale for _, scale, _, _, _ in stream.issued])
+    scales = np.array([issued[1] for issued in stream.issued])
     # near 1 (gamma = 0.05: a standard deviation of ~10 % in the variance, 5 % in the axes),
     # never beyond a factor 2 in 12000 values, and 1 on average
     assert np.all(np.abs(np.log(scales)) < math.log(2.0))
@@ -102,8 +119,9 @@ def test_a_calibrated_predictor_is_left_alone():
 
 #: matured predictions per step after the spread doubles (the variance x4) within which the
 #: scales' geometric mean is within a factor 1.25 of the new value and every step's within a
-#: factor 2 (gamma = 0.05, from a calibrated start; measured over 10 seeds: 60-70)
-SHIFT_STEPS = 70
+#: factor 2 (gamma = 0.05, from a calibrated start; measured over seeds 0-9: 79-99; 60-70 when one
+#: scale served both levels, whose misses then both drove it)
+SHIFT_STEPS = 100
 
 
 @pytest.mark.parametrize("seed", [2, 5])
@@ -117,29 +135,43 @@ def test_a_sudden_shift_is_tracked_within_the_stated_number_of_steps(seed):
     assert_nominal(stream.coverage(400 + SHIFT_STEPS + N, len(stream.issued)), 5.0)
 
 
+def assert_at_bound(recalibrator, bound):
+    """Both levels' scales at `bound` (times their start); a hit (miss) at the upper (lower) bound
+    moves the 2-sigma scale back by gamma alpha_2 = 0.7 % (gamma (1 - alpha_2) = 4.3 %)."""
+    for k, scale in recalibrator.conformal_scales().items():
+        assert np.allclose(scale, bound, rtol=0.05), (k, scale)
+
+
 def test_the_scale_stays_in_its_bounds_through_bursts_of_outliers_and_of_exact_predictions():
     stream = Stream(OnlineRecalibrator(SETTINGS, N)).run(300, spread=100.0)
-    assert np.all(stream.recalibrator.scales <= 25.0 + 1e-9)
-    assert np.allclose(stream.recalibrator.scales, 25.0)
-    stream.run(600, spread=0.01)
-    assert np.all(stream.recalibrator.scales >= 0.25 - 1e-12)
-    assert np.allclose(stream.recalibrator.scales, 0.25)
+    for k, scale in stream.recalibrator.conformal_scales().items():
+        assert np.all(scale <= 25.0 + 1e-9)
+    assert_at_bound(stream.recalibrator, 25.0)
+    # exact predictions: the 2-sigma scale comes down by gamma alpha_2 = 0.68 % per hit, from 25 to
+    # 0.25 in 680 matured predictions
+    stream.run(1000, spread=0.01)
+    for k, scale in stream.recalibrator.conformal_scales().items():
+        assert np.all(scale >= 0.25 - 1e-12)
+    assert_at_bound(stream.recalibrator, 0.25)
     # and it comes back from the bound as fast as from anywhere
     stream.run(200, spread=1.0)
     assert np.all(np.abs(np.log(stream.recalibrator.scales)) < math.log(1.6))
 
 
 def test_the_bounds_are_relative_to_the_offline_scale():
-    offline = OfflineCalibration(np.full(N, 40.0), {level: np.full(N, 40.0 * chi2_2_quantile(level))
-                                                   for level in (0.5, 0.8, 0.9, 0.95, 0.99)}, 100)
+    offline = OfflineCalibration(np.full(N, 40.0), np.full(N, 0.5),
+                                 {level: np.full(N, 40.0 * chi2_2_quantile(level)) for level in (0.5, 0.8, 0.9, 0.95, 0.99)},
+                                 100)
     stream = Stream(OnlineRecalibrator(SETTINGS, N, offline)).run(200, spread=100.0)
-    assert np.allclose(stream.recalibrator.scales, 40.0 * 25.0)
-    stream.run(600, spread=0.01)
-    assert np.allclose(stream.recalibrator.scales, 40.0 * 0.25)
+    assert np.allclose(stream.recalibrator.conformal_scales()[2], 40.0 * 25.0, rtol=0.05)
+    assert np.allclose(stream.recalibrator.conformal_scales()[1], 20.0 * 25.0, rtol=0.05)
+    stream.run(1000, spread=0.01)
+    assert np.allclose(stream.recalibrator.conformal_scales()[2], 40.0 * 0.25, rtol=0.05)
+    assert np.allclose(stream.recalibrator.conformal_scales()[1], 20.0 * 0.25, rtol=0.05)
 
 
 def test_offline_mode_keeps_the_offline_scales_and_still_counts():
-    offline = OfflineCalibration(np.full(N, 4.0), {level: np.full(N, 4.0 * chi2_2_quantile(level))
+    offline = OfflineCalibration(np.full(N, 4.0), np.ones(N), {level: np.full(N, 4.0 * chi2_2_quantile(level))
                                                   for level in (0.5, 0.8, 0.9, 0.95, 0.99)}, 100)
     settings = CalibrationSettings("offline", 0.05, (0.25, 25.0), 1.0, (0.5, 0.25))
     stream = Stream(OnlineRecalibrator(settings, N, offline)).run(400, spread=2.0)
@@ -216,17 +248,39 @@ def test_offline_fit_recovers_the_variance_ratio_and_round_trips():
     scores = (residual ** 2).sum(axis=-1)       # d2 under a unit covariance, true variance 4
     scores[:10, 0] = np.nan
     offline = fit_offline(scores)
-    assert np.allclose(offline.scales, 4.0, rtol=0.08)
+    assert np.allclose(offline.scales, 4.0, rtol=0.08) and np.allclose(offline.one_sigma, 1.0, rtol=0.1)
     assert np.allclose(offline.threshold(0.9), 4.0 * chi2_2_quantile(0.9), rtol=0.1)
     for k in (1, 2):
         assert np.allclose(offline.coverage_scaled[k], NOMINAL_COVERAGE[k], atol=0.03)
         assert np.all(offline.coverage_raw[k] < NOMINAL_COVERAGE[k] - 0.2)
     back = OfflineCalibration.from_dict(offline.to_dict(), N)
     assert np.allclose(back.scales, offline.scales) and np.allclose(back.threshold(), offline.threshold())
+    assert np.allclose(back.one_sigma, offline.one_sigma)
     assert back.source == "validation" and back.windows == 4000
-    assert offline_scale([]) == 1.0
+    assert offline_scales([]) == (1.0, 1.0)
     with pytest.raises(ValueError, match="covariance_scale"):
         OfflineCalibration.from_dict(dict(offline.to_dict(), covariance_scale=[1.0, -1.0]), 2)
+    for bad in ([1.0] * (N - 1), [5.0] * N, [0.0] * N):
+        with pytest.raises(ValueError, match="one_sigma_scale"):
+            OfflineCalibration.from_dict(dict(offline.to_dict(), one_sigma_scale=bad), N)
+
+
+def test_an_offline_calibration_written_before_the_per_level_scales_starts_both_levels_at_its_scale(caplog):
+    offline = fit_offline(4.0 * np.random.default_rng(0).chisquare(2, (500, N)))
+    written_before = {key: value for key, value in offline.to_dict().items() if key != "one_sigma_scale"}
+    back = OfflineCalibration.from_dict(written_before, N)
+    assert np.allclose(back.scales, offline.scales) and np.all(back.one_sigma == 1.0)
+    assert "kmdkl-racing calibrate" in caplog.text
+
+
+def test_offline_fit_of_heavy_tailed_scores_puts_both_levels_at_nominal():
+    rng = np.random.default_rng(3)
+    residual = rng.standard_normal((4000, N, 2)) / np.sqrt(rng.chisquare(3, (4000, N, 1)) / 3)
+    offline = fit_offline((residual ** 2).sum(axis=-1))
+    # a Student t with 3 degrees of freedom: its q39 / q86 are nearer than a Gaussian's
+    assert np.all(offline.one_sigma < 0.8)
+    for k in (1, 2):
+        assert np.allclose(offline.coverage_scaled[k], NOMINAL_COVERAGE[k], atol=0.02)
     with pytest.raises(ValueError, match="has 12 steps, the predictor predicts 13"):
         OfflineCalibration.from_dict(offline.to_dict(), 13)
 
@@ -256,11 +310,11 @@ def test_bad_settings_are_refused(change, message):
 # ---------------------------------------------------------------- out of distribution
 def test_the_ood_flag_stays_down_in_distribution_and_is_raised_within_2_s_of_a_shift():
     stream = Stream(OnlineRecalibrator(SETTINGS, N), seed=3).run(1500, spread=1.0)
-    assert not any(flag for _, _, _, flag, _ in stream.issued)
-    assert max(score for _, _, _, _, score in stream.issued) < 0.25
+    assert not any(flag for _, _, _, flag, *_ in stream.issued)
+    assert max(score for _, _, _, _, score, _ in stream.issued) < 0.25
     switch = len(stream.issued)
     stream.run(100, spread=2.6)  # the unseen policy's spread against the one predicted
-    flags = [flag for _, _, _, flag, _ in stream.issued[switch:]]
+    flags = [flag for _, _, _, flag, *_ in stream.issued[switch:]]
     assert any(flags[:20]), "not raised within 2 s"
     raised = flags.index(True)
     assert all(flags[raised:]), "the flag flickers while the OV stays out of distribution"
@@ -268,7 +322,7 @@ def test_the_ood_flag_stays_down_in_distribution_and_is_raised_within_2_s_of_a_s
     assert np.all(stream.recalibrator.scales > 3.0) and stream.issued[-1][4] > 0.5
     back = len(stream.issued)
     stream.run(100, spread=1.0)
-    flags = [flag for _, _, _, flag, _ in stream.issued[back:]]
+    flags = [flag for _, _, _, flag, *_ in stream.issued[back:]]
     assert not flags[-1] and flags.index(False) < 30
 
 
@@ -277,7 +331,7 @@ def test_the_ood_score_is_judged_against_the_validation_scores():
     residual = 2.0 * np.random.default_rng(1).standard_normal((3000, N, 2))
     offline = fit_offline((residual ** 2).sum(axis=-1))
     stream = Stream(OnlineRecalibrator(SETTINGS, N, offline), seed=4).run(800, spread=2.0)
-    assert not any(flag for _, _, _, flag, _ in stream.issued)
+    assert not any(flag for _, _, _, flag, *_ in stream.issued)
 
 
 def test_calibration_imports_only_base_modules():
@@ -334,7 +388,7 @@ def test_the_conformal_scales_are_those_without_inflation_and_the_issued_ones_ne
     for spread in (1.0, 4.0, 1.0, 0.5):
         for stream in (plain, local):
             stream.run(100, spread=spread)
-        assert np.allclose(local.recalibrator.conformal_scales, plain.recalibrator.scales, rtol=1e-12)
+        assert np.allclose(local.recalibrator.conformal_scales()[2], plain.recalibrator.scales, rtol=1e-12)
     issued_plain = np.array([scale for _, scale, *_ in plain.issued])
     issued_local = np.array([scale for _, scale, *_ in local.issued])
     assert np.all(issued_local >= issued_plain * (1.0 - 1e-12)) and np.any(issued_local > issued_plain)

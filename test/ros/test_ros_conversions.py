@@ -117,17 +117,21 @@ def test_prediction_round_trip_keeps_the_calibration_and_refuses_bad_fields(trac
     message = prediction_to_msg(raw, "map")
     assert message.calibration == "" and list(message.covariance_scale) == [] and message.ood_score == -1.0
     recalibrator = OnlineRecalibrator(CalibrationSettings("online", 0.05, (0.25, 25.0), 1.0, (0.5, 0.25)), 12)
-    recalibrator._log_scale[:] = np.log(np.linspace(1.0, 4.0, 12))
+    recalibrator._log_scale[2] = np.log(np.linspace(1.0, 4.0, 12)).tolist()
+    recalibrator._log_scale[1] = np.log(0.5 * np.linspace(1.0, 4.0, 12)).tolist()
     recalibrator.ood_score, recalibrator.ood_flag = 0.7, True
     calibrated = recalibrator.calibrate(raw)
     message = prediction_to_msg(calibrated, "map")
     assert message.calibration == "online" and message.out_of_distribution and message.ood_score == 0.7
     back = prediction_from_msg(message)
     np.testing.assert_allclose(back.covariance_scale, np.linspace(1.0, 4.0, 12))
+    np.testing.assert_allclose(back.one_sigma_scale, 0.5)
     np.testing.assert_allclose(back.xy_cov, raw.xy_cov * np.linspace(1.0, 4.0, 12)[:, None, None])
     assert back.ood_score == 0.7 and back.ood_flag and back.calibration == "online"
     for field, value, problem in (("covariance_scale", [1.0] * 5, "covariance_scale has 5 steps"),
                                   ("covariance_scale", [0.0] * 12, "covariance_scale <= 0"),
+                                  ("one_sigma_scale", [1.0] * 5, "one_sigma_scale has 5 steps"),
+                                  ("one_sigma_scale", [4.5] * 12, "one_sigma_scale outside"),
                                   ("ood_score", 1.5, "ood_score outside"), ("ood_score", float("nan"), "NaN")):
         message = prediction_to_msg(calibrated, "map")
         setattr(message, field, value)

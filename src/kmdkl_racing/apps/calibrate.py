@@ -75,6 +75,7 @@ def run(args) -> int:
           % (args.model_dir, calibration.windows, source))
     print("step            " + " ".join("%6d" % (h + 1) for h in range(calibration.horizon)))
     print("cov. scale      " + " ".join("%6.2f" % v for v in calibration.scales))
+    print("1-sigma scale   " + " ".join("%6.2f" % v for v in calibration.one_sigma))
     for k in (1, 2):
         print("%d-sigma before  " % k + " ".join("%6.2f" % v for v in calibration.coverage_raw[k]))
         print("%d-sigma after   " % k + " ".join("%6.2f" % v for v in calibration.coverage_scaled[k]))

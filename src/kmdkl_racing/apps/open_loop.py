@@ -68,7 +68,7 @@ def replay(track: Track, log: Dict[str, np.ndarray], predictor, rows: np.ndarray
     ev_view, ov_view, ov_state_view = _views(log)
     t = log["t"]
     horizon, dt = predictor.horizon, predictor.dt
-    means, covs, xy_means = [], [], []
+    means, covs, xy_means, one_sigma = [], [], [], []
     seen_stamps = log["ov_recv_stamp"] if "ov_recv_stamp" in log else t
     stamps = seen_stamps[rows]
     observed, next_row = -np.inf, 0
@@ -91,6 +91,7 @@ def replay(track: Track, log: Dict[str, np.ndarray], predictor, rows: np.ndarray
         means.append(distribution.frenet_mean)
         xy_means.append(distribution.xy_mean)
         covs.append(distribution.xy_cov)
+        one_sigma.append(distribution.one_sigma_scales())
     if not len(rows):
         empty = np.zeros((0, horizon))
         return OpenLoopScores(np.zeros(0), np.zeros(0), empty, empty, empty, empty.astype(bool), empty.astype(bool))
@@ -102,8 +103,7 @@ def replay(track: Track, log: Dict[str, np.ndarray], predictor, rows: np.ndarray
     nll = metrics.gaussian_nll(xy_means.reshape(-1, 2), covs.reshape(-1, 2, 2), actual_xy.reshape(-1, 2))
     distance = metrics.mahalanobis_squared(xy_means.reshape(-1, 2), covs.reshape(-1, 2, 2), actual_xy.reshape(-1, 2))
     shape = (len(rows), horizon)
+    inside = metrics.inside_sets(distance.reshape(shape), np.array(one_sigma))
     gap = track.gap(log["ov_frenet"][rows, 0], log["ev_frenet"][rows, 0])
-    return OpenLoopScores(np.asarray(stamps, dtype=float), gap, lon, lat, nll.reshape(shape),
-                          (distance <= 1.0).reshape(shape),
-                          (distance <= 4.0).reshape(shape))
+    return OpenLoopScores(np.asarray(stamps, dtype=float), gap, lon, lat, nll.reshape(shape), inside[1], inside[2])
 

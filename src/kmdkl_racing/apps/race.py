@@ -23,7 +23,7 @@ fails, CAV stands in, and the log (`pred_fallback`) and the result
 state received over the exchange otherwise) to score its matured steps; the EV plans against
 the scaled covariances. The result scores the predictions against the OV's true position
 (`prediction_scores`), the log keeps the scales and OOD scores (`pred_covariance_scale`,
-`pred_ood_score`, `pred_ood_flag`).
+`pred_one_sigma_scale`, `pred_ood_score`, `pred_ood_flag`).
 
 Start (seeded by `RaceConfig.seed`, independent of policy and predictor, so every
 predictor meets the same grids): the OV anywhere on the lap, the EV a random centreline
@@ -496,7 +496,8 @@ def prediction_scores(track: Track, log: Dict[str, np.ndarray], dt: float, statu
     Scored: the predictions the configured predictor made (not CAV's stand-ins) whose step
     matured before the race ended, against the OV's true (x, y) then (interpolated in the log).
     prediction_coverage_1sigma / _2sigma: the share of step-N true positions inside the
-    predicted 1- and 2-sigma ellipses (nominal 0.393 / 0.865; None without a scored one);
+    predicted 1- and 2-sigma sets (`metrics.inside_sets`; nominal 0.393 / 0.865; None without a
+    scored one);
     prediction_nll_median: the median NLL of the step-N true position under the predicted 2-D
     Gaussian; ood_flag_fraction: the share of those predictions made with the OOD flag up
     (None when the predictor is not recalibrated). `prediction_calibration` adds every step's
@@ -514,6 +515,7 @@ def prediction_scores(track: Track, log: Dict[str, np.ndarray], dt: float, statu
     mean = np.asarray(log["pred_xy_mean"], dtype=float)[scored]
     cov = np.asarray(log["pred_xy_cov"], dtype=float)[scored]
     scale = np.asarray(log["pred_covariance_scale"], dtype=float)[scored]
+    one_sigma = np.asarray(log["pred_one_sigma_scale"], dtype=float)[scored] if "pred_one_sigma_scale" in log else 1.0
     horizon = mean.shape[1]
     times = t[:, None] + dt * np.arange(1, horizon + 1)[None, :]
     truth_t, truth = log["t"], log["ov_state"]
@@ -521,8 +523,8 @@ def prediction_scores(track: Track, log: Dict[str, np.ndarray], dt: float, statu
     actual[times > truth_t[-1] + 1e-9] = np.nan
     raw = cov / scale[:, :, None, None]
     per_step = {}
-    for name, covariance in (("calibrated", cov), ("uncalibrated", raw)):
-        valid, inside = metrics.ellipse_counts(mean, covariance, actual)
+    for name, covariance, one_sigma_scale in (("calibrated", cov, one_sigma), ("uncalibrated", raw, 1.0)):
+        valid, inside = metrics.ellipse_counts(mean, covariance, actual, one_sigma_scale)
         per_step[name] = {"matured": valid.tolist(),
                           "coverage_1sigma": (inside[1] / np.maximum(valid, 1)).round(4).tolist(),
                           "coverage_2sigma": (inside[2] / np.maximum(valid, 1)).round(4).tolist()}
@@ -616,7 +618,7 @@ class _Recorder:
                      pred_time=prediction.computation_time,
                      pred_frenet_mean=prediction.frenet_mean, pred_frenet_cov=prediction.frenet_cov,
                      pred_xy_mean=prediction.xy_mean, pred_xy_cov=prediction.xy_cov, pred_psi=prediction.psi,
-                     pred_covariance_scale=scale,
+                     pred_covariance_scale=scale, pred_one_sigma_scale=prediction.one_sigma_scales(),
                      pred_ood_score=NOT_SCORED if prediction.ood_score is None else float(prediction.ood_score),
                      pred_ood_flag=bool(prediction.ood_flag))
 
@@ -636,7 +638,7 @@ class _Recorder:
         for key in ("ev_solve_time", "ov_solve_time", "pred_t", "pred_time", "pred_ood_score"):
             log.setdefault(key, np.zeros(0))
         for key, shape in (("pred_xy_mean", (0, 0, 2)), ("pred_xy_cov", (0, 0, 2, 2)),
-                           ("pred_covariance_scale", (0, 0))):
+                           ("pred_covariance_scale", (0, 0)), ("pred_one_sigma_scale", (0, 0))):
             log.setdefault(key, np.zeros(shape))
         for key in ("ev_solve_ok", "ov_solve_ok", "pred_fallback", "pred_ood_flag"):
             log.setdefault(key, np.zeros(0, dtype=bool))

@@ -91,11 +91,14 @@ def analyse_race(track: Track, log: Dict[str, np.ndarray], dt: float, start_s: f
     lon, lat = metrics.last_step_errors(track, mean_frenet[:, -1], actual[:, -1])
     nll = metrics.gaussian_nll(xy_mean[:, -1], xy_cov[:, -1], actual_xy[:, -1])
     distance = metrics.mahalanobis_squared(xy_mean, xy_cov, actual_xy)
+    # logs written before the per-level scales have none: their 1-sigma set is the plain ellipse
+    one_sigma = log["pred_one_sigma_scale"][scored] if "pred_one_sigma_scale" in log else 1.0
+    inside = metrics.inside_sets(distance, one_sigma)
     result.update(
         scored=int(scored.sum()), stand_ins=int(np.sum(log["pred_fallback"][scored])), band=int(in_band.sum()),
         mse_lon=float(np.mean(lon[in_band] ** 2)) if in_band.any() else float("nan"),
         mse_lat=float(np.mean(lat[in_band] ** 2)) if in_band.any() else float("nan"),
-        nll=nll, in_band=in_band, inside_1=distance <= 1.0, inside_2=distance <= 4.0,
+        nll=nll, in_band=in_band, inside_1=inside[1], inside_2=inside[2],
         prediction_times_ms=log["pred_time"][scored] * 1e3)
     return result
 

@@ -430,7 +430,8 @@ def read_state_streams(paths: Sequence[str], ev_topic: str, ov_topic: str, reade
 class PredictionStream:
     """The `kmdkl_racing/TrajectoryPrediction` messages of one topic (a predictor's output), as
     arrays named like the race log's `pred_*`. Messages recorded before the calibration fields
-    existed read as not recalibrated (scale 1, OOD score -1); messages whose per-step fields
+    existed read as not recalibrated (scale 1, OOD score -1), those before the one-sigma scale as
+one-sigma scale 1; messages whose per-step fields
     disagree in length, or with a horizon other than the first message's, are counted, not used."""
 
     stamps: List[float] = field(default_factory=list)
@@ -441,14 +442,17 @@ class PredictionStream:
         n = len(message.x)
         horizon = len(self.rows["pred_xy_mean"][0]) if self.stamps else n
         scale = np.asarray(getattr(message, "covariance_scale", ()), dtype=float)
+        one_sigma = np.asarray(getattr(message, "one_sigma_scale", ()), dtype=float)
         cov = np.asarray(message.xy_covariance, dtype=float)
-        if n == 0 or n != horizon or len(message.y) != n or cov.size != 4 * n or scale.size not in (0, n):
+        if (n == 0 or n != horizon or len(message.y) != n or cov.size != 4 * n or scale.size not in (0, n)
+                or one_sigma.size not in (0, n)):
             self.dropped += 1
             return
         calibrated = scale.size == n
         values = dict(pred_xy_mean=np.column_stack([message.x, message.y]).astype(float),
                       pred_xy_cov=cov.reshape(n, 2, 2), pred_psi=np.asarray(message.psi, dtype=float),
                       pred_covariance_scale=scale if calibrated else np.ones(n),
+                      pred_one_sigma_scale=one_sigma if one_sigma.size == n else np.ones(n),
                       pred_ood_score=float(getattr(message, "ood_score", -1.0)),
                       pred_ood_flag=bool(getattr(message, "out_of_distribution", False)),
                       pred_fallback="->" in message.predictor, pred_time=float(message.computation_time),

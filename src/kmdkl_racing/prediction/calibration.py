@@ -15,29 +15,33 @@ covariance. The k-sigma ellipse of the scaled covariance c_h S_h holds x iff d2 
 **Online recalibration** (`mode` "online"): adaptive conformal inference (Gibbs & Candes,
 NeurIPS 2021) in its quantile-tracking form (online gradient descent on the pinball loss of
 the set's radius, as in Angelopoulos, Candes & Tibshirani 2023), one parameter per horizon
-step as in Dixit et al. 2023. The parameter is the log of the covariance scale c_h; when a
-step-h prediction matures,
+step as in Dixit et al. 2023 and per level: the logs of the covariance scales c1_h and c2_h
+whose 1-sigma and 2-sigma ellipses are the two sets. When a step-h prediction matures,
 
-    log c_h <- clip(log c_h + gamma * sum_k (miss_k - alpha_k), log c_min, log c_max)
+    log ck_h <- clip(log ck_h + gamma * (miss_k - alpha_k), log ck_min, log ck_max)   (k = 1, 2)
 
-where miss_k = [d2 > k^2 c_h'] is whether the k-sigma ellipse of the scale c_h' that prediction
-was issued with missed (without the local inflation below: then the EV's ellipse),
+where miss_k = [d2 > k^2 ck_h'] is whether the k-sigma ellipse of the scale ck_h' that
+prediction was issued with missed (without the local inflation below: then the EV's ellipse),
 alpha_k = 1 - NOMINAL_COVERAGE[k] (0.607 at k = 1, 0.135 at k = 2) and gamma = `step_size`
-(default 0.05: a scale moves by at most ~7 % per matured prediction; a 2x overconfident
+(default 0.05: a scale moves by at most 4.4 % per matured prediction; a 2x overconfident
 predictor, c = 4, is corrected from c = 1 in about 50 matured predictions, 5 s at 10 Hz; see
-test/prediction/test_calibration.py). One scale serves
-both levels: the update's fixed point is where the misses of the 1- and 2-sigma ellipses add up
-to their nominal sum. When the scores are chi-square(2) up to a factor (the predictor's
-Gaussians have the right shape but the wrong size), that is nominal coverage at both levels;
-with heavier tails it splits the error between them. As in Gibbs & Candes' Prop. 1, for any
-sequence of outcomes and as long as the bounds do not clip,
-|(1/T) sum_t sum_k (miss_k,t - alpha_k)| <= (log(high / low) + 2 gamma) / (gamma T): the
-running coverage converges to nominal whatever the world does. The bounds
-(`scale_bounds` [low, high], relative to the offline scale c0_h: c_h stays in
-[low c0_h, high c0_h], i.e. the ellipse's axes within sqrt(low) .. sqrt(high) of the offline
-ones) keep a burst of outliers from blowing the ellipse up without limit. The scaled covariances (xy and Frenet) are what the
-distribution carries on (`TrajectoryDistribution.covariance_scale` says by how much); its
-samples stay the predictor's own.
+test/prediction/test_calibration.py). A scale per level, because the scores are heavier-tailed
+than a chi-square(2) (in the committed closed-loop races KM-DKL's step-12 q86 / q39 ratio is 7.6
+where a Gaussian's is 4.0): one scale per step can put at most the sum of the two levels'
+misses at nominal (it did: 0.45 / 0.79 at step 12, results/ at 0afbcf4). As in Gibbs & Candes'
+Prop. 1, for any sequence of outcomes and as long as the bounds do not clip,
+|(1/T) sum_t (miss_k,t - alpha_k)| <= (log(high / low) + gamma) / (gamma T) for each level: the
+running coverage of both ellipses converges to nominal whatever the world does. The bounds
+(`scale_bounds` [low, high], relative to the offline scale ck0_h: ck_h stays in
+[low ck0_h, high ck0_h], i.e. the ellipse's axes within sqrt(low) .. sqrt(high) of the offline
+ones) keep a burst of outliers from blowing the ellipse up without limit.
+
+**What a calibrated distribution carries** (the contract per level): its covariances (xy and
+Frenet) are the predictor's own times c2_h (`TrajectoryDistribution.covariance_scale`), so
+their 2-sigma ellipse, the EV's margin at k = 2, is the calibrated 86 % set; the calibrated
+39 % set is their 1-sigma ellipse with the variance times `one_sigma_scale` r_h = c1_h / c2_h
+(at most 4: the 1-sigma set stays inside the 2-sigma one). The samples stay the predictor's
+own.
 
 **Local inflation** (mode "online", `local_window` > 0): the scores are heavy-tailed in time (in the
 closed-loop races of the committed run, 2-s blocks of KM-DKL's step-12 scores have medians from
@@ -56,9 +60,12 @@ against 0.77 without inflation; config/experiment_calibration.yaml, 2026-12-16).
 
 **Offline start.** A model's model.json may hold an `OfflineCalibration` fitted on its
 validation split (`fit_offline`, written by `kmdkl-racing train` and `kmdkl-racing calibrate`):
-the per-step scale at the same fixed point, and the quantiles of the validation scores. The
+the per-step scales of both levels (ck0_h: the nominal-coverage quantile of the step's scores
+over k^2, the online update's fixed point), and the quantiles of the validation scores. The
 scales start there, so the first seconds of a race are calibrated too. Mode "offline" keeps
-them fixed; a predictor without one starts at c = 1 and assumes chi-square(2) scores.
+them fixed; a predictor without one starts at c = 1 and assumes chi-square(2) scores. A
+model.json written before the per-level scales starts both levels at its one scale (with a
+warning naming the command that adds them).
 
 **Out-of-distribution score.** Of the scores matured in the last `ood_window` seconds, the
 fraction r above the validation split's 90 % quantile of its step (`OOD_QUANTILE`) is 0.1 when
@@ -84,7 +91,7 @@ from typing import Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from ..metrics import NOMINAL_COVERAGE
-from ..trajectory import TrajectoryDistribution
+from ..trajectory import MAX_ONE_SIGMA_SCALE, TrajectoryDistribution
 
 LOG = logging.getLogger(__name__)
 
@@ -108,8 +115,8 @@ LOCAL_MIN_SCORES = 3
 MAX_PENDING = 64
 #: quantile levels of the validation scores kept in an OfflineCalibration
 QUANTILE_LEVELS = (0.5, 0.8, 0.9, 0.95, 0.99)
-#: where the offline scale is searched (wider than any sensible online bounds)
-OFFLINE_SEARCH = (1e-3, 1e3)
+#: the range of an offline scale (wider than any sensible online bounds)
+OFFLINE_RANGE = (1e-3, 1e3)
 
 
 @dataclass(frozen=True)
@@ -158,11 +165,13 @@ def chi2_2_quantile(probability: float) -> float:
 class OfflineCalibration:
     """Per-step covariance scales and score quantiles fitted on a validation split.
 
-    scales (N,); quantiles {level: (N,)} of the raw scores d2; windows: predictions fitted on;
+    scales (N,): c2 (the carried covariance's factor); one_sigma (N,): r = c1 / c2 (the module
+    docstring); quantiles {level: (N,)} of the raw scores d2; windows: predictions fitted on;
     coverage_raw / coverage_scaled {k: (N,)}: the validation coverage before and after scaling.
     """
 
     scales: np.ndarray
+    one_sigma: np.ndarray
     quantiles: Dict[float, np.ndarray]
     windows: int
     coverage_raw: Optional[Dict[int, np.ndarray]] = None
@@ -176,8 +185,13 @@ class OfflineCalibration:
     @classmethod
     def identity(cls, horizon: int) -> "OfflineCalibration":
         """No offline calibration: scale 1 and chi-square(2) quantiles (a calibrated Gaussian)."""
-        return cls(np.ones(horizon), {level: np.full(horizon, chi2_2_quantile(level)) for level in QUANTILE_LEVELS},
-                   0, source="none")
+        return cls(np.ones(horizon), np.ones(horizon),
+                   {level: np.full(horizon, chi2_2_quantile(level)) for level in QUANTILE_LEVELS}, 0, source="none")
+
+    @property
+    def level_scales(self) -> Dict[int, np.ndarray]:
+        """{k: (N,)} the covariance scale of each level's ellipse, relative to the raw covariance."""
+        return {1: self.scales * self.one_sigma, 2: self.scales}
 
     def threshold(self, level: float = OOD_QUANTILE) -> np.ndarray:
         """(N,) the raw-score quantile at `level` (one of QUANTILE_LEVELS)."""
@@ -186,8 +200,9 @@ class OfflineCalibration:
     def to_dict(self) -> dict:
         def lists(table):
             return None if table is None else {"%dsigma" % k: [round(float(v), 4) for v in table[k]] for k in table}
-        return {"method": "aci_covariance_scale", "source": self.source, "windows": int(self.windows),
+        return {"method": "aci_covariance_scale_per_level", "source": self.source, "windows": int(self.windows),
                 "covariance_scale": [float(v) for v in self.scales],
+                "one_sigma_scale": [float(v) for v in self.one_sigma],
                 "score_quantiles": {"levels": list(QUANTILE_LEVELS),
                                     "values": [[float(v) for v in self.quantiles[level]]
                                                for level in QUANTILE_LEVELS]},
@@ -198,6 +213,12 @@ class OfflineCalibration:
         """Read `to_dict`'s output; ValueError (with the field) for a malformed one."""
         try:
             scales = np.asarray(data["covariance_scale"], dtype=float)
+            if "one_sigma_scale" in data:
+                one_sigma = np.asarray(data["one_sigma_scale"], dtype=float)
+            else:
+                LOG.warning("calibration written before the per-level scales: both levels start at its one "
+                            "scale; kmdkl-racing calibrate --model-dir DIR --data DATASET... adds them")
+                one_sigma = np.ones_like(scales)
             table = data["score_quantiles"]
             levels = [float(level) for level in table["levels"]]
             values = np.asarray(table["values"], dtype=float)
@@ -206,6 +227,10 @@ class OfflineCalibration:
             raise ValueError("calibration: missing or malformed field %s" % error) from error
         if scales.ndim != 1 or not scales.size or not np.all(np.isfinite(scales)) or np.any(scales <= 0.0):
             raise ValueError("calibration: covariance_scale must be positive finite numbers, one per step")
+        if (one_sigma.shape != scales.shape or not np.all(np.isfinite(one_sigma)) or np.any(one_sigma <= 0.0)
+                or np.any(one_sigma > MAX_ONE_SIGMA_SCALE)):
+            raise ValueError("calibration: one_sigma_scale must be numbers in (0, %g], one per step"
+                             % MAX_ONE_SIGMA_SCALE)
         if horizon is not None and scales.size < horizon:
             raise ValueError("calibration: covariance_scale has %d steps, the predictor predicts %d"
                              % (scales.size, horizon))
@@ -216,33 +241,18 @@ class OfflineCalibration:
             raise ValueError("calibration: score_quantiles lack the level(s) %s" % missing)
         n = horizon or scales.size
         quantiles = {level: values[levels.index(level)][:n] for level in QUANTILE_LEVELS}
-        return cls(scales[:n], quantiles, windows, source=str(data.get("source", "validation")))
+        return cls(scales[:n], one_sigma[:n], quantiles, windows, source=str(data.get("source", "validation")))
 
 
-def _miss_sum(scores: np.ndarray, scale: float) -> float:
-    """sum_k (mean miss_k - alpha_k) of the scores under covariance scale `scale` (decreasing in it)."""
-    return float(sum(np.mean(scores > k * k * scale) - TARGET_MISS[k] for k in LEVELS))
-
-
-def offline_scale(scores) -> float:
-    """The covariance scale at which the misses of both ellipses sum to nominal (the online
-    update's fixed point) for one step's raw scores, by bisection in log scale."""
+def offline_scales(scores) -> Tuple[float, float]:
+    """(c1, c2) of one step's raw scores: ck the nominal-coverage quantile of the scores over k^2,
+    where the k-sigma ellipse holds its nominal share (the online update's fixed point)."""
     scores = np.asarray(scores, dtype=float)
     scores = scores[np.isfinite(scores)]
-    low, high = (math.log(v) for v in OFFLINE_SEARCH)
     if scores.size == 0:
-        return 1.0
-    if _miss_sum(scores, math.exp(high)) > 0.0:
-        return math.exp(high)
-    if _miss_sum(scores, math.exp(low)) <= 0.0:
-        return math.exp(low)
-    for _ in range(60):
-        middle = 0.5 * (low + high)
-        if _miss_sum(scores, math.exp(middle)) > 0.0:
-            low = middle
-        else:
-            high = middle
-    return math.exp(high)
+        return 1.0, 1.0
+    low, high = OFFLINE_RANGE
+    return tuple(float(np.clip(np.quantile(scores, NOMINAL_COVERAGE[k]) / (k * k), low, high)) for k in LEVELS)
 
 
 def fit_offline(scores, source: str = "validation") -> OfflineCalibration:
@@ -251,7 +261,8 @@ def fit_offline(scores, source: str = "validation") -> OfflineCalibration:
     if scores.ndim != 2 or scores.shape[0] == 0:
         raise ValueError("need raw scores of shape (windows, steps), got %s" % (scores.shape,))
     horizon = scores.shape[1]
-    scales = np.array([offline_scale(scores[:, h]) for h in range(horizon)])
+    c1, c2 = np.array([offline_scales(scores[:, h]) for h in range(horizon)]).T
+    one_sigma = np.minimum(c1 / c2, MAX_ONE_SIGMA_SCALE)
     quantiles = {}
     for level in QUANTILE_LEVELS:
         column = [np.quantile(scores[np.isfinite(scores[:, h]), h], level) if np.isfinite(scores[:, h]).any()
@@ -260,10 +271,11 @@ def fit_offline(scores, source: str = "validation") -> OfflineCalibration:
     valid = np.isfinite(scores)
     counts = np.maximum(valid.sum(axis=0), 1)
 
-    def coverage(scale):
-        return {k: np.where(valid, scores <= k * k * scale, False).sum(axis=0) / counts for k in LEVELS}
-    return OfflineCalibration(scales, quantiles, int(valid.any(axis=1).sum()), coverage(np.ones(horizon)),
-                              coverage(scales), source)
+    def coverage(level_scales):
+        return {k: np.where(valid, scores <= k * k * level_scales[k], False).sum(axis=0) / counts for k in LEVELS}
+    ones = np.ones(horizon)
+    return OfflineCalibration(c2, one_sigma, quantiles, int(valid.any(axis=1).sum()), coverage({1: ones, 2: ones}),
+                              coverage({1: c2 * one_sigma, 2: c2}), source)
 
 
 def raw_scores(xy_mean, xy_cov, actual_xy) -> np.ndarray:
@@ -279,21 +291,26 @@ def raw_scores(xy_mean, xy_cov, actual_xy) -> np.ndarray:
 
 
 class _Pending:
-    """A prediction waiting for its steps to mature: the inverse raw covariances, the scales it was
-    issued with and the conformal scales under them (without the local inflation)."""
+    """A prediction waiting for its steps to mature: the inverse raw covariances, the squared radii
+    (under them) of the two sets it was issued with, and of the conformal sets (without the local
+    inflation), per step."""
 
-    __slots__ = ("stamp", "dt", "xy", "inverse", "scales", "base", "next")
+    __slots__ = ("stamp", "dt", "xy", "inverse", "issued", "base", "next")
 
-    def __init__(self, stamp: float, dt: float, xy: np.ndarray, cov: np.ndarray, scales: np.ndarray,
-                 base: np.ndarray):
+    def __init__(self, stamp: float, dt: float, xy: np.ndarray, cov: np.ndarray, issued: Dict[int, np.ndarray],
+                 base: Dict[int, np.ndarray]):
         self.stamp, self.dt = stamp, dt
         self.xy = xy.tolist()
         a, b, d = cov[:, 0, 0], 0.5 * (cov[:, 0, 1] + cov[:, 1, 0]), cov[:, 1, 1]
         det = a * d - b * b
         self.inverse = np.column_stack([d / det, -b / det, a / det]).tolist()
-        self.scales = scales.tolist()
-        self.base = base.tolist()
+        self.issued = np.column_stack([k * k * issued[k] for k in LEVELS]).tolist()
+        self.base = np.column_stack([k * k * base[k] for k in LEVELS]).tolist()
         self.next = 0
+
+    @property
+    def steps(self) -> int:
+        return len(self.xy)
 
     def target(self) -> float:
         return self.stamp + self.dt * (self.next + 1)
@@ -316,9 +333,9 @@ class OnlineRecalibrator:
             raise ValueError("the offline calibration has %d steps, the predictor predicts %d"
                              % (self.offline.horizon, self.horizon))
         low, high = settings.scale_bounds
-        self._start = np.asarray(self.offline.scales[:self.horizon], dtype=float)
-        self._log_low = (np.log(self._start) + math.log(low)).tolist()
-        self._log_high = (np.log(self._start) + math.log(high)).tolist()
+        self._start = {k: np.asarray(scale[:self.horizon], dtype=float) for k, scale in self.offline.level_scales.items()}
+        self._log_low = {k: (np.log(start) + math.log(low)).tolist() for k, start in self._start.items()}
+        self._log_high = {k: (np.log(start) + math.log(high)).tolist() for k, start in self._start.items()}
         self._threshold = self.offline.threshold()[:self.horizon].tolist()
         self._typical = self.offline.threshold(0.5)[:self.horizon].tolist()
         self.restarts = 0  # at clock jumps (not at `reset`)
@@ -327,7 +344,7 @@ class OnlineRecalibrator:
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
         """A new race: the offline scales, nothing pending or counted, the OOD score 0 and the flag down."""
-        self._log_scale = np.log(self._start)
+        self._log_scale = {k: np.log(start).tolist() for k, start in self._start.items()}
         self._pending = deque(maxlen=MAX_PENDING)
         self._observations = deque()
         self._newest = None
@@ -346,21 +363,28 @@ class OnlineRecalibrator:
 
     @property
     def scales(self) -> np.ndarray:
-        """(N,) the covariance scale each step's next prediction gets (the local inflation included)."""
-        return self._inflated(self.conformal_scales)
-
-    def _inflated(self, conformal: np.ndarray) -> np.ndarray:
-        """`conformal` scales times the local multiplier, at most the upper bound."""
-        if self.local_multiplier == 1.0:
-            return conformal
-        return np.minimum(conformal * self.local_multiplier, np.exp(self._log_high))
+        """(N,) the covariance scale each step's next prediction gets (the 2-sigma level's, the local
+        inflation included)."""
+        return self._inflated(self.conformal_scales())[2]
 
     @property
-    def conformal_scales(self) -> np.ndarray:
-        """(N,) the scales the conformal update tracks: `scales` without the local inflation."""
+    def one_sigma_scales(self) -> np.ndarray:
+        """(N,) the next prediction's one_sigma_scale: its 1-sigma level's scale over `scales`."""
+        inflated = self._inflated(self.conformal_scales())
+        return np.minimum(inflated[1] / inflated[2], MAX_ONE_SIGMA_SCALE)
+
+    def _inflated(self, conformal: Dict[int, np.ndarray]) -> Dict[int, np.ndarray]:
+        """Each level's `conformal` scales times the local multiplier, at most its upper bound."""
+        if self.local_multiplier == 1.0:
+            return conformal
+        return {k: np.minimum(scale * self.local_multiplier, np.exp(self._log_high[k])) for k, scale in conformal.items()}
+
+    def conformal_scales(self) -> Dict[int, np.ndarray]:
+        """{k: (N,)} the scales the conformal update tracks per level, relative to the raw covariance
+        (without the local inflation)."""
         if self.settings.mode == "none":
-            return np.ones(self.horizon)
-        return np.exp(self._log_scale)
+            return {k: np.ones(self.horizon) for k in LEVELS}
+        return {k: np.exp(log_scale) for k, log_scale in self._log_scale.items()}
 
     def coverage(self) -> Dict[int, np.ndarray]:
         """{k: (N,)} running coverage of the issued k-sigma ellipses this race (NaN before any matured)."""
@@ -371,7 +395,8 @@ class OnlineRecalibrator:
     def status(self) -> dict:
         """What a node's diagnostics show: mode, scales, running coverage, matured count, OOD score and flag."""
         coverage = self.coverage()
-        return {"mode": self.mode, "scales": self.scales.tolist(), "matured": self.matured.tolist(),
+        return {"mode": self.mode, "scales": self.scales.tolist(), "one_sigma_scales": self.one_sigma_scales.tolist(),
+                "matured": self.matured.tolist(),
                 "coverage": {k: coverage[k].tolist() for k in LEVELS}, "unscored": self.unscored,
                 "ood_score": self.ood_score, "ood_flag": self.ood_flag, "restarts": self.restarts,
                 "local_multiplier": self.local_multiplier,
@@ -394,24 +419,28 @@ class OnlineRecalibrator:
 
     # ------------------------------------------------------------------ predictions
     def calibrate(self, distribution: TrajectoryDistribution) -> TrajectoryDistribution:
-        """The distribution with every step's covariances multiplied by its scale, the scales and
-        the OOD score and flag; a finite prediction is kept to be scored when it matures."""
+        """The distribution with every step's covariances multiplied by its (2-sigma level's) scale,
+        the scales, the one-sigma scales and the OOD score and flag; a finite prediction is kept to
+        be scored when it matures."""
         stamp = float(distribution.stamp)
         self._clock(stamp)
         self._update_ood(stamp)
         self._update_local(stamp)
         n = min(self.horizon, distribution.horizon)
-        conformal = self.conformal_scales
-        scales = np.ones(distribution.horizon)
-        scales[:n] = self._inflated(conformal)[:n]
+        conformal = self.conformal_scales()
+        inflated = self._inflated(conformal)
+        scales, one_sigma = np.ones(distribution.horizon), np.ones(distribution.horizon)
+        scales[:n] = inflated[2][:n]
+        one_sigma[:n] = np.minimum(inflated[1][:n] / inflated[2][:n], MAX_ONE_SIGMA_SCALE)
+        issued = {1: scales[:n] * one_sigma[:n], 2: scales[:n]}
         xy_cov = np.asarray(distribution.xy_cov, dtype=float)
         if np.all(np.isfinite(xy_cov)) and np.all(np.isfinite(distribution.xy_mean)):
             self._pending.append(_Pending(stamp, float(distribution.dt), np.asarray(distribution.xy_mean, float)[:n],
-                                          xy_cov[:n], scales[:n], conformal[:n]))
+                                          xy_cov[:n], issued, {k: conformal[k][:n] for k in LEVELS}))
         return replace(distribution, xy_cov=xy_cov * scales[:, None, None],
                        frenet_cov=np.asarray(distribution.frenet_cov, dtype=float) * scales[:, None, None],
-                       covariance_scale=scales, ood_score=self.ood_score, ood_flag=self.ood_flag,
-                       calibration=self.mode)
+                       covariance_scale=scales, one_sigma_scale=one_sigma, ood_score=self.ood_score,
+                       ood_flag=self.ood_flag, calibration=self.mode)
 
     # ------------------------------------------------------------------ observations
     def observe(self, stamp: float, xy: Sequence[float]) -> int:
@@ -435,11 +464,11 @@ class OnlineRecalibrator:
             observations.popleft()
         scored = 0
         for pending in self._pending:
-            while pending.next < len(pending.scales) and pending.target() <= stamp:
+            while pending.next < pending.steps and pending.target() <= stamp:
                 scored += self._mature(pending)
                 pending.next += 1
         # predictions come in stamp order, so the finished ones are at the front
-        while self._pending and self._pending[0].next >= len(self._pending[0].scales):
+        while self._pending and self._pending[0].next >= self._pending[0].steps:
             self._pending.popleft()
         return scored
 
@@ -472,15 +501,16 @@ class OnlineRecalibrator:
         if not math.isfinite(score):
             self.unscored += 1
             return 0
-        issued, base = pending.scales[step], pending.base[step]
+        issued, base = pending.issued[step], pending.base[step]
         self.matured[step] += 1
-        signal = 0.0
-        for k in LEVELS:
-            self.inside[k][step] += score <= k * k * issued
-            signal += (score > k * k * base) - TARGET_MISS[k]
-        if self.settings.mode == "online":
-            self._log_scale[step] = min(max(self._log_scale[step] + self.settings.step_size * signal,
-                                            self._log_low[step]), self._log_high[step])
+        online = self.settings.mode == "online"
+        for index, k in enumerate(LEVELS):
+            self.inside[k][step] += score <= issued[index]
+            if online:
+                log_scale = self._log_scale[k]
+                signal = (score > base[index]) - TARGET_MISS[k]
+                log_scale[step] = min(max(log_scale[step] + self.settings.step_size * signal,
+                                          self._log_low[k][step]), self._log_high[k][step])
         self._recent.append((target, score > self._threshold[step]))
         if self.settings.mode == "online" and self.settings.local_window > 0.0 and step < self.settings.local_steps:
             self._short.append((target, score / self._typical[step]))

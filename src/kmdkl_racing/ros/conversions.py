@@ -20,7 +20,7 @@ from ..estimation.estimate import EstimatedState
 from ..vehicle_state import CarState
 from ..laps import LapRecord
 from ..msg import Collision, LapTime, TrajectoryPrediction, VehicleCommand, VehicleState
-from ..trajectory import TrajectoryDistribution
+from ..trajectory import MAX_ONE_SIGMA_SCALE, TrajectoryDistribution
 from ..track import wrap_angle
 from .markers import yaw_quaternion
 
@@ -136,6 +136,7 @@ def prediction_to_msg(distribution: TrajectoryDistribution, frame_id: str) -> Tr
     if distribution.covariance_scale is not None:
         msg.calibration = distribution.calibration
         msg.covariance_scale = [float(v) for v in np.asarray(distribution.covariance_scale, dtype=float)]
+        msg.one_sigma_scale = [float(v) for v in distribution.one_sigma_scales()]
     msg.ood_score = NOT_SCORED if distribution.ood_score is None else float(distribution.ood_score)
     msg.out_of_distribution = bool(distribution.ood_flag)
     return msg
@@ -166,13 +167,19 @@ def prediction_from_msg(msg: TrajectoryPrediction) -> TrajectoryDistribution:
     scale = np.array(getattr(msg, "covariance_scale", ()), dtype=float)
     if scale.size not in (0, n):
         raise InvalidMessage("TrajectoryPrediction covariance_scale has %d steps, s has %d" % (scale.size, n))
+    one_sigma = np.array(getattr(msg, "one_sigma_scale", ()), dtype=float)
+    if one_sigma.size not in (0, n):
+        raise InvalidMessage("TrajectoryPrediction one_sigma_scale has %d steps, s has %d" % (one_sigma.size, n))
     ood_score = float(getattr(msg, "ood_score", NOT_SCORED))
-    finite("TrajectoryPrediction calibration", float(np.sum(scale)), ood_score)
+    finite("TrajectoryPrediction calibration", float(np.sum(scale)), float(np.sum(one_sigma)), ood_score)
     if np.any(scale <= 0.0) or not (ood_score == NOT_SCORED or 0.0 <= ood_score <= 1.0):
         raise InvalidMessage("TrajectoryPrediction has a covariance_scale <= 0 or an ood_score outside [0, 1]")
+    if np.any(one_sigma <= 0.0) or np.any(one_sigma > MAX_ONE_SIGMA_SCALE):
+        raise InvalidMessage("TrajectoryPrediction has a one_sigma_scale outside (0, %g]" % MAX_ONE_SIGMA_SCALE)
     return TrajectoryDistribution(msg.predictor, msg.header.stamp.to_sec(), float(msg.dt), mean, frenet_cov, xy,
                                   np.array(msg.psi, dtype=float), xy_cov, float(msg.computation_time),
                                   covariance_scale=scale if scale.size else None,
+                                  one_sigma_scale=one_sigma if one_sigma.size else None,
                                   ood_score=None if ood_score == NOT_SCORED else ood_score,
                                   ood_flag=bool(getattr(msg, "out_of_distribution", False)),
                                   calibration=(getattr(msg, "calibration", "") or "none") if scale.size else "none")

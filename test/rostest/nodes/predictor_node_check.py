@@ -90,6 +90,8 @@ class PredictorNode(unittest.TestCase):
             self.assertEqual(message.calibration, "online")
             self.assertEqual(len(message.covariance_scale), 12)
             self.assertTrue(all(v > 0.0 for v in message.covariance_scale))
+            self.assertEqual(len(message.one_sigma_scale), 12)
+            self.assertTrue(all(0.0 < v <= 4.0 for v in message.one_sigma_scale))
             self.assertTrue(0.0 <= message.ood_score <= 1.0, message.ood_score)
         # the recalibrator scores the matured steps against the opponent states the node receives
         matured = [s for _, s in self.diagnostics.matching("prediction")

@@ -111,6 +111,8 @@ class SimulatedRace(unittest.TestCase):
             self.assertEqual(message.calibration, "online")
             self.assertEqual(len(message.covariance_scale), len(message.s))
             self.assertTrue(all(v > 0.0 for v in message.covariance_scale))
+            self.assertEqual(len(message.one_sigma_scale), len(message.s))
+            self.assertTrue(all(0.0 < v <= 4.0 for v in message.one_sigma_scale))
             self.assertTrue(0.0 <= message.ood_score <= 1.0, message.ood_score)
         # and the scales moved during the lap: the recalibrator was fed the opponent's states
         self.assertTrue(any(list(m.covariance_scale) != list(kmdkl[0].covariance_scale) for m in kmdkl),
