@@ -28,7 +28,7 @@ predictor, c = 4, is corrected from c = 1 in about 50 matured predictions, 5 s a
 test/prediction/test_calibration.py). A scale per level, because the scores are heavier-tailed
 than a chi-square(2) (in the committed closed-loop races KM-DKL's step-12 q86 / q39 ratio is 7.6
 where a Gaussian's is 4.0): one scale per step can put at most the sum of the two levels'
-misses at nominal (it did: 0.45 / 0.79 at step 12, results/ at 0afbcf4). As in Gibbs & Candes'
+misses at nominal (it did: 0.45 / 0.79 at step 12, results/soft_line/ at 0afbcf4). As in Gibbs & Candes'
 Prop. 1, for any sequence of outcomes and as long as the bounds do not clip,
 |(1/T) sum_t (miss_k,t - alpha_k)| <= (log(high / low) + gamma) / (gamma T) for each level: the
 running coverage of both ellipses converges to nominal whatever the world does. The bounds
