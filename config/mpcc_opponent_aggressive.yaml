@@ -34,7 +34,6 @@ blocking:
   range: 3.5            # m
 solver:
   backend: ipopt
-  hessian: exact       # or gauss_newton (convex, no constraint curvature)
   compile: true
   compiler: gcc
   compiler_flags: [-O1]

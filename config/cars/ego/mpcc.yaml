@@ -36,7 +36,6 @@ blocking:
   range: 3.5
 solver:
   backend: ipopt        # or fatrop
-  hessian: exact       # or gauss_newton (convex, no constraint curvature)
   compile: true
   compiler: gcc
   compiler_flags: [-O1]

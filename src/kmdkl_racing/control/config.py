@@ -16,7 +16,6 @@ from ..errors import InputError
 
 ROLES = ("ego", "opponent")
 BACKENDS = ("ipopt", "fatrop")
-HESSIANS = ("exact", "gauss_newton")
 
 
 @dataclass(frozen=True)
@@ -97,10 +96,7 @@ class BlockingConfig:
 class SolverConfig:
     """Solver back-end and its limits.
 
-    backend: ipopt (default) or fatrop. hessian: exact (the Lagrangian's) or gauss_newton (the
-        cost's least-squares terms' J^T W J and its quadratic terms, no constraint curvature:
-        positive semi-definite, so the solver needs no inertia correction; the same optimum,
-        other steps; `problem.MPCCProblem`). compile: generate C code for the NLP functions and
+    backend: ipopt (default) or fatrop. compile: generate C code for the NLP functions and
     compile it with `compiler` and `compiler_flags` (cached, see `control.cache`).
     max_iter: iteration cap per solve; max_wall_time: time cap per solve (s; Ipopt only).
     objective_scale: factor on every weight inside the NLP. The DESIGN weights make the
@@ -120,7 +116,6 @@ class SolverConfig:
     """
 
     backend: str
-    hessian: str
     compile: bool
     compiler: str
     compiler_flags: Tuple[str, ...]
@@ -228,8 +223,6 @@ class MPCCConfig:
             fail("role must be one of %s, got %r" % (ROLES, self.role))
         if self.solver.backend not in BACKENDS:
             fail("solver.backend must be one of %s, got %r" % (BACKENDS, self.solver.backend))
-        if self.solver.hessian not in HESSIANS:
-            fail("solver.hessian must be one of %s, got %r" % (HESSIANS, self.solver.hessian))
         positive = {"horizon": self.horizon, "dt": self.dt, "substeps": self.substeps,
                     "speed_limit": self.speed_limit, "obstacle.disks": self.obstacle.disks,
                     "solver.max_wall_time": self.solver.max_wall_time, "solver.tol": self.solver.tol,
@@ -287,5 +280,5 @@ class MPCCConfig:
     def structure_key(self) -> Dict[str, Any]:
         """The settings that change the generated solver (the rest are run-time numbers)."""
         return {"horizon": self.horizon, "dt": self.dt, "substeps": self.substeps,
-                "disks": self.obstacle.disks, "backend": self.solver.backend, "hessian": self.solver.hessian,
+                "disks": self.obstacle.disks, "backend": self.solver.backend,
                 "compiler": self.solver.compiler, "compiler_flags": list(self.solver.compiler_flags)}

@@ -35,12 +35,6 @@ Derivatives are assembled from per-stage SX functions (value, Jacobian, gradient
 Hessian of the stage Lagrangian) instead of differentiating the whole NLP at once: the
 generated C code holds each stage function once instead of N expanded copies, which
 cuts the compile time several-fold at the same evaluation cost.
-
-The Gauss-Newton Hessian (`solver.hessian: gauss_newton`) replaces the stage Lagrangian's by
-lam_f (2 sum_i w_i grad(r_i) grad(r_i)' + the Hessian of the cost's quadratic terms), r_i the
-least-squares residuals (contouring, lag, blocking): positive semi-definite, so the interior
-point needs no inertia correction, and the dynamics' and the ellipses' curvature is left out.
-It changes the steps, not the optimum.
 """
 import math
 from typing import Dict, List, Tuple
@@ -76,11 +70,6 @@ class Layout:
 
     def __getitem__(self, name: str) -> slice:
         return self.slices[name]
-
-
-def _sum(terms):
-    """terms[0] + terms[1] + ... added left to right, as an inline sum is (the same expression)."""
-    return sum(terms[1:], terms[0])
 
 
 def stage_kind(k: int, horizon: int) -> str:
@@ -175,9 +164,7 @@ class MPCCProblem:
 
     # ------------------------------------------------------------------ stage functions
     def _stage_expressions(self, kind: str, z, q):
-        """(next state part, constraint rows, cost, least squares, quadratic) of one stage of `kind`
-        (SX expressions): cost = sum_i w_i r_i^2 over least squares [(w_i, r_i)] + quadratic, the
-        terms quadratic or linear in z."""
+        """(next state part, constraint rows, cost) of one stage of `kind` (SX expressions)."""
         dt = self.dt
         x = z[:NS]
         weights = dict(zip(WEIGHT_NAMES, ca.vertsplit(q[:len(WEIGHT_NAMES)])))
@@ -190,7 +177,6 @@ class MPCCProblem:
             cost += (weights["force"] * control[0] ** 2 + weights["steering"] * control[1] ** 2
                      + weights["force_rate"] * change[0] ** 2 + weights["steering_rate"] * change[1] ** 2
                      - weights["progress"] * dt * rate)
-        inputs_cost = cost
 
         track_slack, obstacle_slack = z[-2], z[-1]
         bound = q[len(WEIGHT_NAMES)]
@@ -210,40 +196,34 @@ class MPCCProblem:
             # an inactive row reads -1 - xi <= 0: strictly satisfied, so it does not
             # duplicate the bound xi >= 0 (degenerate multipliers stall the dual iterates)
             rows.append(here["obstacle_active"] * (2.0 - distance) - 1.0 - obstacle_slack)
-        least_squares = [(weights["contouring"], contouring), (weights["lag"], lag),
-                         (here["block_weight"], contouring - here["block_e_lat"])]
-        slack_terms = [weights["track_slack_linear"] * track_slack, weights["track_slack_quadratic"] * track_slack ** 2,
-                       weights["obstacle_slack_linear"] * obstacle_slack,
-                       weights["obstacle_slack_quadratic"] * obstacle_slack ** 2]
-        terms = [weight * residual ** 2 for weight, residual in least_squares] + slack_terms
-        cost += _sum(terms)
-        return next_state, ca.vertcat(*rows), cost, least_squares, inputs_cost + _sum(slack_terms)
+        cost += (weights["contouring"] * contouring ** 2 + weights["lag"] * lag ** 2
+                 + here["block_weight"] * (contouring - here["block_e_lat"]) ** 2
+                 + weights["track_slack_linear"] * track_slack
+                 + weights["track_slack_quadratic"] * track_slack ** 2
+                 + weights["obstacle_slack_linear"] * obstacle_slack
+                 + weights["obstacle_slack_quadratic"] * obstacle_slack ** 2)
+        return next_state, ca.vertcat(*rows), cost
 
     def _stage_functions(self, kind: str) -> Dict[str, ca.Function]:
-        """value, jacobian, gradient, hessian and gauss_newton Functions of one stage of `kind`.
+        """value, jacobian, gradient and hessian Functions of one stage of `kind`.
 
         The stage Lagrangian is lam_f cost - lam_next' next + lam_rows' rows: the gap
         closing rows x_{k+1} - next are linear in x_{k+1}, so all curvature is in z_k.
         """
         z = ca.SX.sym("z", len(stage_variable_names(kind)))
         q = ca.SX.sym("q", len(WEIGHT_NAMES) + 1 + len(STAGE_PARAMETERS))
-        next_state, rows, cost, least_squares, quadratic = self._stage_expressions(kind, z, q)
+        next_state, rows, cost = self._stage_expressions(kind, z, q)
         lam_f = ca.SX.sym("lam_f")
         lam_next = ca.SX.sym("lam_next", next_state.numel())
         lam_rows = ca.SX.sym("lam_rows", rows.numel())
         lagrangian = lam_f * cost - ca.dot(lam_next, next_state) + ca.dot(lam_rows, rows)
         hessian, _ = ca.hessian(lagrangian, z)
-        gauss_newton, _ = ca.hessian(quadratic, z)
-        for weight, residual in least_squares:
-            direction = ca.gradient(residual, z)
-            gauss_newton += 2.0 * weight * ca.mtimes(direction, direction.T)
         name = "mpcc_%s" % kind
         return {
             "value": ca.Function(name, [z, q], [next_state, rows, cost]),
             "jacobian": ca.Function(name + "_jac", [z, q], [ca.jacobian(next_state, z), ca.jacobian(rows, z)]),
             "gradient": ca.Function(name + "_grad", [z, q], [ca.gradient(cost, z)]),
             "hessian": ca.Function(name + "_hess", [z, q, lam_f, lam_next, lam_rows], [hessian]),
-            "gauss_newton": ca.Function(name + "_gn_hess", [z, q, lam_f], [lam_f * gauss_newton]),
         }
 
     # ------------------------------------------------------------------ the NLP
@@ -258,7 +238,7 @@ class MPCCProblem:
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", self.n_constraints)
         par = self.parameters
-        cost, rows, gradients, jacobian_rows, hessians, gauss_newtons = 0, [], [], [], [], []
+        cost, rows, gradients, jacobian_rows, hessians = 0, [], [], [], []
         row = 0
         for k in range(n + 1):
             functions = self._stage[stage_kind(k, n)]
@@ -289,33 +269,29 @@ class MPCCProblem:
             after = self.n_variables - start - width
             jacobian_rows.append(ca.horzcat(ca.MX(block.size1(), start), block, ca.MX(block.size1(), after)))
             hessians.append(functions["hessian"](z, q, lam_f, lam_next, lam_rows))
-            gauss_newtons.append(functions["gauss_newton"](z, q, lam_f))
         g = ca.vertcat(*rows)
         jacobian = ca.vertcat(*jacobian_rows)
+        hessian = ca.diagcat(*hessians)
         gradient = ca.vertcat(*gradients)
         self.nlp = {"x": w, "p": p, "f": cost, "g": g}
         self._functions = {
             "jac_g": ca.Function("nlp_jac_g", [w, p], [g, jacobian], ["x", "p"], ["g", "jac_g_x"]),
             "grad_f_ipopt": ca.Function("nlp_grad_f", [w, p], [cost, gradient], ["x", "p"], ["f", "grad_f_x"]),
             "grad_f_fatrop": ca.Function("nlp_grad_f", [w, p], [gradient], ["x", "p"], ["grad_f_x"]),
+            "hess_ipopt": ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [ca.triu(hessian)],
+                                      ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+            "hess_fatrop": ca.Function("nlp_hess_l", [w, p, lam_f, lam_g],
+                                       [lam_f * gradient + ca.mtimes(jacobian.T, lam_g), hessian],
+                                       ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"]),
         }
-        for name, blocks in (("exact", hessians), ("gauss_newton", gauss_newtons)):
-            hessian = ca.diagcat(*blocks)
-            self._functions["hess_ipopt_%s" % name] = ca.Function(
-                "nlp_hess_l", [w, p, lam_f, lam_g], [ca.triu(hessian)], ["x", "p", "lam_f", "lam_g"],
-                ["triu_hess_gamma_x_x"])
-            self._functions["hess_fatrop_%s" % name] = ca.Function(
-                "nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * gradient + ca.mtimes(jacobian.T, lam_g), hessian],
-                ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"])
         self.constraints = ca.Function("mpcc_constraints", [w, p], [g]).expand()
         self.lbg, self.ubg = self._constraint_bounds()
 
-    def derivative_functions(self, backend: str, hessian: str = "exact") -> Dict[str, ca.Function]:
-        """{"nlp_jac_g", "nlp_grad_f", "nlp_hess_l"} in the signatures `backend` calls, with the
-        `hessian` (exact or gauss_newton) of the Lagrangian."""
+    def derivative_functions(self, backend: str) -> Dict[str, ca.Function]:
+        """{"nlp_jac_g", "nlp_grad_f", "nlp_hess_l"} in the signatures `backend` calls."""
         return {"nlp_jac_g": self._functions["jac_g"],
                 "nlp_grad_f": self._functions["grad_f_%s" % backend],
-                "nlp_hess_l": self._functions["hess_%s_%s" % (backend, hessian)]}
+                "nlp_hess_l": self._functions["hess_%s" % backend]}
 
     def _constraint_bounds(self) -> Tuple[np.ndarray, np.ndarray]:
         lower = np.zeros(self.n_constraints)

@@ -98,7 +98,6 @@ def structure_description(problem: MPCCProblem, config: SolverConfig) -> Dict:
         "python": "%d.%d" % sys.version_info[:2],
         "machine": platform.machine(),
         "backend": config.backend,
-        "hessian": config.hessian,
         "compiler": config.compiler,
         "compiler_flags": list(config.compiler_flags),
         "horizon": problem.horizon,
@@ -124,7 +123,7 @@ def build_solvers(problem: MPCCProblem, config: SolverConfig) -> Tuple[ca.Functi
     if not ca.has_nlpsol(backend):
         raise DependencyError("casadi %s has no %r NLP solver plugin (solver.backend of the MPCC config): "
                               "use backend: ipopt, or a casadi build that ships %s" % (ca.__version__, backend, backend))
-    derivatives = problem.derivative_functions(backend, config.hessian)
+    derivatives = problem.derivative_functions(backend)
     if not config.compile:
         extra = {}
         if backend == "ipopt":
