@@ -62,6 +62,7 @@ from ..vehicle_state import EV, OV
 from ..sim.collision import footprint_contact
 from ..sim.overtake import OvertakeDetector
 from ..sim.world import World, WorldConfig
+from .scoring import logged_one_sigma_scales
 from .realism import (RaceSenses, SimulationProfile, cav_view, drawn_driver, drawn_plant, exchange_checks,
                       observer_configs, profile_named, profiles_from_dict, realism_summary)
 
@@ -515,7 +516,7 @@ def prediction_scores(track: Track, log: Dict[str, np.ndarray], dt: float, statu
     mean = np.asarray(log["pred_xy_mean"], dtype=float)[scored]
     cov = np.asarray(log["pred_xy_cov"], dtype=float)[scored]
     scale = np.asarray(log["pred_covariance_scale"], dtype=float)[scored]
-    one_sigma = np.asarray(log["pred_one_sigma_scale"], dtype=float)[scored] if "pred_one_sigma_scale" in log else 1.0
+    one_sigma = logged_one_sigma_scales(log, scored)
     horizon = mean.shape[1]
     times = t[:, None] + dt * np.arange(1, horizon + 1)[None, :]
     truth_t, truth = log["t"], log["ov_state"]

@@ -36,6 +36,14 @@ def blocking_of(result: dict, policy: str) -> Tuple[float, float]:
     return float(blocking.weight), float(blocking.range)
 
 
+def logged_one_sigma_scales(log: Dict[str, np.ndarray], rows):
+    """The one-sigma scales of the logged predictions `rows` (`metrics.inside_sets`); a log written
+    before the per-level scales has none: 1, its 1-sigma set is the plain ellipse."""
+    if "pred_one_sigma_scale" not in log:
+        return 1.0
+    return np.asarray(log["pred_one_sigma_scale"], dtype=float)[rows]
+
+
 def band_mask(gap: np.ndarray, proximity: Sequence[float], blocking: Optional[Tuple[float, float]] = None):
     """proximity[0] <= gap <= proximity[1], and, given `blocking` (weight, range), the term active."""
     inside = (gap >= proximity[0]) & (gap <= proximity[1])
@@ -91,9 +99,7 @@ def analyse_race(track: Track, log: Dict[str, np.ndarray], dt: float, start_s: f
     lon, lat = metrics.last_step_errors(track, mean_frenet[:, -1], actual[:, -1])
     nll = metrics.gaussian_nll(xy_mean[:, -1], xy_cov[:, -1], actual_xy[:, -1])
     distance = metrics.mahalanobis_squared(xy_mean, xy_cov, actual_xy)
-    # logs written before the per-level scales have none: their 1-sigma set is the plain ellipse
-    one_sigma = log["pred_one_sigma_scale"][scored] if "pred_one_sigma_scale" in log else 1.0
-    inside = metrics.inside_sets(distance, one_sigma)
+    inside = metrics.inside_sets(distance, logged_one_sigma_scales(log, scored))
     result.update(
         scored=int(scored.sum()), stand_ins=int(np.sum(log["pred_fallback"][scored])), band=int(in_band.sum()),
         mse_lon=float(np.mean(lon[in_band] ** 2)) if in_band.any() else float("nan"),

@@ -430,9 +430,9 @@ def read_state_streams(paths: Sequence[str], ev_topic: str, ov_topic: str, reade
 class PredictionStream:
     """The `kmdkl_racing/TrajectoryPrediction` messages of one topic (a predictor's output), as
     arrays named like the race log's `pred_*`. Messages recorded before the calibration fields
-    existed read as not recalibrated (scale 1, OOD score -1), those before the one-sigma scale as
-one-sigma scale 1; messages whose per-step fields
-    disagree in length, or with a horizon other than the first message's, are counted, not used."""
+    existed read as not recalibrated (scale 1, OOD score -1), those before the one-sigma scale
+    with one-sigma scale 1; messages whose per-step fields disagree in length, or with a horizon
+    other than the first message's, are counted, not used."""
 
     stamps: List[float] = field(default_factory=list)
     rows: Dict[str, list] = field(default_factory=dict)

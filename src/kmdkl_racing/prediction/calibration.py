@@ -365,13 +365,18 @@ class OnlineRecalibrator:
     def scales(self) -> np.ndarray:
         """(N,) the covariance scale each step's next prediction gets (the 2-sigma level's, the local
         inflation included)."""
-        return self._inflated(self.conformal_scales())[2]
+        return self._issued(self.conformal_scales())[0]
 
     @property
     def one_sigma_scales(self) -> np.ndarray:
         """(N,) the next prediction's one_sigma_scale: its 1-sigma level's scale over `scales`."""
-        inflated = self._inflated(self.conformal_scales())
-        return np.minimum(inflated[1] / inflated[2], MAX_ONE_SIGMA_SCALE)
+        return self._issued(self.conformal_scales())[1]
+
+    def _issued(self, conformal: Dict[int, np.ndarray]) -> Tuple[np.ndarray, np.ndarray]:
+        """(scales, one-sigma scales) (N,) a prediction is issued with, from the `conformal` ones:
+        the 2-sigma level's inflated scale and the 1-sigma level's over it, at most MAX_ONE_SIGMA_SCALE."""
+        inflated = self._inflated(conformal)
+        return inflated[2], np.minimum(inflated[1] / inflated[2], MAX_ONE_SIGMA_SCALE)
 
     def _inflated(self, conformal: Dict[int, np.ndarray]) -> Dict[int, np.ndarray]:
         """Each level's `conformal` scales times the local multiplier, at most its upper bound."""
@@ -428,10 +433,8 @@ class OnlineRecalibrator:
         self._update_local(stamp)
         n = min(self.horizon, distribution.horizon)
         conformal = self.conformal_scales()
-        inflated = self._inflated(conformal)
         scales, one_sigma = np.ones(distribution.horizon), np.ones(distribution.horizon)
-        scales[:n] = inflated[2][:n]
-        one_sigma[:n] = np.minimum(inflated[1][:n] / inflated[2][:n], MAX_ONE_SIGMA_SCALE)
+        scales[:n], one_sigma[:n] = (values[:n] for values in self._issued(conformal))
         issued = {1: scales[:n] * one_sigma[:n], 2: scales[:n]}
         xy_cov = np.asarray(distribution.xy_cov, dtype=float)
         if np.all(np.isfinite(xy_cov)) and np.all(np.isfinite(distribution.xy_mean)):
