@@ -10,15 +10,21 @@ activation distance; the share of such solves is printed too, with the OV's figu
 solver's compile-or-load time and the machine's load average (the figures are wall time
 on a shared machine: compare runs made under similar load).
 
-A candidate (another --backend, or solver settings changed with --set, in the EV's and the
-OV's YAML alike) is raced beside the shipped reference in the same run, race by race on the
-same seeds, so both see the same load: the table shows both and the candidate's ratios.
+The candidate (the shipped MPCC, or another --backend and solver settings changed with --set, in
+the EV's and the OV's YAML alike) is raced beside the Ipopt reference (the shipped YAMLs with
+backend ipopt and its 40-iteration cap) in the same run, race by race on the same seeds, so
+both see the same load: the table shows both and the candidate's ratios.
 --profile realistic races on the drawn plants (model mismatch), the shipped one on the nominal car.
+--agreement repeats each of the candidate EV's solves with a converged Ipopt solve of the same
+problem (same state, other car's distribution and stamp; to tolerance 1e-6 within 200 iterations, warm-started
+from its own previous answer) and prints how far the candidate's commands and plans are from it
+(the solve times are those of the candidate alone; the load is higher, so time such runs apart).
 
-    python bench/mpcc.py                 # the shipped MPCC
+    python bench/mpcc.py                 # the shipped MPCC beside the Ipopt reference
     python bench/mpcc.py --json          # one JSON object: p50_ms, p99_ms, max_ms, success_rate, ...
     python bench/mpcc.py --set solver.warm_start_mu=1e-3 --set solver.max_iter=20
     python bench/mpcc.py --backend fatrop --steps 600 --profile realistic
+    python bench/mpcc.py --agreement     # and how far its plans are from converged ones
 """
 import argparse
 import json
@@ -26,7 +32,9 @@ import os
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import yaml
@@ -41,6 +49,62 @@ from kmdkl_racing.track import Track
 from kmdkl_racing.vehicle import VehicleParams
 
 RACE_SECONDS = 20.0  # s of simulated race per seed (400 control ticks at 20 Hz)
+REFERENCE = ("ipopt", [("solver.max_iter", 40)])  # backend and settings of the Ipopt reference
+CONVERGED_ITERATIONS = 200  # the agreement reference: Ipopt run to its tolerance
+CONVERGED_WALL_TIME = 1.0   # s
+CONVERGED_TOLERANCE = 1.0e-6  # and no "acceptable" early stop
+
+
+class Agreement:
+    """How far one EV controller's answers are from a converged Ipopt solve of the same problem.
+
+    `observe` is called after each solve of the watched controller with what it was given; the
+    reference controller follows the same states (reset when the clock goes back: a new race)
+    with its own warm start, so each comparison is of two answers to one NLP.
+    """
+
+    def __init__(self, track: Track, params: VehicleParams, watched: MPCCConfig):
+        self.watched = watched
+        converged = replace(watched.solver, backend="ipopt", max_iter=CONVERGED_ITERATIONS,
+                            max_wall_time=CONVERGED_WALL_TIME, tol=CONVERGED_TOLERANCE, acceptable_iter=0)
+        self.reference = MPCCController(track, params, replace(watched, solver=converged))
+        self.last_stamp = float("inf")
+        self.rows = []
+        self.skipped = 0
+
+    def observe(self, state, opponent, stamp: float, result) -> None:
+        if stamp < self.last_stamp:
+            self.reference.reset()
+        self.last_stamp = stamp
+        reference = self.reference.solve(state, opponent=opponent, stamp=stamp)
+        if not (reference.ok and result.ok):
+            self.skipped += 1
+            return
+        command = np.abs(result.command - reference.command)
+        plan = np.hypot(*(result.plan_states[:, :2] - reference.plan_states[:, :2]).T)
+        self.rows.append((command[0], command[1], float(plan.max())))
+
+    def report(self) -> dict:
+        rows = np.asarray(self.rows, dtype=float).reshape(-1, 3)
+        figures = {"n": int(rows.shape[0]), "skipped": self.skipped}
+        for column, name in enumerate(("force_n", "steering_rad", "plan_xy_m")):
+            values = rows[:, column] if rows.size else np.full(1, np.nan)
+            figures[name] = {"p50": float(np.percentile(values, 50)), "p99": float(np.percentile(values, 99)),
+                             "max": float(values.max())}
+        return figures
+
+
+def _watch(agreement: Agreement) -> None:
+    """Make the race loop report every solve of the agreement's watched controller to it."""
+    decide = Racer._decide
+
+    def decide_and_compare(controller, own, opponent, now):
+        result = decide(controller, own, opponent, now)
+        if own is not None and controller.config == agreement.watched:
+            agreement.observe(own.state, opponent, now, result)
+        return result
+
+    Racer._decide = staticmethod(decide_and_compare)
 
 
 def _percentiles(seconds, ok):
@@ -71,12 +135,13 @@ def _value(text: str):
     return value
 
 
-def _config_file(directory: Path, shipped: Path, label: str, backend: str, overrides) -> str:
-    """The path of the shipped YAML, or of a copy with another backend and the overrides."""
-    if backend == "ipopt" and not overrides:
+def _config_file(directory: Path, shipped: Path, label: str, backend: Optional[str], overrides) -> str:
+    """The path of the shipped YAML, or of a copy with another backend (None: the shipped one) and the overrides."""
+    if backend is None and not overrides:
         return str(shipped)
     data = load_yaml(shipped, "MPCC config")
-    data["solver"]["backend"] = backend
+    if backend is not None:
+        data["solver"]["backend"] = backend
     for key, value in overrides:
         _override(data, key, value)
     path = directory / label
@@ -106,9 +171,7 @@ def run(args) -> dict:
     track = Track.from_yaml(default_track_path())
     params = VehicleParams.from_yaml()
     overrides = [(key, _value(value)) for key, value in (item.split("=", 1) for item in args.set)]
-    variants = {"candidate": (args.backend, overrides)}
-    if args.backend != "ipopt" or overrides:
-        variants = {"reference": ("ipopt", []), **variants}
+    variants = {"reference": REFERENCE, "candidate": (args.backend, overrides)}
     with tempfile.TemporaryDirectory() as scratch:
         files, figures = {}, {}
         for label, (backend, changes) in variants.items():
@@ -119,7 +182,12 @@ def run(args) -> dict:
             MPCCController(track, params, ego_config)  # compiles the solver into the cache if needed
             figures[label] = {"ev_time": [], "ev_ok": [], "ov_time": [], "ov_ok": [], "near": [], "races": [],
                               "activation": ego_config.obstacle.activation_distance,
+                              "backend": ego_config.solver.backend,
                               "build_s": time.perf_counter() - started}
+        agreement = None
+        if args.agreement:
+            agreement = Agreement(track, params, MPCCConfig.from_yaml(files["candidate"][0]))
+            _watch(agreement)
         racer = Racer()
         seed = args.seed
         while len(figures["candidate"]["ev_time"]) < args.steps:
@@ -127,20 +195,21 @@ def run(args) -> dict:
                 _race_figures(racer, args, seed, *files[label], figures[label])
             seed += 1
     reports = {}
-    for label, (backend, changes) in variants.items():
+    for label, (_, changes) in variants.items():
         data = figures[label]
         report = _percentiles(data["ev_time"], data["ev_ok"])
-        report.update({"backend": backend, "settings": {key: value for key, value in changes},
+        report.update({"backend": data["backend"], "settings": {key: value for key, value in changes},
                        "ellipse_active_share": float(np.mean(data["near"])),
                        "opponent": _percentiles(data["ov_time"], data["ov_ok"]),
                        "build_or_load_s": data["build_s"], "races": data["races"]})
         reports[label] = report
     report = dict(reports["candidate"], policy=args.policy, predictor="cav", profile=args.profile,
                   load_average=list(os.getloadavg()), machine={"cpus": os.cpu_count()})
-    if "reference" in reports:
-        reference = reports["reference"]
-        report["reference"] = reference
-        report["ratio"] = {key: report[key] / reference[key] for key in ("p50_ms", "p99_ms", "max_ms", "mean_ms")}
+    if agreement is not None:
+        report["agreement"] = agreement.report()
+    reference = reports["reference"]
+    report["reference"] = reference
+    report["ratio"] = {key: report[key] / reference[key] for key in ("p50_ms", "p99_ms", "max_ms", "mean_ms")}
     return report
 
 
@@ -171,31 +240,40 @@ def print_table(report: dict) -> None:
     print("  EV ellipse constraints live in %.0f%% of the solves" % (100.0 * report["ellipse_active_share"]))
     print("  %-10s %-4s %8s %8s %8s %8s %8s %9s" % ("", "car", "p50 ms", "p95 ms", "p99 ms", "max ms", "mean ms",
                                                    "success"))
-    if "reference" in report:
-        _rows("reference", report["reference"])
-    _rows("candidate" if "reference" in report else "shipped", report)
-    if "reference" in report:
-        print("  candidate / reference (EV): " + ", ".join("%s %.2f" % (key[:-3], value)
-                                                          for key, value in report["ratio"].items()))
-        print("  reference: " + _outcomes(report["reference"]))
-    print("  %s: %s" % ("candidate" if "reference" in report else "races", _outcomes(report)))
+    _rows("reference", report["reference"])
+    _rows("candidate", report)
+    print("  candidate / reference (EV): " + ", ".join("%s %.2f" % (key[:-3], value)
+                                                      for key, value in report["ratio"].items()))
+    print("  reference: " + _outcomes(report["reference"]))
+    print("  candidate: %s" % _outcomes(report))
     verdict = ["%s %.1f %s %.0f" % (key, report[key], "<=" if report[key] <= limit else ">", limit)
                for key, limit in TARGETS]
     verdict.append("success %.1f%% %s %.1f%%" % (100.0 * report["success_rate"],
                                                ">=" if report["success_rate"] >= TARGET_SUCCESS else "<",
                                                100.0 * TARGET_SUCCESS))
     print("  targets (EV): " + ", ".join(verdict))
+    if "agreement" in report:
+        agreement = report["agreement"]
+        print("  agreement with a converged Ipopt solve of the same problem (%d EV solves, %d skipped: "
+              "either not ok):" % (agreement["n"], agreement["skipped"]))
+        for key, label in (("force_n", "command force |diff| N"), ("steering_rad", "command steering |diff| rad"),
+                           ("plan_xy_m", "plan position, largest diff over the horizon, m")):
+            print("    %-48s p50 %.3f  p99 %.3f  max %.3f" % (label, agreement[key]["p50"], agreement[key]["p99"],
+                                                            agreement[key]["max"]))
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=400, help="at least this many EV solves (default 400)")
     parser.add_argument("--policy", default="aggressive", choices=shipped_policies())
-    parser.add_argument("--backend", default="ipopt", choices=("ipopt", "fatrop"))
+    parser.add_argument("--backend", default=None, choices=("ipopt", "fatrop", "sqp"),
+                        help="the candidate's solver back end (default: the shipped YAMLs')")
     parser.add_argument("--seed", type=int, default=1, help="first race seed (default 1)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a candidate's MPCC setting, e.g. solver.max_iter=20 (repeatable; YAML values)")
     parser.add_argument("--profile", default="ideal", help="simulation profile of the races (default ideal)")
+    parser.add_argument("--agreement", action="store_true",
+                        help="compare each candidate EV solve with a converged Ipopt solve of the same problem")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     args = parser.parse_args(argv)
     if args.steps < 1:

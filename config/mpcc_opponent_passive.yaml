@@ -33,15 +33,16 @@ blocking:
   weight: 0.0  # > 0 blocks, < 0 yields, 0 neither: on (e_lat - e_lat_ev)^2 / (1 + gap)^2, EV 0..range m behind
   range: 3.5            # m
 solver:
-  backend: ipopt
+  backend: sqp          # real-time iteration over HPIPM (bench/mpcc.py); ipopt (the reference) or fatrop
   compile: true
   compiler: gcc
   compiler_flags: [-O1]
-  max_iter: 40          # iteration cap per solve
-  max_wall_time: 0.040  # s, time cap per solve (Ipopt); leaves ~10 ms of the 50 ms budget
+  max_iter: 1           # SQP iterations per solve: 1 = real-time iteration (Ipopt: 40; a solve without
+                        # multipliers, first of a race or after a fallback, takes 5)
+  max_wall_time: 0.040  # s, time cap per solve (Ipopt; the SQP checks it between iterations)
   objective_scale: 0.01 # on every weight inside the NLP (keeps the objective O(10))
-  tol: 1.0e-3
-  acceptable_tol: 0.1
+  tol: 1.0e-3           # Ipopt's tolerance; the SQP stops at a step this small
+  acceptable_tol: 0.1   # acceptable_*, warm_start_*: Ipopt only
   acceptable_iter: 1
   constraint_tolerance: 1.0e-3  # m, rad, m/s of dynamics violation a plan may have
   warm_start_push: 1.0e-2

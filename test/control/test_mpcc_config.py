@@ -27,7 +27,7 @@ def _raw(name="mpcc_ego.yaml"):
 def test_shipped_configs_load(name):
     config = MPCCConfig.from_yaml(config_path(name))
     assert config.horizon == 12 and config.dt == pytest.approx(0.1)
-    assert config.solver.backend == "ipopt"
+    assert config.solver.backend == "sqp"
 
 
 def test_shipped_configs_share_one_solver_structure():

@@ -15,7 +15,7 @@ from ..config_files import dataclass_from_dict, load_yaml
 from ..errors import InputError
 
 ROLES = ("ego", "opponent")
-BACKENDS = ("ipopt", "fatrop")
+BACKENDS = ("ipopt", "fatrop", "sqp")
 
 
 @dataclass(frozen=True)
@@ -96,14 +96,18 @@ class BlockingConfig:
 class SolverConfig:
     """Solver back-end and its limits.
 
-    backend: ipopt (default) or fatrop. compile: generate C code for the NLP functions and
-    compile it with `compiler` and `compiler_flags` (cached, see `control.cache`).
-    max_iter: iteration cap per solve; max_wall_time: time cap per solve (s; Ipopt only).
+    backend: sqp (shipped: SQP over HPIPM, see `control.sqp`), ipopt (the reference) or fatrop.
+    compile: generate C code for the NLP functions and compile it with `compiler` and
+        `compiler_flags` (cached, see `control.cache`).
+    max_iter: iteration cap per solve (sqp: SQP iterations, 1 = the real-time iteration; a solve
+        without multipliers takes at least `sqp.COLD_START_ITERATIONS`); max_wall_time: time cap
+        per solve (s; Ipopt, and the SQP between iterations; fatrop has none).
     objective_scale: factor on every weight inside the NLP. The DESIGN weights make the
         objective O(1e3..1e4); scaled to O(10) the multipliers and the interior point's
         barrier parameter and tolerances are on a sensible scale (fewer iterations).
     tol, acceptable_tol, acceptable_iter: convergence tolerances on the scaled problem; an
-        iterate within acceptable_tol for acceptable_iter iterations ends the solve.
+        iterate within acceptable_tol for acceptable_iter iterations ends the solve (Ipopt,
+        fatrop; the SQP stops when its largest step is below tol).
     constraint_tolerance: largest violation of the dynamics (m, rad, m/s) a plan may have:
         Ipopt's (acceptable) constraint violation tolerance, and the bar for using a solve
         stopped by the iteration or time cap (status "ok") instead of the fallback.

@@ -284,11 +284,21 @@ class MPCCProblem:
                                        [lam_f * gradient + ca.mtimes(jacobian.T, lam_g), hessian],
                                        ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"]),
         }
+        hessian_of_lagrangian = self._functions["hess_fatrop"]
+        self._functions["qp_data"] = ca.Function(
+            "mpcc_qp_data", [w, p, lam_g], [g, jacobian, gradient, hessian_of_lagrangian(w, p, 1.0, lam_g)[1]],
+            ["x", "p", "lam_g"], ["g", "jac_g_x", "grad_f_x", "hess_l_x_x"])
         self.constraints = ca.Function("mpcc_constraints", [w, p], [g]).expand()
+        # X_1..X_N (NX x N) of X_0 under the inputs u_0..u_{N-1} (NU x N): the gap closing done exactly
+        self.rollout = self.model.discrete.mapaccum("mpcc_rollout", n)
         self.lbg, self.ubg = self._constraint_bounds()
 
     def derivative_functions(self, backend: str) -> Dict[str, ca.Function]:
-        """{"nlp_jac_g", "nlp_grad_f", "nlp_hess_l"} in the signatures `backend` calls."""
+        """{"nlp_jac_g", "nlp_grad_f", "nlp_hess_l"} in the signatures `backend` calls; for the
+        sqp back end {"mpcc_qp_data"} (constraints, Jacobian, gradient and the Hessian of the
+        Lagrangian with a unit cost multiplier, in one call)."""
+        if backend == "sqp":
+            return {"mpcc_qp_data": self._functions["qp_data"]}
         return {"nlp_jac_g": self._functions["jac_g"],
                 "nlp_grad_f": self._functions["grad_f_%s" % backend],
                 "nlp_hess_l": self._functions["hess_%s" % backend]}

@@ -25,8 +25,10 @@ from . import problem as problem_module
 from .cache import load_compiled
 from .config import WEIGHT_NAMES, SolverConfig
 from .problem import MPCCProblem
+from .sqp import SQPSolver
 
 LIBRARY_NAME = "mpcc_nlp"
+SQP_FUNCTIONS = ("mpcc_qp_data", "mpcc_constraints", "mpcc_rollout")  # what the sqp back end loads from the library
 # The functions an nlpsol loads from a compiled library (what generate_dependencies emits).
 NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
 
@@ -120,6 +122,8 @@ def build_solvers(problem: MPCCProblem, config: SolverConfig) -> Tuple[ca.Functi
     NLP itself: slower, same answers.)
     """
     backend = config.backend
+    if backend == "sqp":
+        return _build_sqp(problem, config)
     if not ca.has_nlpsol(backend):
         raise DependencyError("casadi %s has no %r NLP solver plugin (solver.backend of the MPCC config): "
                               "use backend: ipopt, or a casadi build that ships %s" % (ca.__version__, backend, backend))
@@ -145,5 +149,34 @@ def build_solvers(problem: MPCCProblem, config: SolverConfig) -> Tuple[ca.Functi
                      for name, warm in (("mpcc_warm", True), ("mpcc_cold", False)))
 
     # verified against the hash recorded at build time, rebuilt when it does not match or load
+    return load_compiled(LIBRARY_NAME, structure_description(problem, config), write_source,
+                         config.compiler, config.compiler_flags, load)
+
+
+def _build_sqp(problem: MPCCProblem, config: SolverConfig) -> Tuple[SQPSolver, SQPSolver]:
+    """(warm, cold) SQP solvers over HPIPM (see `sqp`): the same algorithm, the cold one is
+    only ever called without multipliers. The QP data and the constraints come from the
+    compiled library when `config.compile`."""
+    if not ca.has_conic("hpipm"):
+        raise DependencyError("casadi %s has no hpipm QP plugin (solver.backend: sqp of the MPCC config): use "
+                              "backend: ipopt, or a casadi build that ships hpipm" % ca.__version__)
+    functions = {"mpcc_qp_data": problem.derivative_functions("sqp")["mpcc_qp_data"],
+                 "mpcc_constraints": problem.constraints, "mpcc_rollout": problem.rollout}
+
+    def solvers(*loaded: ca.Function) -> Tuple[SQPSolver, SQPSolver]:
+        return tuple(SQPSolver(problem, config, *loaded) for _ in range(2))
+
+    if not config.compile:
+        return solvers(*(functions[name] for name in SQP_FUNCTIONS))
+
+    def write_source(directory: Path) -> None:
+        code = ca.CodeGenerator("%s.c" % LIBRARY_NAME, {"with_header": False})
+        for name in SQP_FUNCTIONS:
+            code.add(functions[name])
+        code.generate(str(directory) + os.sep)
+
+    def load(library: Path) -> Tuple[SQPSolver, SQPSolver]:
+        return solvers(*(ca.external(name, str(library)) for name in SQP_FUNCTIONS))
+
     return load_compiled(LIBRARY_NAME, structure_description(problem, config), write_source,
                          config.compiler, config.compiler_flags, load)
