@@ -16,8 +16,8 @@ backend ipopt and its 40-iteration cap) in the same run, race by race on the sam
 both see the same load: the table shows both and the candidate's ratios.
 --profile realistic races on the drawn plants (model mismatch), the shipped one on the nominal car.
 --agreement repeats each of the candidate EV's solves with a converged Ipopt solve of the same
-problem (same state, other car's distribution and stamp; to tolerance 1e-6 within 200 iterations, warm-started
-from its own previous answer) and prints how far the candidate's commands and plans are from it
+problem (same state, other car's distribution, stamp and initial guess; to tolerance 1e-6 within 200
+iterations) and prints how far the candidate's commands and plans are from it
 (the solve times are those of the candidate alone; the load is higher, so time such runs apart).
 
     python bench/mpcc.py                 # the shipped MPCC beside the Ipopt reference
@@ -58,9 +58,11 @@ CONVERGED_TOLERANCE = 1.0e-6  # and no "acceptable" early stop
 class Agreement:
     """How far one EV controller's answers are from a converged Ipopt solve of the same problem.
 
-    `observe` is called after each solve of the watched controller with what it was given; the
-    reference controller follows the same states (reset when the clock goes back: a new race)
-    with its own warm start, so each comparison is of two answers to one NLP.
+    `observe` is called after each solve of the watched controller with what it was given and
+    the warm start it solved from; the reference solves the same NLP from that same guess to
+    convergence, so each comparison is of the watched answer and the optimum it approximates
+    (from another guess a converged solve may settle in another local optimum: the other side
+    of the other car).
     """
 
     def __init__(self, track: Track, params: VehicleParams, watched: MPCCConfig):
@@ -68,14 +70,11 @@ class Agreement:
         converged = replace(watched.solver, backend="ipopt", max_iter=CONVERGED_ITERATIONS,
                             max_wall_time=CONVERGED_WALL_TIME, tol=CONVERGED_TOLERANCE, acceptable_iter=0)
         self.reference = MPCCController(track, params, replace(watched, solver=converged))
-        self.last_stamp = float("inf")
         self.rows = []
         self.skipped = 0
 
-    def observe(self, state, opponent, stamp: float, result) -> None:
-        if stamp < self.last_stamp:
-            self.reference.reset()
-        self.last_stamp = stamp
+    def observe(self, state, opponent, stamp: float, warm_start, result) -> None:
+        self.reference.start_from(warm_start)
         reference = self.reference.solve(state, opponent=opponent, stamp=stamp)
         if not (reference.ok and result.ok):
             self.skipped += 1
@@ -99,9 +98,11 @@ def _watch(agreement: Agreement) -> None:
     decide = Racer._decide
 
     def decide_and_compare(controller, own, opponent, now):
+        if own is None or controller.config != agreement.watched:
+            return decide(controller, own, opponent, now)
+        warm_start = controller.warm_start()
         result = decide(controller, own, opponent, now)
-        if own is not None and controller.config == agreement.watched:
-            agreement.observe(own.state, opponent, now, result)
+        agreement.observe(own.state, opponent, now, warm_start, result)
         return result
 
     Racer._decide = staticmethod(decide_and_compare)

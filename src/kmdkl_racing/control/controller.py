@@ -8,6 +8,7 @@ iterations few. When a solve fails or overruns its caps, the shifted previous pl
 returned with a conservative command and status "fallback", so the race loop and the ROS
 node always get something safe to apply.
 """
+import copy
 import logging
 import time
 from dataclasses import dataclass
@@ -105,6 +106,15 @@ class _Previous:
     guess: _Guess
 
 
+@dataclass
+class WarmStart:
+    """A controller's memory between solves (`MPCCController.warm_start`)."""
+
+    previous: Optional[_Previous]
+    u_prev: np.ndarray
+    n_variables: int
+
+
 class _StageGroups:
     """The entries of a stages x slots index table (-1 where absent), grouped by the range
     of stages in which they exist, so that whole trajectories shift in a few array ops."""
@@ -177,6 +187,19 @@ class MPCCController:
         if reach >= self.track.length:
             raise InputError("MPCC %s: a plan may reach %.1f m ahead (horizon x dt x progress_rate_max), more "
                              "than the %.1f m lap the centreline covers" % (config.name, reach, self.track.length))
+
+    def warm_start(self) -> "WarmStart":
+        """A copy of what the next solve starts from (previous solution, duals, input)."""
+        return WarmStart(copy.deepcopy(self._previous), self._u_prev.copy(), self.problem.n_variables)
+
+    def start_from(self, warm: "WarmStart") -> None:
+        """Start the next solve from another controller's `warm_start()` (same problem
+        structure): how bench/mpcc.py solves the problem a candidate solved from the same guess."""
+        if warm.n_variables != self.problem.n_variables:
+            raise InputError("MPCC %s: a warm start of a problem with %d variables, not %d"
+                             % (self.config.name, warm.n_variables, self.problem.n_variables))
+        self._previous = copy.deepcopy(warm.previous)
+        self._u_prev = warm.u_prev.copy()
 
     def reset(self) -> None:
         """Forget the previous plan, input and progress (new race, or the car was moved)."""
