@@ -9,6 +9,8 @@ predictor_node:
   state_timeout: 0.3      # s: an older own or opponent state makes the prediction a CAV fallback
   lost_after: 1.0         # s: an older input stops the predictions (the OV is gone)
   frame_id: map
+  threads: 1              # torch's intra-op threads: the node shares the cores with the car's other
+                          # nodes, and a prediction is small (0: torch's default, one per core)
 mpcc_node:
   role: ego               # ego | opponent
   policy: aggressive      # the opponent's policy: a shipped name or a policy file (dynamic_reconfigure switches it)

@@ -31,6 +31,7 @@ class PredictorNodeSettings:
     state_timeout: float    # s: an older input makes the prediction a CAV fallback
     lost_after: float       # s: an older input stops the predictions
     frame_id: str
+    threads: int            # torch's intra-op threads (0: torch's default, one per core)
 
 
 @dataclass
