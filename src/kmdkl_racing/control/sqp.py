@@ -5,7 +5,10 @@ cost gradient, exact Hessian of the Lagrangian at the current multipliers, all f
 compiled function), convexifies the Hessian stage by stage and solves the QP in the step
 with HPIPM, CasADi's structure-exploiting interior point QP solver (a Riccati recursion over
 the stages: its cost grows linearly with the horizon). The full step is taken, the QP's
-multipliers become the NLP's. With `max_iter: 1` this is the real-time iteration of Diehl
+multipliers become the NLP's, and the car states are simulated again from the new inputs
+(the QP closes the linearised gaps only), so every iterate is a plan the model drives; a QP
+the linearisation made infeasible is retried without the hard track line (the soft margin's
+penalty stays). With `max_iter: 1` this is the real-time iteration of Diehl
 et al. (2005): one QP per control period from the shifted previous solution, at a cost that
 hardly varies from period to period; with more iterations it stops once the step is below
 `tol`.
