@@ -37,7 +37,7 @@ solver:
   compile: true
   compiler: gcc
   compiler_flags: [-O1]
-  max_iter: 1           # SQP iterations per solve: 1 = real-time iteration (Ipopt: 40; a solve without
+  max_iter: 2           # SQP iterations per solve: 1 = real-time iteration (Ipopt: 40; a solve without
                         # multipliers, first of a race or after a fallback, takes 5)
   max_wall_time: 0.040  # s, time cap per solve (Ipopt; the SQP checks it between iterations)
   objective_scale: 0.01 # on every weight inside the NLP (keeps the objective O(10))
