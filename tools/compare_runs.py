@@ -2,13 +2,16 @@
 """Two runs of the same protocol (same seeds, plants and drivers) race by race: what changed.
 
     python tools/compare_runs.py results/sqp/results.json results/results.json [--study table]
+    python tools/compare_runs.py out/experiment results/results.json     # a run directory: its races so far
 
 For each predictor of the study (table: the Table I races; unseen: the cooperative OV), the
 outcomes of run A and run B on the same races, and A - B with its paired bootstrap interval
 (the protocol's own statistics, `apps.stats.paired`) and the Wilcoxon p-value: overtaking rate,
 major collisions, EV off the track, and the EV MPCC's solve time p99 per race. Prints a
 Markdown table. Races are matched by (study, label, policy, seed); a race in only one run is
-left out and counted.
+left out and counted. A run directory instead of a results.json reads the result.json of every
+race finished in it (a run still going, or one whose summary was not written), and
+--write-races FILE saves those as a results-like JSON (commit, races) to keep beside a comparison.
 """
 import argparse
 import json
@@ -27,10 +30,25 @@ METRICS = (
 )
 
 
-def _races(path: Path, study: str) -> dict:
-    data = json.loads(path.read_text())
+def _run(path: Path) -> dict:
+    """A results.json, or the finished races of a run directory in the same shape."""
+    if path.is_file():
+        return json.loads(path.read_text())
+    races = []
+    for result_path in sorted(path.glob("races/*/*/*/result.json")):
+        study, label = result_path.parts[-4], result_path.parts[-3]
+        result = json.loads(result_path.read_text())
+        races.append({"study": study, "label": label, "policy": result["policy"], "seed": result["seed"],
+                      "directory": str(result_path.parent.relative_to(path)),
+                      "result": {key: value for key, value in result.items() if key != "collisions"}})
+    protocol = path / "protocol.json"
+    commit = json.loads(protocol.read_text()).get("commit") if protocol.is_file() else None
+    return {"commit": commit, "races": races}
+
+
+def _races(data: dict, study: str) -> dict:
     return {(race["study"], race["label"], race["policy"], race["seed"]): race for race in data["races"]
-            if race["study"] == study}, data
+            if race["study"] == study}
 
 
 def _cell(value: dict, digits: int) -> str:
@@ -39,15 +57,18 @@ def _cell(value: dict, digits: int) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("run_a", type=Path, help="results.json of run A")
-    parser.add_argument("run_b", type=Path, help="results.json of run B")
+    parser.add_argument("run_a", type=Path, help="results.json or run directory of run A")
+    parser.add_argument("run_b", type=Path, help="results.json or run directory of run B")
     parser.add_argument("--study", default="table", help="the races of this study (table or unseen; default table)")
+    parser.add_argument("--write-races", type=Path, metavar="FILE", help="save run A's races (results-like JSON)")
     args = parser.parse_args(argv)
     for path in (args.run_a, args.run_b):
-        if not path.is_file():
-            parser.error("no such results file: %s" % path)
-    races_a, data_a = _races(args.run_a, args.study)
-    races_b, data_b = _races(args.run_b, args.study)
+        if not path.exists():
+            parser.error("no such results file or run directory: %s" % path)
+    data_a, data_b = _run(args.run_a), _run(args.run_b)
+    if args.write_races:
+        args.write_races.write_text(json.dumps({"commit": data_a.get("commit"), "races": data_a["races"]}))
+    races_a, races_b = _races(data_a, args.study), _races(data_b, args.study)
     common = sorted(set(races_a) & set(races_b), key=str)
     if not common:
         parser.error("the runs share no race of study %r" % args.study)
