@@ -5,6 +5,9 @@
      Every node is respawned if it dies; meanwhile the others degrade (README, "Faults").
        roslaunch kmdkl_racing ego.launch pose_topic:=/tracked_pose predictor:=kmdkl -->
 <launch>
+  <!-- numpy's OpenBLAS, multi-threaded, takes ~170 ms instead of 0.2 ms for the MPCC's small
+       eigen-decompositions when the cores are busy (numpy 1.24, the cars' pin): one thread -->
+  <env name="OPENBLAS_NUM_THREADS" value="1"/>
   <arg name="car" default="ego" doc="the car's name: its namespace, tf prefix and, by default, configuration (any name)"/>
   <arg name="car_config" default="$(find kmdkl_racing)/config/cars/$(arg car)"
        doc="the car's configuration directory (config/cars/&lt;car&gt;: nodes.yaml, vehicle.yaml, estimator.yaml, mpcc.yaml)"/>

@@ -2,6 +2,9 @@
      Settings in config/sim_node.yaml; override any of them with a <rosparam> in an including file.
      use_sim_time: the node publishes /clock and every node follows simulated time. -->
 <launch>
+  <!-- numpy's OpenBLAS, multi-threaded, takes ~170 ms instead of 0.2 ms for the MPCC's small
+       eigen-decompositions when the cores are busy (numpy 1.24, the cars' pin): one thread -->
+  <env name="OPENBLAS_NUM_THREADS" value="1"/>
   <arg name="use_sim_time" default="true"/>
   <arg name="config" default="$(find kmdkl_racing)/config/sim_node.yaml"/>
   <arg name="seed" default="0" doc="sensor noise, and what the profile draws (plant, process noise)"/>

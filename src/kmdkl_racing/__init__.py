@@ -17,6 +17,13 @@ Everything is ROS-free except ros/ (which needs the generated messages). In a ca
 workspace the generated message module (`kmdkl_racing.msg`) lives in the devel/install
 space; extend_path merges both locations.
 """
+import os
 from pkgutil import extend_path
+
+# One OpenBLAS thread unless asked otherwise, set before numpy is loaded (the command line, the
+# headless race, the benchmarks import this package first): multi-threaded, numpy 1.24's
+# OpenBLAS (the cars' pin) took ~170 ms instead of 0.2 ms for the MPCC's 13 small
+# eigen-decompositions on a busy machine. The ROS nodes get it from the launch files.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 __path__ = extend_path(__path__, __name__)

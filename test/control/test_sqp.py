@@ -14,7 +14,8 @@ STRAIGHT_S = 5.6  # m, on the straight after the first hairpin
 
 def _config(**solver):
     config = MPCCConfig.from_yaml(config_path("mpcc_ego.yaml"))
-    return dataclasses.replace(config, solver=dataclasses.replace(config.solver, max_wall_time=1.0, **solver))
+    solver = dict({"max_wall_time": 60.0}, **solver)  # no binding time cap: answers independent of the load
+    return dataclasses.replace(config, solver=dataclasses.replace(config.solver, **solver))
 
 
 @pytest.fixture(scope="module")
