@@ -154,9 +154,9 @@ def build_solvers(problem: MPCCProblem, config: SolverConfig) -> Tuple[ca.Functi
 
 
 def _build_sqp(problem: MPCCProblem, config: SolverConfig) -> Tuple[SQPSolver, SQPSolver]:
-    """(warm, cold) SQP solvers over HPIPM (see `sqp`): the same algorithm, the cold one is
-    only ever called without multipliers. The QP data and the constraints come from the
-    compiled library when `config.compile`."""
+    """(warm, cold) SQP solvers over HPIPM (see `sqp`): one instance serves as both, since a call
+    without multipliers is what makes a solve cold and a call keeps no state but its stats. The
+    QP data and the constraints come from the compiled library when `config.compile`."""
     if not ca.has_conic("hpipm"):
         raise DependencyError("casadi %s has no hpipm QP plugin (solver.backend: sqp of the MPCC config): use "
                               "backend: ipopt, or a casadi build that ships hpipm" % ca.__version__)
@@ -164,7 +164,8 @@ def _build_sqp(problem: MPCCProblem, config: SolverConfig) -> Tuple[SQPSolver, S
                  "mpcc_constraints": problem.constraints, "mpcc_rollout": problem.rollout}
 
     def solvers(*loaded: ca.Function) -> Tuple[SQPSolver, SQPSolver]:
-        return tuple(SQPSolver(problem, config, *loaded) for _ in range(2))
+        solver = SQPSolver(problem, config, *loaded)
+        return solver, solver
 
     if not config.compile:
         return solvers(*(functions[name] for name in SQP_FUNCTIONS))
