@@ -1,9 +1,11 @@
 """Track geometry: a closed centreline of straights and circular arcs, and the Frenet frame.
 
 The centreline is piecewise-constant curvature, so every quantity has a closed form. The
-per-segment pose formula (`_segment_pose`) is written once and evaluated with `math`
-(building the segments) and numpy (everything else); the MPCC's CasADi centreline is a
-spline through the same numpy geometry (`casadi_centreline`), so nothing can drift apart.
+pose formula (`_segment_pose`) is written once, on arrays: it builds the segments and
+evaluates every segment at once in the projections (a table of the segments' constants,
+broadcast against the points: no Python loop over segments, which the simulator, the
+estimators and the MPCC call at every step); the MPCC's CasADi centreline is a spline
+through the same geometry (`casadi_centreline`), so nothing can drift apart.
 """
 import math
 from dataclasses import dataclass
@@ -40,18 +42,16 @@ class Segment:
     heading0: float
 
 
-def _segment_pose(segment: Segment, ds, sin, cos):
-    """Centreline pose `ds` metres into `segment`; `sin`/`cos` pick math (scalars) or numpy."""
-    k = segment.curvature
-    c0, s0 = math.cos(segment.heading0), math.sin(segment.heading0)
-    if k == 0.0:
-        along, across = ds, 0.0 * ds
-    else:
-        along, across = sin(k * ds) / k, (1.0 - cos(k * ds)) / k
-    x = segment.x0 + c0 * along - s0 * across
-    y = segment.y0 + s0 * along + c0 * across
-    heading = segment.heading0 + k * ds
-    return x, y, heading
+def _segment_pose(x0, y0, heading0, curvature, ds):
+    """Centreline pose `ds` metres into segments starting at (x0, y0, heading0) with `curvature`
+    (arrays that broadcast: one segment or the whole table)."""
+    curvature = np.asarray(curvature, dtype=float)
+    straight = curvature == 0.0
+    k = np.where(straight, 1.0, curvature)  # no division by zero on straights (their branch is ds, 0)
+    along = np.where(straight, ds, np.sin(k * ds) / k)
+    across = np.where(straight, 0.0, (1.0 - np.cos(k * ds)) / k)
+    c0, s0 = np.cos(heading0), np.sin(heading0)
+    return x0 + c0 * along - s0 * across, y0 + s0 * along + c0 * across, heading0 + curvature * ds
 
 
 class Track:
@@ -73,13 +73,30 @@ class Track:
             curvature = 0.0 if radius is None else 1.0 / float(radius)
             segment = Segment(float(length), curvature, s, x, y, heading)
             built.append(segment)
-            x, y, heading = _segment_pose(segment, segment.length, math.sin, math.cos)
+            x, y, heading = (float(v) for v in _segment_pose(x, y, heading, curvature, segment.length))
             s += segment.length
         self.segments: Tuple[Segment, ...] = tuple(built)
         self.length = s
         self._check_closed(start, (x, y, heading))
         self._s_starts = np.array([seg.s_start for seg in self.segments])
         self._curvatures = np.array([seg.curvature for seg in self.segments])
+        self._lengths = np.array([seg.length for seg in self.segments])
+        self._x0 = np.array([seg.x0 for seg in self.segments])
+        self._y0 = np.array([seg.y0 for seg in self.segments])
+        self._heading0 = np.array([seg.heading0 for seg in self.segments])
+        self._init_projection()
+
+    def _init_projection(self) -> None:
+        """Per-segment constants of the projection of a point onto each segment (`_project`)."""
+        self._is_arc = self._curvatures != 0.0
+        radius = 1.0 / np.where(self._is_arc, self._curvatures, 1.0)  # signed; 1 on straights (unused there)
+        self._cos0, self._sin0 = np.cos(self._heading0), np.sin(self._heading0)
+        # centre of each arc: 1/k along the left normal of its start, relative to the start point
+        self._centre_x, self._centre_y = -self._sin0 * radius, self._cos0 * radius
+        self._start_angle = np.arctan2(-self._centre_y, -self._centre_x)
+        self._turn_sign = np.sign(self._curvatures)
+        self._half_sweep = np.abs(self._curvatures) * self._lengths / 2.0
+        self._abs_curvature = np.abs(np.where(self._is_arc, self._curvatures, 1.0))
 
     def _check_closed(self, start, end) -> None:
         gap = math.hypot(end[0] - start[0], end[1] - start[1])
@@ -166,14 +183,8 @@ class Track:
         """Centreline position and tangent heading at progress s: (x, y, heading)."""
         s = self.wrap(np.asarray(s, dtype=float))
         index = self._segment_index(s)
-        x = np.empty_like(s)
-        y = np.empty_like(s)
-        heading = np.empty_like(s)
-        for i, segment in enumerate(self.segments):
-            mask = index == i
-            if np.any(mask):
-                x[mask], y[mask], heading[mask] = _segment_pose(
-                    segment, s[mask] - segment.s_start, np.sin, np.cos)
+        x, y, heading = _segment_pose(self._x0[index], self._y0[index], self._heading0[index],
+                                      self._curvatures[index], s - self._s_starts[index])
         return x, y, wrap_angle(heading)
 
     def to_cartesian(self, s, e_lat, e_psi):
@@ -194,40 +205,30 @@ class Track:
         not jump to a neighbouring part of the track.
         """
         x, y, psi = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, psi)))
-        best_distance = np.full(x.shape, np.inf)
-        best_s = np.zeros(x.shape)
-        for segment in self.segments:
-            ds = self._project(segment, x, y)
-            fx, fy, _ = _segment_pose(segment, ds, np.sin, np.cos)
-            distance = np.hypot(x - fx, y - fy)
-            if near_s is not None:
-                far = np.abs(self.gap(segment.s_start + ds, near_s)) > self.length / 4.0
-                distance = np.where(far, distance + self.length, distance)
-            closer = distance < best_distance
-            best_distance = np.where(closer, distance, best_distance)
-            best_s = np.where(closer, segment.s_start + ds, best_s)
-        s = self.wrap(best_s)
+        px, py = x[..., None], y[..., None]  # points x segments
+        along = self._project(px, py)
+        fx, fy, _ = _segment_pose(self._x0, self._y0, self._heading0, self._curvatures, along)
+        distance = np.hypot(px - fx, py - fy)
+        candidate_s = self._s_starts + along
+        if near_s is not None:
+            far = np.abs(self.gap(candidate_s, np.asarray(near_s, dtype=float)[..., None])) > self.length / 4.0
+            distance = np.where(far, distance + self.length, distance)
+        nearest = np.argmin(distance, axis=-1)[..., None]  # the first of equally near segments
+        s = self.wrap(np.take_along_axis(candidate_s, nearest, axis=-1)[..., 0])
         xc, yc, heading = self.centreline(s)
         e_lat = -(x - xc) * np.sin(heading) + (y - yc) * np.cos(heading)
         return s, e_lat, wrap_angle(psi - heading)
 
-    @staticmethod
-    def _project(segment: Segment, x, y):
-        """Distance along `segment` of the foot of the perpendicular from (x, y), clamped."""
-        c0, s0 = math.cos(segment.heading0), math.sin(segment.heading0)
-        dx, dy = x - segment.x0, y - segment.y0
-        k = segment.curvature
-        if k == 0.0:
-            ds = dx * c0 + dy * s0
-        else:
-            # centre of the arc is 1/k along the left normal; measure the swept angle from
-            # the start, centred on the arc's midpoint so both ends clamp correctly.
-            cx, cy = -s0 / k, c0 / k
-            angle = np.arctan2(dy - cy, dx - cx) - math.atan2(-cy, -cx)
-            half_sweep = abs(k) * segment.length / 2.0
-            swept = wrap_angle(math.copysign(1.0, k) * angle - half_sweep) + half_sweep
-            ds = swept / abs(k)
-        return np.clip(ds, 0.0, segment.length)
+    def _project(self, x, y):
+        """Distance along every segment of the foot of the perpendicular from (x, y), clamped;
+        (x, y) broadcast against the segment table (last axis)."""
+        dx, dy = x - self._x0, y - self._y0
+        straight = dx * self._cos0 + dy * self._sin0
+        # the angle swept from an arc's start, centred on its midpoint so both ends clamp correctly
+        angle = np.arctan2(dy - self._centre_y, dx - self._centre_x) - self._start_angle
+        swept = wrap_angle(self._turn_sign * angle - self._half_sweep) + self._half_sweep
+        along = np.where(self._is_arc, swept / self._abs_curvature, straight)
+        return np.clip(along, 0.0, self._lengths)
 
     # ------------------------------------------------------------------ CasADi geometry
     def casadi_centreline(self, spacing: float = 0.025):
