@@ -116,17 +116,28 @@ class WarmStart:
 
 
 class _StageGroups:
-    """The entries of a stages x slots index table (-1 where absent), grouped by the range
-    of stages in which they exist, so that whole trajectories shift in a few array ops."""
+    """The entries of a stages x slots index table (-1 where absent), each with the indices of
+    its slot at the stages where the slot exists, so that whole trajectories shift in a few
+    array operations (one gather and one scatter, whatever the number of slots)."""
 
     def __init__(self, index: np.ndarray):
-        present = index >= 0
-        ranges = {}
+        size = int(index.max()) + 1
+        targets, positions, counts, sources = [], [], [], []
         for column in range(index.shape[1]):
-            stages = np.flatnonzero(present[:, column])
-            if stages.size:
-                ranges.setdefault((int(stages[0]), int(stages[-1])), []).append(column)
-        self.groups = [index[first:last + 1][:, columns] for (first, last), columns in sorted(ranges.items())]
+            entries = index[:, column][index[:, column] >= 0]
+            # the slot's entries, then "one stage past its last": entry + size in [vector, beyond]
+            source = np.append(entries, entries[-1] + size) if entries.size else entries
+            for position, target in enumerate(entries):
+                targets.append(target)
+                positions.append(position)
+                counts.append(entries.size)
+                sources.append(source)
+        width = max(source.size for source in sources)
+        self.targets = np.array(targets)
+        self.positions = np.array(positions, dtype=float)
+        self.counts = np.array(counts)
+        self.sources = np.array([np.pad(source, (0, width - source.size), mode="edge") for source in sources])
+        self.rows = np.arange(self.targets.size)
 
     def shift(self, vector: np.ndarray, shift: float, beyond: Optional[np.ndarray] = None) -> np.ndarray:
         """`vector` with every entry advanced by `shift` stages along its own stages.
@@ -134,13 +145,16 @@ class _StageGroups:
         Linear interpolation between stages; past an entry's last stage it moves towards
         `beyond[index of that last entry]`, or is held without `beyond`.
         """
+        extended = vector if beyond is None else np.concatenate([vector, beyond])
+        count = self.counts + (beyond is not None)  # stages to interpolate between, per entry
+        where = np.clip(self.positions + shift, 0.0, count - 1.0)
+        low = np.clip(np.floor(where).astype(int), 0, np.maximum(count - 2, 0))
+        fraction = where - low
+        below = extended[self.sources[self.rows, low]]
+        above = extended[self.sources[self.rows, np.minimum(low + 1, count - 1)]]
         shifted = np.empty_like(vector)
-        for indices in self.groups:
-            rows = vector[indices]
-            if beyond is not None:
-                rows = np.vstack([rows, beyond[indices[-1]]])
-            advanced = _resample(rows, np.arange(rows.shape[0]) + shift, extrapolate=False)
-            shifted[indices] = advanced[:indices.shape[0]]
+        # a slot of one stage (and no beyond) is held as it is
+        shifted[self.targets] = np.where(count > 1, (1.0 - fraction) * below + fraction * above, below)
         return shifted
 
 

@@ -91,6 +91,56 @@ def convexified(blocks: np.ndarray, floor: float = CURVATURE_FLOOR) -> np.ndarra
     return (vectors * np.maximum(np.abs(eigenvalues), floor)[:, None, :]) @ vectors.transpose(0, 2, 1)
 
 
+class _Buffered:
+    """A CasADi Function evaluated on preallocated numpy arrays (its FunctionBuffer).
+
+    `args[i]` and `results[i]` are the nonzeros of input and output i (column-major), written
+    and read in place: converting numpy arrays to and from DMs on every call costs about as
+    much as these small functions' own work (the QP's conversions alone ~0.3 ms per call).
+    """
+
+    def __init__(self, function: ca.Function):
+        self.function = function  # the buffer does not keep the function alive
+        self.args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self.results = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        self._buffer, self._evaluate = function.buffer()
+        for i, array in enumerate(self.args):
+            self._buffer.set_arg(i, memoryview(array))
+        for i, array in enumerate(self.results):
+            self._buffer.set_res(i, memoryview(array))
+
+    def __call__(self) -> None:
+        self._evaluate()
+
+    def stats(self) -> Dict:
+        return self._buffer.stats()
+
+
+QP_INPUTS = ("h", "g", "a", "lba", "uba", "lbx", "ubx")
+QP_OUTPUTS = ("x", "lam_a", "lam_x")
+
+
+def qp_step_function(qp: ca.Function) -> ca.Function:
+    """The conic as an MX Function (h, g, a, lba, uba, lbx, ubx) -> (x, lam_a, lam_x).
+
+    What a buffer evaluates: CasADi's hpipm conic itself gives wrong answers from the second
+    evaluation through a FunctionBuffer on (casadi 3.8.2), called inside an MX Function it gives
+    the plain call's answers, bit for bit; its stats are the wrapper's. All three outputs are
+    needed: the hpipm interface writes lam_a without checking that anyone asked for it.
+    """
+    inputs = [ca.MX.sym(name, qp.sparsity_in(name)) for name in QP_INPUTS]
+    solution = qp(**dict(zip(QP_INPUTS, inputs)))
+    return ca.Function("mpcc_qp_step", inputs, [solution[name] for name in QP_OUTPUTS], list(QP_INPUTS),
+                       list(QP_OUTPUTS))
+
+
+# positions of the qp_data function's inputs and outputs, and of the QP step's
+_X, _P, _LAM_G = 0, 1, 2
+_G, _JAC_G, _GRAD_F, _HESS_L = 0, 1, 2, 3
+_QP_H, _QP_G, _QP_A, _QP_LBA, _QP_UBA, _QP_LBX, _QP_UBX = range(len(QP_INPUTS))
+_QP_X, _QP_LAM_A, _QP_LAM_X = range(len(QP_OUTPUTS))
+
+
 class SQPSolver:
     """SQP with HPIPM QPs on an `MPCCProblem`; see the module docstring.
 
@@ -104,19 +154,18 @@ class SQPSolver:
         self.max_iter = int(config.max_iter)
         self.max_wall_time = float(config.max_wall_time)
         self.tol = float(config.tol)
-        self._qp_data = qp_data
-        self._constraints = constraints
-        self._rollout = rollout
         self._hard_line = np.zeros(problem.n_variables, dtype=bool)
         self._hard_line[problem.index["track_slack"]] = True
         hessian = block_diagonal_sparsity(problem)
-        self._hessian_pattern = hessian
-        self._jacobian_pattern = qp_data.sparsity_out(1)
         self._hessian_blocks = _StageBlocks(problem, hessian)
-        self._hessian_input = _StageBlocks(problem, qp_data.sparsity_out(3))
+        self._hessian_input = _StageBlocks(problem, qp_data.sparsity_out(_HESS_L))
         options = dict(qp_structure(problem), error_on_fail=False, inf=QP_INFINITY,
                        hpipm={"iter_max": QP_ITERATIONS, "mode": "speed"})
-        self._qp = ca.conic("mpcc_qp", "hpipm", {"h": hessian, "a": self._jacobian_pattern}, options)
+        qp = ca.conic("mpcc_qp", "hpipm", {"h": hessian, "a": qp_data.sparsity_out(_JAC_G)}, options)
+        self._qp = _Buffered(qp_step_function(qp))
+        self._data = _Buffered(qp_data)
+        self._constraints = _Buffered(constraints)
+        self._rollout = _Buffered(rollout)
         self._stats: Dict = {}
 
     def _closed(self, w: np.ndarray) -> np.ndarray:
@@ -125,8 +174,10 @@ class SQPSolver:
         iterate is a plan the car model can drive (the other gap rows are linear: exact already)."""
         problem = self.problem
         states = problem.state_index
-        simulated = self._rollout(w[states[0]], w[problem.input_index].T)
-        w[states[1:]] = np.asarray(simulated).T
+        self._rollout.args[0][:] = w[states[0]]
+        self._rollout.args[1][:] = w[problem.input_index].ravel()  # the 2 x N input matrix, column-major
+        self._rollout()
+        w[states[1:]] = self._rollout.results[0].reshape(-1, states.shape[1])
         return w
 
     def stats(self) -> Dict:
@@ -135,34 +186,45 @@ class SQPSolver:
     def __call__(self, x0, p, lbx, ubx, lbg, ubg, lam_x0: Optional[np.ndarray] = None,
                  lam_g0: Optional[np.ndarray] = None) -> Dict[str, np.ndarray]:
         started = time.perf_counter()
+        data, qp = self._data, self._qp
         w = np.array(x0, dtype=float).ravel()
         lam_g = np.zeros(self.problem.n_constraints) if lam_g0 is None else np.array(lam_g0, dtype=float).ravel()
         lam_x = np.zeros(w.size) if lam_x0 is None else np.array(lam_x0, dtype=float).ravel()
+        lbx, ubx, lbg, ubg = (np.asarray(bound, dtype=float).ravel() for bound in (lbx, ubx, lbg, ubg))
+        data.args[_P][:] = np.asarray(p, dtype=float).ravel()
         status, converged, iterations, step = "iteration cap", False, 0, np.inf
         relaxed = 0
         limit = self.max_iter if lam_g0 is not None else max(self.max_iter, COLD_START_ITERATIONS)
         while iterations < limit:
-            g, jacobian, gradient, hessian = self._qp_data(w, p, lam_g)
-            g = np.asarray(g).ravel()
-            blocks = self._hessian_input.dense(np.asarray(ca.DM(hessian).nonzeros()))
-            # (a list converts to a DM about twice as fast as an array)
-            h = ca.DM(self._hessian_pattern, self._hessian_blocks.values(convexified(blocks)).tolist())
-            qp = dict(h=h, g=gradient, a=jacobian, lba=lbg - g, uba=ubg - g, lbx=lbx - w, ubx=ubx - w)
-            solution = self._qp(**qp)
+            data.args[_X][:] = w
+            data.args[_LAM_G][:] = lam_g
+            data()
+            g = data.results[_G]
+            blocks = self._hessian_input.dense(data.results[_HESS_L])
+            qp.args[_QP_H][:] = self._hessian_blocks.values(convexified(blocks))
+            qp.args[_QP_G][:] = data.results[_GRAD_F]
+            qp.args[_QP_A][:] = data.results[_JAC_G]
+            np.subtract(lbg, g, out=qp.args[_QP_LBA])
+            np.subtract(ubg, g, out=qp.args[_QP_UBA])
+            np.subtract(lbx, w, out=qp.args[_QP_LBX])
+            np.subtract(ubx, w, out=qp.args[_QP_UBX])
+            qp()
             iterations += 1
-            if not self._qp.stats().get("success", False):
+            qp_stats = qp.stats()
+            if not qp_stats.get("success", False):
                 # the linearisation can be infeasible where the NLP is not (a sliding car near the
                 # hard track line): the same QP with the soft track margin only
-                qp["ubx"] = np.where(self._hard_line, np.inf, qp["ubx"])
-                solution = self._qp(**qp)
+                qp.args[_QP_UBX][self._hard_line] = np.inf
+                qp()
                 relaxed += 1
-                if not self._qp.stats().get("success", False):
-                    status = "QP failed (HPIPM status %s)" % self._qp.stats().get("return_status")
+                qp_stats = qp.stats()
+                if not qp_stats.get("success", False):
+                    status = "QP failed (HPIPM status %s)" % qp_stats.get("return_status")
                     break
-            d = np.asarray(solution["x"]).ravel()
+            d = qp.results[_QP_X]
             w = self._closed(w + d)
-            lam_g = np.asarray(solution["lam_a"]).ravel()
-            lam_x = np.asarray(solution["lam_x"]).ravel()
+            lam_g = qp.results[_QP_LAM_A].copy()
+            lam_x = qp.results[_QP_LAM_X].copy()
             step = float(np.max(np.abs(d)))
             if step <= self.tol:
                 status, converged = "converged", True
@@ -170,7 +232,10 @@ class SQPSolver:
             if time.perf_counter() - started > self.max_wall_time:
                 status = "time cap"
                 break
-        g = np.asarray(self._constraints(w, p)).ravel()
+        self._constraints.args[0][:] = w
+        self._constraints.args[1][:] = data.args[_P]
+        self._constraints()
+        g = self._constraints.results[0].copy()
         capped = status in ("iteration cap", "time cap")  # before the note on relaxation
         if relaxed:
             status += " (hard track line relaxed in %d QP)" % relaxed
