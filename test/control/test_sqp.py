@@ -121,3 +121,47 @@ def test_an_infeasible_qp_is_retried_with_the_soft_track_margin_only(controllers
     assert "hard track line relaxed" in stats["return_status"]
     assert np.all(np.isfinite(output["x"]))
     assert rti.problem.dynamics_residual(output["g"]) < 1e-9
+
+
+
+class _Recording:
+    """A buffered function that keeps a copy of every call's inputs and outputs."""
+
+    def __init__(self, buffered):
+        self.buffered, self.args, self.results, self.calls = buffered, buffered.args, buffered.results, []
+
+    def __call__(self):
+        self.buffered()
+        self.calls.append(([array.copy() for array in self.args], [array.copy() for array in self.results]))
+
+    def stats(self):
+        return self.buffered.stats()
+
+
+def test_the_buffered_qp_step_gives_the_plain_calls_answers_call_after_call(controllers, track):
+    """The QP is evaluated on preallocated arrays (an MX wrapper of the conic through a
+    FunctionBuffer): every call must answer as a plain call on the same data does (a buffer of
+    the hpipm conic itself kept answering with its first solution)."""
+    import casadi as ca
+
+    from kmdkl_racing.control.sqp import QP_INPUTS, QP_OUTPUTS
+
+    controller = controllers["rti"]
+    controller.reset()
+    solver = controller._warm_solver
+    recording = _Recording(solver._qp)
+    solver._qp = recording
+    try:
+        state = _state(track, STRAIGHT_S, 0.1, 1.3)
+        for tick in range(4):
+            assert controller.solve(state, stamp=0.05 * tick).ok
+    finally:
+        solver._qp = recording.buffered
+    assert len(recording.calls) >= 5  # a cold solve's 5 QPs and one per warm solve
+    function = recording.buffered.function
+    for inputs, outputs in recording.calls:
+        plain = function(**{name: ca.DM(function.sparsity_in(name), values.tolist())
+                            for name, values in zip(QP_INPUTS, inputs)})
+        for name, buffered in zip(QP_OUTPUTS, outputs):
+            np.testing.assert_array_equal(np.asarray(ca.DM(plain[name]).nonzeros()), buffered)
+    assert len({outputs[0].tobytes() for _, outputs in recording.calls}) == len(recording.calls)  # new answers
