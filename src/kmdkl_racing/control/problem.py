@@ -284,9 +284,11 @@ class MPCCProblem:
                                        [lam_f * gradient + ca.mtimes(jacobian.T, lam_g), hessian],
                                        ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"]),
         }
-        hessian_of_lagrangian = self._functions["hess_fatrop"]
+        # the Hessian of the Lagrangian at lam_f = 1 as an expression (calling hess_fatrop for it
+        # would evaluate that function's other output too: the stage Jacobians a second time)
+        hessian_of_lagrangian = ca.substitute([hessian], [lam_f], [ca.MX(1.0)])[0]
         self._functions["qp_data"] = ca.Function(
-            "mpcc_qp_data", [w, p, lam_g], [g, jacobian, gradient, hessian_of_lagrangian(w, p, 1.0, lam_g)[1]],
+            "mpcc_qp_data", [w, p, lam_g], [g, jacobian, gradient, hessian_of_lagrangian],
             ["x", "p", "lam_g"], ["g", "jac_g_x", "grad_f_x", "hess_l_x_x"])
         self.constraints = ca.Function("mpcc_constraints", [w, p], [g]).expand()
         # X_1..X_N (NX x N) of X_0 under the inputs u_0..u_{N-1} (NU x N): the gap closing done exactly
