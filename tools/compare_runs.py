@@ -10,7 +10,8 @@ outcomes of run A and run B on the same races, and A - B with its paired bootstr
 major collisions, EV off the track, and the EV MPCC's solve time p99 per race. Prints a
 Markdown table. Races are matched by (study, label, policy, seed); a race in only one run is
 left out and counted. A run directory instead of a results.json reads the result.json of every
-race finished in it (a run still going, or one whose summary was not written), and
+race finished in it (a run still going, or one whose summary was not written; without races, its
+results.json), and
 --write-races FILE saves those as a results-like JSON (commit, races) to keep beside a comparison.
 """
 import argparse
@@ -31,11 +32,14 @@ METRICS = (
 
 
 def _run(path: Path) -> dict:
-    """A results.json, or the finished races of a run directory in the same shape."""
-    if path.is_file():
-        return json.loads(path.read_text())
+    """A results.json, or the finished races of a run directory in the same shape (a directory
+    without races, as committed under results/, is read from its results.json)."""
+    result_paths = [] if path.is_file() else sorted(path.glob("races/*/*/*/result.json"))
+    if not result_paths:
+        summary = path if path.is_file() else path / "results.json"
+        return json.loads(summary.read_text()) if summary.is_file() else {"commit": None, "races": []}
     races = []
-    for result_path in sorted(path.glob("races/*/*/*/result.json")):
+    for result_path in result_paths:
         study, label = result_path.parts[-4], result_path.parts[-3]
         result = json.loads(result_path.read_text())
         races.append({"study": study, "label": label, "policy": result["policy"], "seed": result["seed"],

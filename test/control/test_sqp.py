@@ -123,7 +123,6 @@ def test_an_infeasible_qp_is_retried_with_the_soft_track_margin_only(controllers
     assert rti.problem.dynamics_residual(output["g"]) < 1e-9
 
 
-
 class _Recording:
     """A buffered function that keeps a copy of every call's inputs and outputs."""
 
