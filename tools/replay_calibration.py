@@ -52,8 +52,9 @@ class ByBand:
         return self.groups[in_band].calibrate(distribution)
 
 
-def replayed(track: Track, log: dict, make, proximity, by_band: bool) -> dict:
-    """The log with its predictions' covariances and scales as a fresh recalibrator gives them."""
+def replayed(track: Track, log: dict, make, proximity, by_band: bool, dt: float = 0.1) -> dict:
+    """The log with its predictions' covariances and scales as a fresh recalibrator gives them
+    (`dt`: the predictor's step)."""
     recalibrator = ByBand(make) if by_band else make()
     scale = log["pred_covariance_scale"][:, :, None, None]
     raw_xy, raw_frenet = log["pred_xy_cov"] / scale, log["pred_frenet_cov"] / scale
@@ -72,7 +73,7 @@ def replayed(track: Track, log: dict, make, proximity, by_band: bool) -> dict:
             if log["pred_fallback"][index]:
                 continue  # CAV's stand-ins are neither recalibrated nor scored by the recalibrator
             distribution = TrajectoryDistribution(
-                "replay", float(log["pred_t"][index]), 0.1, log["pred_frenet_mean"][index], raw_frenet[index],
+                "replay", float(log["pred_t"][index]), dt, log["pred_frenet_mean"][index], raw_frenet[index],
                 log["pred_xy_mean"][index], log["pred_psi"][index], raw_xy[index])
             if by_band:
                 gap = track.gap(log["ov_recv_frenet"][row, 0], log["ev_est_frenet"][row, 0])
@@ -84,13 +85,13 @@ def replayed(track: Track, log: dict, make, proximity, by_band: bool) -> dict:
     return dict(log, pred_xy_cov=xy_cov, pred_one_sigma_scale=one_sigma, pred_covariance_scale=scales)
 
 
-def coverage(track: Track, races, scoring_config, blocking_policy=None, transform=None) -> dict:
+def coverage(track: Track, races, scoring_config, dt: float, blocking_policy=None, transform=None) -> dict:
     """Step-12 1- and 2-sigma coverage in the band and over every scored prediction, pooled."""
     counts = dict.fromkeys(("band", "band_1", "band_2", "all", "all_1", "all_2"), 0)
     for log, result in races:
         log = transform(log) if transform else log
         blocking = scoring.blocking_of(result, blocking_policy) if blocking_policy else None
-        analysis = scoring.analyse_race(track, log, 0.1, scoring_config.start_s, scoring_config.proximity, blocking)
+        analysis = scoring.analyse_race(track, log, dt, scoring_config.start_s, scoring_config.proximity, blocking)
         band = analysis["in_band"]
         for prefix, mask in (("band", band), ("all", np.ones(len(band), bool))):
             counts[prefix] += int(mask.sum())
@@ -129,7 +130,8 @@ def main(argv=None) -> int:
         settings = dataclasses.replace(settings, **changes)
         settings.check("replayed settings")
         model_dir = Path(options.model_dir)
-        offline = offline_calibration(model_dir, json.loads((model_dir / "model.json").read_text()), 12)
+        offline = offline_calibration(model_dir, json.loads((model_dir / "model.json").read_text()),
+                                      options.horizon)
     except (InputError, OSError, ValueError) as error:
         print("replay_calibration: %s" % error, file=sys.stderr)
         return 2
@@ -139,18 +141,20 @@ def main(argv=None) -> int:
     if not any(races for _, races, _ in studies):
         print("replay_calibration: no races of %r under %s/races" % (args.predictor, args.run), file=sys.stderr)
         return 2
-    make = lambda: OnlineRecalibrator(settings, 12, offline)
+    make = lambda: OnlineRecalibrator(settings, options.horizon, offline)
     variant = "gamma %g, local window %g s%s" % (settings.step_size, settings.local_window,
                                                   ", by band" if args.by_band else "")
-    print("| %s races of %s | band: 1σ / 2σ (predictions) | all: 1σ / 2σ (predictions) |" % (args.predictor, args.run))
+    print("| %s races of %s | band: 1σ / 2σ (predictions) | all: 1σ / 2σ (predictions) |"
+          % (args.predictor, args.run))
     print("|---|---|---|")
     for name, races, policy in studies:
         if not races:
             continue
-        print(line("%s, %d races, as logged" % (name, len(races)), coverage(track, races, config.scoring, policy)))
+        logged = coverage(track, races, config.scoring, options.dt, policy)
+        print(line("%s, %d races, as logged" % (name, len(races)), logged))
         print(line("%s, replayed: %s" % (name, variant), coverage(
-            track, races, config.scoring, policy,
-            lambda log: replayed(track, log, make, config.scoring.proximity, args.by_band))))
+            track, races, config.scoring, options.dt, policy,
+            lambda log: replayed(track, log, make, config.scoring.proximity, args.by_band, options.dt))))
     return 0
 
 
