@@ -34,6 +34,7 @@ from kmdkl_racing.paths import default_track_path
 from kmdkl_racing.prediction.calibration import OnlineRecalibrator
 from kmdkl_racing.prediction.loading import offline_calibration
 from kmdkl_racing.prediction.predictor_config import calibration_settings, predictor_options
+from kmdkl_racing.prediction.storage import read_metadata
 from kmdkl_racing.track import Track
 from kmdkl_racing.trajectory import TrajectoryDistribution
 
@@ -77,7 +78,7 @@ def replayed(track: Track, log: dict, make, proximity, by_band: bool, dt: float 
                 log["pred_xy_mean"][index], log["pred_psi"][index], raw_xy[index])
             if by_band:
                 gap = track.gap(log["ov_recv_frenet"][row, 0], log["ev_est_frenet"][row, 0])
-                calibrated = recalibrator.calibrate(distribution, bool(proximity[0] <= gap <= proximity[1]))
+                calibrated = recalibrator.calibrate(distribution, bool(scoring.band_mask(gap, proximity)))
             else:
                 calibrated = recalibrator.calibrate(distribution)
             xy_cov[index], scales[index] = calibrated.xy_cov, calibrated.covariance_scale
@@ -114,7 +115,8 @@ def races_of(run: Path, study: str, label: str):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("run", type=Path, help="a run directory of `kmdkl-racing evaluate --out` (its races/)")
-    parser.add_argument("--predictor", default="kmdkl", help="the entry label whose races are replayed")
+    parser.add_argument("--predictor", default="kmdkl", help="the predictor whose races are replayed (the "
+                        "entry labelled with its name; settings from config/predictor.yaml)")
     parser.add_argument("--config", default=None, help="the run's experiment config (default: config/experiment.yaml)")
     parser.add_argument("--step-size", type=float, help="gamma (default: config/predictor.yaml's)")
     parser.add_argument("--local-window", type=float, help="s of local inflation, 0 off (default: the config's)")
@@ -129,9 +131,10 @@ def main(argv=None) -> int:
                    if value is not None}
         settings = dataclasses.replace(settings, **changes)
         settings.check("replayed settings")
-        model_dir = Path(options.model_dir)
-        offline = offline_calibration(model_dir, json.loads((model_dir / "model.json").read_text()),
-                                      options.horizon)
+        if not hasattr(options, "model_dir"):
+            raise InputError("%s is not a learned predictor: only a model's offline calibration starts a replay"
+                             % args.predictor)
+        offline = offline_calibration(options.model_dir, read_metadata(options.model_dir), options.horizon)
     except (InputError, OSError, ValueError) as error:
         print("replay_calibration: %s" % error, file=sys.stderr)
         return 2
