@@ -11,6 +11,9 @@ predictor_node:
   frame_id: map
   threads: 1              # torch's intra-op threads: the node shares the cores with the car's other
                           # nodes, and a prediction is small (0: torch's default, one per core)
+  realtime_priority: 10   # SCHED_FIFO priority of the node's threads, 0: normal scheduling. Rate-monotonic:
+                          # estimator 30 (100 Hz) > MPCC 20 (20 Hz) > predictor 10 (10 Hz); the simulator and
+                          # the tools stay at normal priority (kmdkl_racing.realtime; needs root or an rtprio limit)
 mpcc_node:
   role: ego               # ego | opponent
   policy: aggressive      # the opponent's policy: a shipped name or a policy file (dynamic_reconfigure switches it)
@@ -23,6 +26,7 @@ mpcc_node:
   sim_profile: ""         # in simulation, config/sim.yaml's profile: with its `driver` part the opponent's
                           # policy parameters are drawn from driver_seed (as a headless race of that seed draws them)
   driver_seed: 0
+  realtime_priority: 20   # SCHED_FIFO priority (0: normal scheduling; see predictor_node)
   degraded:               # when an input is missing or wrong, solves fail or overrun (kmdkl_racing.control.degraded)
     prediction_timeout: 0.25  # s: an older opponent prediction (the OV: the EV's plan) is not used as is
     state_timeout: 0.2        # s: an older opponent state does not make the CAV stand-in
@@ -59,6 +63,7 @@ estimator_node:
   rate: 100.0             # Hz of odom and state
   frame_id: map
   publish_tf: true        # <car>/odom -> <car>/base_link with each estimate, map -> <car>/odom fixed (identity)
+  realtime_priority: 30   # SCHED_FIFO priority (0: normal scheduling; see predictor_node)
 ackermann_adapter:
   rate: 50.0              # Hz of drive commands
   timeout: 0.2            # s without a VehicleCommand: speed 0

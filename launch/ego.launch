@@ -28,6 +28,7 @@
   <arg name="other_state_topic" default="/$(arg other)/state" doc="where the opponent's state arrives"/>
   <arg name="sim_profile" default="" doc="in simulation, config/sim.yaml's profile: its exchange part is emulated on the received states (from seed)"/>
   <arg name="seed" default="0" doc="the race seed of the emulated link"/>
+  <arg name="realtime" default="true" doc="false: the estimator, MPCC and predictor at normal priority instead of their SCHED_FIFO realtime_priority (config/nodes.yaml)"/>
 
   <include file="$(find kmdkl_racing)/launch/estimator.launch">
     <arg name="car" value="$(arg car)"/>
@@ -40,6 +41,7 @@
     <arg name="other_state_topic" value="$(arg other_state_topic)"/>
     <arg name="sim_profile" value="$(arg sim_profile)"/>
     <arg name="link_seed" value="$(arg seed)"/>
+    <arg name="realtime" value="$(arg realtime)"/>
   </include>
 
   <group ns="$(arg car)">
@@ -47,6 +49,7 @@
       <param name="predictor" value="$(arg predictor)"/>
       <param name="model_dir" value="$(arg model_dir)"/>
       <param name="track" value="$(arg track)"/>
+      <param unless="$(arg realtime)" name="realtime_priority" value="0"/>
       <!-- the OV's own plan, only for the privileged nmpc predictor -->
       <remap from="opponent/plan" to="/$(arg other)/plan"/>
     </node>
@@ -56,6 +59,7 @@
       <param name="vehicle" value="$(arg car_config)/vehicle.yaml"/>
       <param if="$(eval obstacle_k != '')" name="obstacle_k" value="$(arg obstacle_k)"/>
       <param name="track" value="$(arg track)"/>
+      <param unless="$(arg realtime)" name="realtime_priority" value="0"/>
       <param if="$(eval max_wall_time != '')" name="max_wall_time" value="$(arg max_wall_time)"/>
     </node>
     <node if="$(arg ackermann)" pkg="kmdkl_racing" type="ackermann_adapter" name="ackermann_adapter" output="screen"

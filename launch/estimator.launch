@@ -33,6 +33,7 @@
   <arg name="other_state_topic" default="/$(arg other)/state" doc="where the other car's state arrives"/>
   <arg name="sim_profile" default="" doc="in simulation, config/sim.yaml's profile: with its exchange part the received states are delayed and dropped as over Wi-Fi (from link_seed)"/>
   <arg name="link_seed" default="0"/>
+  <arg name="realtime" default="true" doc="false: the estimator, MPCC and predictor at normal priority instead of their SCHED_FIFO realtime_priority (config/nodes.yaml)"/>
 
   <group ns="$(arg car)">
     <rosparam command="load" file="$(arg car_config)/nodes.yaml"/>
@@ -47,6 +48,7 @@
       <param if="$(eval rate != '')" name="rate" value="$(arg rate)"/>
       <param if="$(eval diagnostic_period != '')" name="diagnostic_period" value="$(arg diagnostic_period)"/>
       <param name="tracked_frame" value="$(arg tracked_frame)"/>
+      <param unless="$(arg realtime)" name="realtime_priority" value="0"/>
       <remap from="tracked_pose" to="$(arg pose_topic)"/>
       <remap from="imu" to="$(arg imu_topic)"/>
       <remap from="wheel_odom" to="$(arg wheel_topic)"/>

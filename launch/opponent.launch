@@ -24,6 +24,7 @@
        doc="run ackermann_adapter (MPCC -> AckermannDriveStamped -> VESC); always on the car, in simulation with sim_node's input ackermann"/>
   <arg name="drive_topic" default="vesc/high_level/ackermann_cmd_mux/input/nav_0"
        doc="AckermannDriveStamped topic of the VESC stack; relative: in the car's namespace (start the VESC stack in it)"/>
+  <arg name="realtime" default="true" doc="false: the estimator, MPCC and predictor at normal priority instead of their SCHED_FIFO realtime_priority (config/nodes.yaml)"/>
 
   <include file="$(find kmdkl_racing)/launch/estimator.launch">
     <arg name="car" value="$(arg car)"/>
@@ -35,6 +36,7 @@
     <arg name="wheel_topic" value="$(arg wheel_topic)"/>
     <arg name="sim_profile" value="$(arg sim_profile)"/>
     <arg name="link_seed" value="$(arg driver_seed)"/>
+    <arg name="realtime" value="$(arg realtime)"/>
   </include>
 
   <group ns="$(arg car)">
@@ -43,6 +45,7 @@
       <param name="vehicle" value="$(arg car_config)/vehicle.yaml"/>
       <param name="policy" value="$(arg policy)"/>
       <param name="track" value="$(arg track)"/>
+      <param unless="$(arg realtime)" name="realtime_priority" value="0"/>
       <param if="$(eval max_wall_time != '')" name="max_wall_time" value="$(arg max_wall_time)"/>
       <param name="sim_profile" value="$(arg sim_profile)"/>
       <param name="driver_seed" value="$(arg driver_seed)"/>

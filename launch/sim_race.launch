@@ -21,6 +21,7 @@
   <arg name="ackermann" default="false"
        doc="drive the cars through the car's command path: mpcc_node -> ackermann_adapter -> AckermannDriveStamped -> sim_node's VESC-like speed loop"/>
   <arg name="max_wall_time" default="" doc="MPCC solver time cap in s (scale it with 1 / real_time_factor)"/>
+  <arg name="realtime" default="true" doc="false: the estimator, MPCC and predictor at normal priority instead of their SCHED_FIFO realtime_priority (config/nodes.yaml)"/>
   <arg name="monitor" default="true" doc="race_monitor ends the race (rostests watch it themselves)"/>
   <arg name="record" default="false" doc="also rosbag record (launch/record.launch)"/>
   <arg name="bag" default="" doc="exact bag path (without .bag) when record:=true; empty: PREFIX_date-time.bag"/>
@@ -48,6 +49,7 @@
     <arg name="other_state_topic" value="$(arg ego_opponent_state_topic)"/>
     <arg name="sim_profile" value="$(arg profile)"/>
     <arg name="seed" value="$(arg seed)"/>
+    <arg name="realtime" value="$(arg realtime)"/>
   </include>
   <include file="$(find kmdkl_racing)/launch/opponent.launch">
     <arg name="car" value="$(arg opp)"/>
@@ -59,6 +61,7 @@
     <arg name="max_wall_time" value="$(arg max_wall_time)"/>
     <arg name="sim_profile" value="$(arg profile)"/>
     <arg name="driver_seed" value="$(arg seed)"/>
+    <arg name="realtime" value="$(arg realtime)"/>
   </include>
   <node pkg="kmdkl_racing" type="track_publisher" name="track_publisher"/>
   <node if="$(arg monitor)" pkg="kmdkl_racing" type="race_monitor" name="race_monitor" output="screen" required="true">

@@ -13,10 +13,12 @@ import subprocess
 import time
 from pathlib import Path
 
+from .. import realtime
 from ..control import MPCCConfig
 from ..control.policies import absolute_policy, load_policy, shipped_policies
 from ..errors import InputError
 from ..paths import config_path
+from ..ros.params import node_settings
 
 
 def add_arguments(parser) -> None:
@@ -28,6 +30,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--real-time-factor", type=float, default=1.0,
                         help="simulated seconds per wall second (default 1.0, real time, as on the cars; 0.5 gives "
                         "a loaded machine room)")
+    parser.add_argument("--normal-priority", action="store_true",
+                        help="run the estimators, MPCCs and predictor at normal priority instead of config/nodes.yaml's "
+                             "SCHED_FIFO realtime_priority (roslaunch realtime:=false)")
     parser.add_argument("--timeout", type=float, default=900.0, help="wall-clock seconds before giving up")
 
 
@@ -48,7 +53,31 @@ def outcome_lines(result: dict) -> list:
             fmt(prediction), result["predictions"], result["predictor_fallbacks"]),
         "rates (simulated time): EV plan %s Hz, OV plan %s Hz, prediction %s Hz" % tuple(
             "%.1f" % rates[k] if rates.get(k) else "n/a" for k in ("ev_plan", "ov_plan", "prediction")),
-    ] + missed_periods_lines(result)
+    ] + real_time_lines(result) + missed_periods_lines(result)
+
+
+def scheduling_line(normal_priority: bool) -> str:
+    """The real-time priorities config/nodes.yaml gives the car's nodes, and whether this machine grants them."""
+    if normal_priority:
+        return "scheduling: normal priority (--normal-priority)"
+    priorities = {label: node_settings(node, lambda _name, default: default).realtime_priority
+                  for label, node in (("estimator", "estimator_node"), ("MPCC", "mpcc_node"),
+                                      ("predictor", "predictor_node"))}
+    wanted = [value for value in priorities.values() if value]
+    if not wanted:
+        return "scheduling: normal priority (config/nodes.yaml sets no realtime_priority)"
+    listed = ", ".join("%s %d" % item for item in priorities.items())
+    refused = realtime.refusal(max(wanted))
+    if refused is None:
+        return "scheduling: SCHED_FIFO %s; the simulator and the tools at normal priority" % listed
+    return ("scheduling: SCHED_FIFO (%s) refused here (%s): the nodes run at normal priority and may miss "
+            "periods (README: real-time scheduling)" % (listed, refused))
+
+
+def real_time_lines(result: dict) -> list:
+    """The pace the simulation kept while racing (simulated s per wall s), if measured."""
+    factor = result.get("real_time_factor")
+    return [] if factor is None else ["real-time factor achieved while racing: %.2f" % factor]
 
 
 def missed_periods_lines(result: dict) -> list:
@@ -74,12 +103,13 @@ def run(args) -> int:
         (out / "result.json").unlink()
     command = ["roslaunch", "kmdkl_racing", "sim_race.launch", "predictor:=%s" % args.predictor,
                "policy:=%s" % absolute_policy(args.policy), "laps:=%d" % args.laps, "out:=%s" % out,
-               "real_time_factor:=%g" % args.real_time_factor,
+               "real_time_factor:=%g" % args.real_time_factor, "realtime:=%s" % str(not args.normal_priority).lower(),
                # the control period lasts 1 / real_time_factor as long in wall time: so may a solve
                "max_wall_time:=%g" % (MPCCConfig.from_yaml(config_path("mpcc_ego.yaml")).solver.max_wall_time
                                       / args.real_time_factor)]
     env = dict(os.environ, ROS_HOME=str(out / "ros"))
     print("running: %s  (log: %s)" % (" ".join(command), out / "roslaunch.log"), flush=True)
+    print(scheduling_line(args.normal_priority), flush=True)
     started = time.perf_counter()
     with open(out / "roslaunch.log", "w") as log:
         try:

@@ -53,9 +53,11 @@ def interaction_features(track: Track, ov_frenet, ev_frenet, lookahead: float = 
     ov = np.asarray(ov_frenet, dtype=float)
     ev = np.asarray(ev_frenet, dtype=float)
     s_ov = ov[..., 0]
-    curvatures = [track.curvature(s_ov + i * lookahead) for i in range(3)]
-    return np.stack([track.gap(s_ov, ev[..., 0]), ov[..., 1], ov[..., 2], ov[..., 3],
-                     ev[..., 1], ev[..., 2], ev[..., 3]] + curvatures, axis=-1)
+    # the three look-ahead points in one lookup: Algorithm 1 calls this at every step
+    curvatures = track.curvature(s_ov[..., None] + lookahead * np.arange(3.0))
+    motion = np.stack([track.gap(s_ov, ev[..., 0]), ov[..., 1], ov[..., 2], ov[..., 3],
+                       ev[..., 1], ev[..., 2], ev[..., 3]], axis=-1)
+    return np.concatenate([motion, curvatures], axis=-1)
 
 
 def one_step_targets(track: Track, ov_now, ov_next) -> np.ndarray:
@@ -71,7 +73,9 @@ def apply_targets(track: Track, ov_now, delta) -> np.ndarray:
     now = np.asarray(ov_now, dtype=float)
     step = np.asarray(delta, dtype=float)
     nxt = now + step
-    return np.stack([track.wrap(nxt[..., 0]), nxt[..., 1], wrap_angle(nxt[..., 2]), nxt[..., 3]], axis=-1)
+    nxt[..., 0] = track.wrap(nxt[..., 0])
+    nxt[..., 2] = wrap_angle(nxt[..., 2])
+    return nxt
 
 
 def window_indices(length: int, history: int, stride: int = 1):

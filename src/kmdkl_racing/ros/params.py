@@ -32,6 +32,7 @@ class PredictorNodeSettings:
     lost_after: float       # s: an older input stops the predictions
     frame_id: str
     threads: int            # torch's intra-op threads (0: torch's default, one per core)
+    realtime_priority: int  # SCHED_FIFO priority of the node's threads (0: normal scheduling; kmdkl_racing.realtime)
 
 
 @dataclass
@@ -47,6 +48,7 @@ class MPCCNodeSettings:
     degraded: dict          # the degraded modes: control.degraded.DegradedConfig.from_dict checks them
     sim_profile: str        # a simulation profile of config/sim.yaml ("" on a car: the policy's nominal driver)
     driver_seed: int        # the race seed the opponent's driver is drawn from when sim_profile has `driver`
+    realtime_priority: int  # SCHED_FIFO priority of the node's threads (0: normal scheduling)
 
 
 @dataclass
@@ -66,6 +68,7 @@ class EstimatorNodeSettings:
     rate: float             # Hz of odom and state
     frame_id: str
     publish_tf: bool        # broadcast <car>/odom -> <car>/base_link (and map -> <car>/odom, static)
+    realtime_priority: int  # SCHED_FIFO priority of the node's threads (0: normal scheduling)
 
 
 @dataclass

@@ -9,6 +9,7 @@ import numpy as np
 import rospy
 import rostest
 
+from kmdkl_racing import realtime
 from kmdkl_racing.msg import TrajectoryPrediction, VehicleState
 from kmdkl_racing.paths import default_track_path
 from kmdkl_racing.track import Track
@@ -99,8 +100,14 @@ class PredictorNode(unittest.TestCase):
         self.assertTrue(matured, "the diagnostics show no matured prediction")
         keys = {v.key for v in matured[-1].values}
         for key in ("calibration", "covariance scale per step", "coverage 2-sigma per step (nominal 0.86)", "ood score",
-                    "out of distribution"):
+                    "out of distribution", "scheduling"):
             self.assertIn(key, keys)
+        # config/nodes.yaml's realtime_priority where this machine grants SCHED_FIFO, else normal and why
+        scheduling = next(v.value for v in matured[-1].values if v.key == "scheduling")
+        if realtime.refusal(10) is None:
+            self.assertEqual(scheduling, "SCHED_FIFO priority 10")
+        else:
+            self.assertTrue(scheduling.startswith(realtime.NORMAL + ": SCHED_FIFO priority 10 refused"), scheduling)
 
     def test_2_falls_back_to_cav_when_the_opponent_stops_then_goes_silent(self):
         self.cars.opponent_silent.set()
