@@ -13,7 +13,7 @@ SOURCE = Path(__file__).resolve().parents[2] / "src" / PACKAGE
 # Lowest first. A unit is a top-level module (base) or a subpackage of kmdkl_racing.
 LAYERS: List[Tuple[str, Set[str]]] = [
     ("base", {"errors", "paths", "timing", "config_files", "track", "vehicle", "vehicle_state",
-              "measurements", "trajectory", "metrics", "registry", "laps", "versions"}),
+              "measurements", "trajectory", "metrics", "registry", "laps", "versions", "realtime"}),
     ("generated", {"msg", "cfg"}),   # catkin's generated messages and dynamic_reconfigure types
     ("sim", {"sim"}),
     ("data", {"data"}),
