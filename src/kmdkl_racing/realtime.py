@@ -2,10 +2,10 @@
 
 Why: on two cores shared by a car's nodes (and in simulation by the other car's and the
 simulator) a computation at normal priority waits behind whatever else is runnable when it
-wakes. In `make demo` at real time the prediction's p99 was 23-42 ms at normal priority and
-13-16 ms with the estimator, the MPCC and the predictor at FIFO priorities 30 / 20 / 10
+wakes. In `make demo` at real time the prediction's p99 was 20-31 ms at normal priority and
+10.5-14 ms with the estimator, the MPCC and the predictor at FIFO priorities 30 / 20 / 10
 (config/nodes.yaml: rate-monotonic, the faster loop first), the simulator and the tools at
-normal priority (README, "Real-time scheduling").
+normal priority (README, "Real-time scheduling"; results/realtime/).
 
 Every thread of the process gets the priority, not only the one that computes: a callback
 thread left at normal priority could hold the GIL while it waits for a core. Threads started
