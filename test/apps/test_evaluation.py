@@ -1,5 +1,6 @@
 """The experiment protocol: its config (entries with options), the race list, the one scoring rule on a
-hand-built log, the unseen band, the protocol check, resuming, and a quick end-to-end run."""
+hand-built log (and the band races it cannot score, counted), the unseen band, the protocol check,
+resuming, and a quick end-to-end run."""
 import json
 
 import numpy as np
@@ -9,7 +10,10 @@ import yaml
 from kmdkl_racing.errors import InputError
 from kmdkl_racing.apps import experiment
 from kmdkl_racing.apps.experiment import ExperimentConfig, PredictorEntry, RaceJob, race_jobs
-from kmdkl_racing.apps.scoring import analyse_race, band_mask
+from kmdkl_racing import metrics
+from kmdkl_racing.apps import summary, tables
+from kmdkl_racing.apps.report import json_ready
+from kmdkl_racing.apps.scoring import UNSCORED, analyse_race, band_mask, race_scalars
 from kmdkl_racing.metrics import gaussian_nll
 
 ENTRY = PredictorEntry("cav", "cav", {})
@@ -306,5 +310,61 @@ def test_quick_evaluation_produces_a_complete_report(tmp_path):
     cell = results["table"]["kmdkl"]["overtaking_rate"]
     assert set(cell) == {"value", "low", "high", "n"} and cell["n"] == 2
     assert set(results["comparisons"]["table"]) == {"nmpc", "cav", "dnn", "gpr", "dkl"}
+    # the paired test and its correction are recorded, every comparison has its raw and adjusted p
+    statistics = results["statistics"]
+    assert statistics["correction"] == "holm" and statistics["permutations"] == 9999
+    assert statistics["families"]["table"] == 5 * 5 and statistics["families"]["unseen"] == 3 * 2
+    assert statistics["families"]["open_loop.trained.band"] == 11 * 5
+    for metrics in results["comparisons"]["table"].values():
+        for value in metrics.values():
+            assert value["family"] == "table" and value["p_holm"] >= value["p"] > 0.0
+    assert "Holm-adjusted" in report and "Wilcoxon" not in report
+    assert all("band_unscored" in race["scores"] for race in results["races"])
     for figure in ("nll_unseen.png", "calibration.png"):
         assert (tmp_path / figure).stat().st_size > 10000
+
+
+def test_a_horizon_ending_a_rounding_error_past_the_log_is_scored(track):
+    """The window admits a horizon ending up to 1e-9 s past the log (times are float sums): its
+    truth is looked up at the log's end, so the race keeps its MSE (it was NaN, null in results.json)."""
+    log = hand_built_log(track)
+    k = int(np.flatnonzero(np.isclose(log["pred_t"], 3.8))[0])  # EV 1 m behind: in the band
+    end = log["pred_t"][k] + 0.1 * 12
+    rows = log["t"] <= 5.0 + 1e-9
+    for key in ("t", "ov_frenet", "ev_frenet", "ov_state"):
+        log[key] = log[key][rows]
+    log["t"][-1] = end - 2e-13  # how the committed races ended: 1e-13 s short of the last horizon
+    assert np.isnan(metrics.actual_frenet_at(track, [end], log["t"], log["ov_frenet"])).all()  # the trap
+    analysis = analyse_race(track, log, 0.1, 1.0, (0.0, 2.0))
+    assert analysis["in_band"][-1] and analysis["scored"] == k - 10 + 1  # scored from t = 1.0 to 3.8
+    assert analysis["mse_lon"] == pytest.approx(0.04, abs=1e-6)
+    assert analysis["mse_lat"] == pytest.approx(0.01, abs=1e-6)
+    assert analysis["band_unscored"] == {"truth": 0, "prediction": 0}
+
+
+def _record(analysis, policy="passive"):
+    return {"policy": policy, "scores": race_scalars(analysis),
+            "result": {"overtakes": 1, "collisions_minor": 0, "collisions_major": 0, "ev_left_track": False,
+                       "laps_completed": 1}}
+
+
+def test_a_band_race_without_a_score_is_counted_with_its_reason(track):
+    good = analyse_race(track, hand_built_log(track), 0.1, 1.0, (0.0, 2.0))
+    log = hand_built_log(track)
+    log["pred_frenet_mean"][20, -1, 0] = np.nan  # one band prediction (t = 2.0) with no finite mean
+    bad = analyse_race(track, log, 0.1, 1.0, (0.0, 2.0))
+    assert np.isnan(bad["mse_lon"]) and bad["band_unscored"] == {"truth": 0, "prediction": 1}
+    assert np.isfinite(bad["nll"]).all()  # the NLL (Cartesian mean) still has a value, as in the committed runs
+    bootstrap = summary.Bootstrap(resamples=200)
+    cells = json_ready(summary.table_cells([(_record(good), good), (_record(bad), bad)], bootstrap))
+    assert cells["races_with_band"] == 2 and cells["mse_lon"]["n"] == 1  # left out of the MSE cell ...
+    assert cells["races_band_unscored"] == 1 and cells["band_unscored_reasons"] == {"truth": 0, "prediction": 1}
+    results = {"config": {"predictors": [{"label": "kmdkl"}]}, "table": {"kmdkl": cells}}
+    text = tables.table_markdown(results)  # ... and counted in the table, with the reason
+    assert "| Band races without an MSE (left out of the MSE cells) | 1 |" in text
+    assert "KM-DKL 1" in text and UNSCORED["prediction"] in text
+    # an older results file has no count: the band races its MSE cells lack, and the cause found since
+    old = {k: v for k, v in cells.items() if k not in ("races_band_unscored", "band_unscored_reasons")}
+    old_text = tables.table_markdown({"config": results["config"], "table": {"kmdkl": old}})
+    assert "| Band races without an MSE (left out of the MSE cells) | 1 |" in old_text
+    assert "predates the recorded reason" in old_text and "clips the look-up" in old_text

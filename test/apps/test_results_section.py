@@ -43,19 +43,88 @@ def test_the_section_holds_the_results_numbers(results):
     assert _row(text, "Mean NLL, in the band") == unseen
 
 
-def test_every_comparison_is_read_by_its_interval(results):
-    lines = results_section.readings(results)
+def _as_new_method(results, p_values):
+    """`results` as if made with the sign-flip test: the method recorded, Holm over each table's
+    family, the raw p-values replaced by `p_values(row)`."""
+    import copy
+
+    from kmdkl_racing.apps import stats, summary
+
+    made = copy.deepcopy(results)
+    made["statistics"].update(paired_test=stats.PAIRED_TEST, permutations=stats.PERMUTATIONS,
+                              correction=stats.CORRECTION)
+    families = {}
+    for family, _, _ in tables.SHOWN_FAMILIES:
+        comparisons = tables.comparison_family(made, family)
+        for other, metrics in comparisons.items():
+            for metric, value in metrics.items():
+                value["p"] = p_values(dict(value, other=other, metric=metric))
+        summary.holm_family(comparisons, family, families)
+    made["statistics"]["families"] = families
+    return made
+
+
+def test_an_old_results_file_is_rendered_with_its_own_method(results):
+    """quick_results.json predates the recorded method: Wilcoxon on per-unit ratios, uncorrected."""
+    assert "paired_test" not in results["statistics"]
+    text = results_section.section(results, "results/results.json")
+    assert "Wilcoxon signed-rank test on the per-race (per-log) ratios" in text and "uncorrected" in text
+    assert "Holm" not in text
     rows = tables.comparison_rows(results)
-    assert len(lines) == len(rows) > 0
-    for line, row in zip(lines, rows):
-        if tables.includes_zero(row):
-            assert "no difference shown: the interval includes 0" in line
-        else:
-            assert "includes 0" not in line
-    made_up = {"compare": "kmdkl", "difference": -0.2, "low": -0.3, "high": -0.1, "p": 0.5, "n": 10}
-    assert tables.reading(made_up).startswith("not conclusive")
-    assert tables.reading(dict(made_up, p=0.01)) == "KM-DKL lower"
-    assert tables.reading(dict(made_up, high=0.05)).startswith("no difference shown")
+    matrix = tables.comparison_matrix_markdown(results)
+    assert matrix in text and len(rows) > 0
+    for row in rows:  # every comparison has its cell, with the file's own (uncorrected) p
+        number = tables.cell({"value": row["difference"], "low": row["low"], "high": row["high"]},
+                             tables.metric_digits(row["metric"]))
+        assert "%s, p %s" % (number, tables.p_value(row["p"])) in matrix
+    assert "- open loop" not in text  # the bullets became the table; report.md keeps the full list
+    full = tables.comparisons_markdown(results)
+    assert "Wilcoxon p (per-unit ratios, uncorrected)" in full and "Holm" not in full
+    assert len([line for line in full.splitlines() if line.startswith("| open loop")]) == \
+        len([row for row in rows if row["short"] == "open loop"])
+
+
+def test_readings_follow_the_method_that_made_the_file():
+    old = {"confidence": 0.95}
+    new = {"confidence": 0.95, "paired_test": "sign-flip", "permutations": 9999, "families": {"table": 25}}
+    made_up = {"compare": "kmdkl", "difference": -0.2, "low": -0.3, "high": -0.1, "p": 0.5, "n": 10,
+               "family": "table"}
+    # an old file: the uncorrected Wilcoxon p, and the reason when it disagrees with the interval
+    assert tables.reading(made_up, old).startswith("not conclusive") and "another statistic" in tables.reading(
+        made_up, old)
+    assert tables.reading(dict(made_up, p=0.01), old) == "KM-DKL lower"
+    assert tables.reading(dict(made_up, high=0.05), old).startswith("no difference shown")
+    assert "another statistic" in tables.reading(dict(made_up, high=0.05, p=0.01), old)
+    # a new file: the Holm-adjusted p decides
+    assert tables.reading(dict(made_up, p=0.001, p_holm=0.02), new) == "KM-DKL lower"
+    corrected = tables.reading(dict(made_up, p=0.01, p_holm=0.2), new)
+    assert corrected.startswith("not shown after the correction") and "25 comparisons" in corrected
+    edge = tables.reading(dict(made_up, p=0.06, p_holm=0.5), new)
+    assert edge.startswith("not conclusive") and "near the edge" in edge
+    few = tables.reading(dict(made_up, n=4, p=0.12, p_holm=1.0), new)  # 2 of 16 swap patterns reach |D|
+    assert "cannot give p below 0.125" in few and "too few units" in few
+    assert tables.reading(dict(made_up, high=0.05, p=0.3, p_holm=1.0), new).startswith("no difference shown")
+    assert "near the edge" in tables.reading(dict(made_up, high=0.05, p=0.001, p_holm=0.01), new)
+
+
+def test_a_new_results_file_shows_raw_and_holm_adjusted_p(results):
+    made = _as_new_method(results, lambda row: 0.002 if row["other"] == "cav" else 0.5)
+    text = results_section.section(made, "results/results.json")
+    assert "sign-flip permutation test" in text and "Holm-adjusted within each table" in text
+    assert "Wilcoxon" not in text
+    families = made["statistics"]["families"]
+    assert families["table"] == 25 and families["unseen"] == 3 * 2
+    assert "Table I %d" % families["table"] in text
+    rows = tables.comparison_rows(made)
+    for row in rows:
+        m = families[next(f for f, title, _ in tables.SHOWN_FAMILIES if title == row["study"])]
+        if row["other"] == "cav":  # the smallest p of its family: times the family's size
+            assert row["p_holm"] == pytest.approx(min(1.0, 0.002 * m))
+    full = tables.comparisons_markdown(made)
+    assert "| sign-flip p | Holm-adjusted p |" in full
+    matrix = tables.comparison_matrix_markdown(made)
+    for row in rows:
+        assert ", p %s" % tables.p_value(row["p_holm"]) in matrix
 
 
 def test_the_command_writes_and_checks_the_readme(tmp_path, capsys):

@@ -205,11 +205,9 @@ def report_markdown(results: dict, figures: Dict[str, Optional[Path]]) -> str:
            config["races_per_policy"], config["laps"], trained, config["seed"], config["unseen"]["races"],
            unseen_policy), "",
         "Every number is a mean over races (or common logs) with its %d %% bootstrap interval in brackets (%d"
-        " resamples, races resampled within each OV policy). Paired comparisons take %s against every other entry"
-        " on the same seeds (closed loop) or the same windows (open loop): the difference, its paired bootstrap"
-        " interval and the Wilcoxon signed-rank p-value. A rate that never happened has the interval [0, 0]; with"
-        " n races it may still be up to about 3/n." % (confidence, results["statistics"]["resamples"],
-                                                        display(results["statistics"]["compare"])), "",
+        " resamples, races resampled within each OV policy). Paired comparisons (the last section): %s A rate that"
+        " never happened has the interval [0, 0]; with n races it may still be up to about 3/n."
+        % (confidence, results["statistics"]["resamples"], tables.comparison_method(results)), "",
         "## Scoring rule", "",
         "One window for every predictor: a prediction is scored when it was made at t >= %s s (10 steps of 0.1 s,"
         " by when every history-based predictor has its full history) and its 1.2 s horizon lies inside the race;"
@@ -258,7 +256,8 @@ def report_markdown(results: dict, figures: Dict[str, Optional[Path]]) -> str:
             text += ["![NLL histograms](nll_unseen.png)", ""]
     comparisons = tables.comparison_rows(results)
     if comparisons:
-        text += ["## Paired comparisons", "", tables.comparisons_markdown(results), ""]
+        text += ["## Paired comparisons", "", tables.comparison_method(results), "",
+                 tables.comparisons_markdown(results), ""]
     text += ["## The paper's Table I (hardware, for comparison)", "",
              tables.paper_table_markdown([e["name"] for e in config["predictors"]]), ""]
     if figures.get("calibration"):

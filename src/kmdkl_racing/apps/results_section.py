@@ -2,9 +2,11 @@
 
 The section lies between the markers `<!-- results:begin -->` and `<!-- results:end -->` of the
 README and is made by the same table functions as report.md (`tables`), from the committed
-results.json of the run it cites, so its numbers are that file's. The readings of the paired
-comparisons are generated too: a difference is called one only where its interval excludes zero,
-otherwise the text says that the interval includes no difference.
+results.json of the run it cites, so its numbers are that file's. The paired comparisons are one
+compact table (`tables.comparison_matrix_markdown`: metric x other entry, difference [interval]
+and the deciding p, bold where shown) under a caption that says which test and correction made
+that file's p-values (`tables.comparison_method`): an older results.json without the record is
+labelled Wilcoxon on per-unit ratios, uncorrected. Every comparison with its reading: report.md.
 
     kmdkl-racing results-section --results results/results.json              # rewrite README.md's section
     kmdkl-racing results-section --results results/results.json --check      # exit 1 if it is not current
@@ -40,21 +42,6 @@ def _relative(path, readme) -> str:
         return str(path)
 
 
-def readings(results: dict) -> list:
-    """One sentence per paired comparison, saying whether its interval shows a difference."""
-    lines = []
-    for row in tables.comparison_rows(results):
-        digits = 2 if "rate" in row["metric"] or "coverage" in row["metric"] or "nll" in row["metric"] else 4
-        span = "%s [%s, %s], p %s, %d pairs" % (tables.number(row["difference"], digits),
-                                               tables.number(row["low"], digits), tables.number(row["high"], digits),
-                                               tables.p_value(row["p"]), row["n"])
-        pair = "%s − %s" % (tables.display(row["compare"]), tables.display(row["other"]))
-        metric = tables.METRIC_NAMES.get(row["metric"], row["metric"])
-        lines.append("- %s, %s, %s: %s; %s." % (row["study"], metric, pair, span,
-                                                 tables.reading(row, 1.0 - results["statistics"]["confidence"])))
-    return lines
-
-
 def section(results: dict, source: str, ideal: Optional[dict] = None, ideal_source: Optional[str] = None) -> str:
     """The README's results section (without the markers)."""
     facts = tables.describe(results)
@@ -74,10 +61,13 @@ def section(results: dict, source: str, ideal: Optional[dict] = None, ideal_sour
     if results.get("unseen"):
         text += ["**Unseen (%s) policy**, closed loop:" % config["unseen"]["policy"], "",
                  tables.unseen_markdown(results), ""]
-    lines = readings(results)
-    if lines:
-        text += ["**Paired comparisons** (%s against each baseline, same seeds or same windows):"
-                 % tables.display(results["statistics"]["compare"]), ""] + lines + [""]
+    if tables.comparison_rows(results):
+        recorded = tables.statistics_method(results["statistics"])["recorded"]
+        legend = ("†: the interval and the adjusted p disagree (report.md gives the reason and the raw p of each)"
+                  if recorded else "†: the interval and the p-value disagree, as two statistics can (report.md"
+                  " lists every comparison)")
+        text += ["**Paired comparisons**: %s Bold: shown; %s." % (tables.comparison_method(results), legend), "",
+                 tables.comparison_matrix_markdown(results), ""]
     if ideal is not None:
         text += ["**Ideal profile** (true states, no delays; `%s`), Table I in closed loop:" % ideal_source, "",
                  tables.table_markdown(ideal), ""]

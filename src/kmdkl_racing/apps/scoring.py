@@ -12,6 +12,14 @@ within its range behind (the race's drawn driver, or the policy file's values).
 Scores per prediction, against the OV's true states: the Frenet longitudinal/lateral errors of
 the mean at the last step (1.2 s ahead), the 2-D NLL of the last-step (x, y) Gaussian, and per
 step whether the actual (x, y) lies inside the 1- and 2-sigma ellipses.
+
+A race's band MSE is a value only when every band prediction has a finite last-step error;
+otherwise it is NaN (null in results.json) and the race says why: `band_unscored` counts those
+predictions per reason (`UNSCORED`), and the tables count such races. The truth is looked up at
+times clipped to the log's last row: the window admits a horizon ending up to 1e-9 s past it
+(the times are sums of floats, 2e-13 s past it in the committed ideal run's NMPC(GT)
+aggressive_02), which `metrics.actual_frenet_at` (strictly inside) would give as NaN, dropping
+the whole race from the MSE cells (the null MSEs of races with band predictions and a finite NLL).
 """
 from typing import Dict, Optional, Sequence, Tuple
 
@@ -20,6 +28,10 @@ import numpy as np
 from .. import metrics
 from ..control.policies import load_policy
 from ..track import Track
+
+#: why a band prediction has no finite last-step error (results.json races' `band_unscored`)
+UNSCORED = {"truth": "no finite true OV state at the horizon's end",
+            "prediction": "a non-finite predicted mean at the last step"}
 
 
 def prediction_rows(log: Dict[str, np.ndarray]) -> np.ndarray:
@@ -73,14 +85,16 @@ def analyse_race(track: Track, log: Dict[str, np.ndarray], dt: float, start_s: f
     Returns the counts (`predictions` made, `scored`, `stand_ins` among them, `band`), the band's
     `mse_lon` / `mse_lat` (NaN without band predictions), and arrays for the pooled statistics:
     `nll` (last step, every scored prediction), `band_nll`, `inside_1` / `inside_2` (K, N) and
-    `band` (K,) flags of the scored predictions, `prediction_times_ms` of the scored predictions.
+    `band` (K,) flags of the scored predictions, `prediction_times_ms` of the scored predictions,
+    and `band_unscored`: per reason of `UNSCORED`, the band predictions without a finite error
+    (the MSEs are NaN when there is any).
     """
     count = len(log["pred_t"])
     horizon = log["pred_xy_mean"].shape[1] if count else 12
     result = {"predictions": int(count), "scored": 0, "stand_ins": 0, "band": 0,
               "mse_lon": float("nan"), "mse_lat": float("nan"), "nll": np.zeros(0), "in_band": np.zeros(0, bool),
               "inside_1": np.zeros((0, horizon), bool), "inside_2": np.zeros((0, horizon), bool),
-              "prediction_times_ms": np.zeros(0)}
+              "prediction_times_ms": np.zeros(0), "band_unscored": {reason: 0 for reason in UNSCORED}}
     if count == 0:
         return result
     scored = scored_mask(log["pred_t"], log["t"][-1], start_s, horizon * dt)
@@ -92,7 +106,8 @@ def analyse_race(track: Track, log: Dict[str, np.ndarray], dt: float, start_s: f
     in_band = band_mask(gap, proximity, blocking)
     mean_frenet = log["pred_frenet_mean"][scored]
     xy_mean, xy_cov = log["pred_xy_mean"][scored], log["pred_xy_cov"][scored]
-    times = pred_t[:, None] + dt * np.arange(1, horizon + 1)[None, :]
+    # clipped to the log's end: scored_mask admits a horizon up to 1e-9 s past it (see the module docstring)
+    times = np.minimum(pred_t[:, None] + dt * np.arange(1, horizon + 1)[None, :], log["t"][-1])
     actual = metrics.actual_frenet_at(track, times.ravel(), log["t"], log["ov_frenet"]).reshape(len(pred_t),
                                                                                                horizon, 4)
     actual_xy = np.stack([np.interp(times, log["t"], log["ov_state"][:, i]) for i in range(2)], axis=-1)
@@ -100,7 +115,10 @@ def analyse_race(track: Track, log: Dict[str, np.ndarray], dt: float, start_s: f
     nll = metrics.gaussian_nll(xy_mean[:, -1], xy_cov[:, -1], actual_xy[:, -1])
     distance = metrics.mahalanobis_squared(xy_mean, xy_cov, actual_xy)
     inside = metrics.inside_sets(distance, logged_one_sigma_scales(log, scored))
+    no_truth = in_band & ~np.all(np.isfinite(actual[:, -1, :2]), axis=1)
+    no_prediction = in_band & ~np.all(np.isfinite(mean_frenet[:, -1, :2]), axis=1)
     result.update(
+        band_unscored={"truth": int(no_truth.sum()), "prediction": int(no_prediction.sum())},
         scored=int(scored.sum()), stand_ins=int(np.sum(log["pred_fallback"][scored])), band=int(in_band.sum()),
         mse_lon=float(np.mean(lon[in_band] ** 2)) if in_band.any() else float("nan"),
         mse_lat=float(np.mean(lat[in_band] ** 2)) if in_band.any() else float("nan"),
@@ -125,4 +143,5 @@ def race_scalars(analysis: dict) -> dict:
         "inside_2_last": last("inside_2", np.ones(len(band), bool)),
         "band_inside_1_last": last("inside_1", band), "band_inside_2_last": last("inside_2", band),
         "prediction_time_mean_ms": mean(analysis["prediction_times_ms"]),
+        "band_unscored": dict(analysis["band_unscored"]),
     }

@@ -10,7 +10,9 @@
   lateral MSE at every step, the last-step NLL (mean and median) and 1-/2-sigma coverage;
 - `unseen`: the unseen-policy study in closed loop, in the band with the cooperative term active
   (the headline) and over all scored predictions;
-- `comparisons`: `statistics.compare` against every other entry on the same seeds / logs;
+- `comparisons`: `statistics.compare` against every other entry on the same seeds / logs
+  (`stats.paired`: difference, bootstrap interval, sign-flip p), each with its Holm-adjusted
+  p-value `p_holm` within its family (`holm_family`) and the family's name;
 - `races`: per race its result and scores (no per-prediction arrays).
 
 Timing numbers (prediction and solve times, wall times, races per minute) depend on the machine
@@ -24,8 +26,8 @@ from ..control.policies import policy_name
 from ..track import Track
 from .experiment import OPEN_LOOP, PROTOCOL_VERSION, TABLE, UNSEEN, ExperimentConfig, RaceJob, config_summary, \
     load_race
-from .scoring import analyse_race, band_mask, blocking_of, race_scalars
-from .stats import Bootstrap, interval, median_interval, paired
+from .scoring import UNSCORED, analyse_race, band_mask, blocking_of, race_scalars
+from .stats import CORRECTION, PAIRED_TEST, Bootstrap, SignFlip, holm, interval, median_interval, paired
 
 #: keys of results.json whose values depend on the machine and its load, not on the races
 MACHINE_DEPENDENT = ("date", "commit", "run", "wall_time_s", "solve_time_ms", "ov_solve_time_ms",
@@ -47,6 +49,21 @@ def comparable(value):
 def bootstrap_of(config: ExperimentConfig) -> Bootstrap:
     s = config.statistics
     return Bootstrap(confidence=s.confidence, resamples=s.resamples, seed=s.seed)
+
+
+def sign_flip_of(config: ExperimentConfig) -> SignFlip:
+    return SignFlip(seed=config.statistics.seed)
+
+
+def holm_family(comparisons: Dict[str, Dict[str, dict]], family: str, families: Dict[str, int]) -> dict:
+    """Adds the Holm-adjusted p-value (`p_holm`) and the family's name to every comparison of one
+    family (one table's comparisons: {other: {metric: paired(...)}}), and the family's size (the
+    comparisons with a p-value) to `families`. Returns `comparisons`."""
+    entries = [value for metrics in comparisons.values() for value in metrics.values()]
+    for value, adjusted in zip(entries, holm([value["p"] for value in entries])):
+        value.update(p_holm=adjusted, family=family)
+    families[family] = int(sum(1 for value in entries if np.isfinite(value["p"])))
+    return comparisons
 
 
 # ---------------------------------------------------------------------- closed loop
@@ -107,7 +124,12 @@ def table_cells(pairs, bootstrap: Bootstrap) -> dict:
         outcome = _outcomes(mine)
         by_policy[policy] = {metric: interval(outcome[metric], bootstrap=bootstrap)
                              for metric in ("overtaking_rate", "minor_collision_rate", "major_collision_rate")}
+    unscored = [r["scores"]["band_unscored"] for r in records
+                if r["scores"]["band"] > 0 and not (np.isfinite(_num(r["scores"]["mse_lon"]))
+                                                    and np.isfinite(_num(r["scores"]["mse_lat"])))]
     cells.update(
+        races_band_unscored=len(unscored),
+        band_unscored_reasons={reason: int(sum(1 for u in unscored if u.get(reason, 0) > 0)) for reason in UNSCORED},
         races=len(records), predictions=int(sum(a["predictions"] for a in analyses)),
         scored=int(scored.sum()), stand_ins=int(sum(a["stand_ins"] for a in analyses)),
         band_predictions=int(sum(a["band"] for a in analyses)),
@@ -142,7 +164,8 @@ def unseen_cells(pairs, bootstrap: Bootstrap) -> dict:
     return cells
 
 
-def _paired_races(study_pairs: Dict[str, list], compare: str, metric_arrays, bootstrap: Bootstrap) -> dict:
+def _paired_races(study_pairs: Dict[str, list], compare: str, metric_arrays, bootstrap: Bootstrap,
+                  sign_flip: SignFlip) -> dict:
     """`compare` against every other label on the races both ran (same policy and seed)."""
     if compare not in study_pairs:
         return {}
@@ -155,7 +178,8 @@ def _paired_races(study_pairs: Dict[str, list], compare: str, metric_arrays, boo
         strata = [policy for policy, _ in units]
         mine = [keyed[compare][u] for u in units]
         theirs = [keyed[other][u] for u in units]
-        out[other] = {metric: paired(*function(mine, theirs), strata=strata, bootstrap=bootstrap)
+        out[other] = {metric: paired(*function(mine, theirs), strata=strata, bootstrap=bootstrap,
+                                     sign_flip=sign_flip)
                       for metric, function in metric_arrays.items()}
     return out
 
@@ -205,7 +229,8 @@ def open_loop_units(config: ExperimentConfig, sources: Sequence[RaceJob], replay
     return units
 
 
-def _open_loop_group(units: Sequence[dict], labels: Sequence[str], compare: str, bootstrap: Bootstrap) -> dict:
+def _open_loop_group(units: Sequence[dict], labels: Sequence[str], compare: str, bootstrap: Bootstrap,
+                     sign_flip: SignFlip, name: str, families: Dict[str, int]) -> dict:
     strata = [u["policy"] for u in units]
     group = {"logs": len(units)}
     for window in OPEN_LOOP_WINDOWS:
@@ -246,12 +271,16 @@ def _open_loop_group(units: Sequence[dict], labels: Sequence[str], compare: str,
             for other in labels:
                 if other != compare:
                     comparisons[other] = {metric: paired(sums[compare][metric], sums[other][metric], count, count,
-                                                         strata, bootstrap) for metric in sums[compare]}
-        group[window] = {"windows": int(count.sum()), "predictors": per_label, "comparisons": comparisons}
+                                                         strata, bootstrap, sign_flip) for metric in sums[compare]}
+        group[window] = {"windows": int(count.sum()), "predictors": per_label,
+                         "comparisons": holm_family(comparisons, "open_loop.%s.%s" % (name, window), families)}
     return group
 
 
-def open_loop_summary(config: ExperimentConfig, units: Sequence[dict], bootstrap: Bootstrap) -> dict:
+def open_loop_summary(config: ExperimentConfig, units: Sequence[dict], bootstrap: Bootstrap, sign_flip: SignFlip,
+                      families: Dict[str, int]) -> dict:
+    """The open-loop study's groups; each (group, window) table's comparisons are one Holm family
+    (its size into `families`)."""
     labels = [entry.label for entry in config.open_loop_entries]
     compare = config.statistics.compare
     trained = {policy_name(p) for p in config.policies}
@@ -262,7 +291,7 @@ def open_loop_summary(config: ExperimentConfig, units: Sequence[dict], bootstrap
             "logs": [{"directory": str(u["source"].directory(".")), "policy": u["policy"],
                       "windows_band": int(u["masks"]["band"].sum()), "windows_all": int(u["masks"]["all"].sum())}
                      for u in units],
-            "groups": {name: _open_loop_group(members, labels, compare, bootstrap)
+            "groups": {name: _open_loop_group(members, labels, compare, bootstrap, sign_flip, name, families)
                        for name, members in groups.items() if members}}
 
 
@@ -272,7 +301,8 @@ def summarise(config: ExperimentConfig, jobs: Sequence[RaceJob], out, track: Tra
     """results.json's content, and what the figures need besides it (per-prediction arrays).
     `replays`: the open-loop scores of the common logs `sources`, keyed by the race's directory
     relative to `out`."""
-    bootstrap = bootstrap_of(config)
+    bootstrap, sign_flip = bootstrap_of(config), sign_flip_of(config)
+    families: Dict[str, int] = {}  # the Holm families' sizes, filled as their comparisons are made
     analysed = analyse_jobs(config, jobs, out, track, dt)
     by_study: Dict[str, Dict[str, list]] = {TABLE: {}, UNSEEN: {}, OPEN_LOOP: {}}
     for (record, analysis), job in zip(analysed, jobs):
@@ -283,24 +313,27 @@ def summarise(config: ExperimentConfig, jobs: Sequence[RaceJob], out, track: Tra
         "config": config_summary(config), "dt": dt,
         "scoring": {"start_s": config.scoring.start_s, "proximity": list(config.scoring.proximity)},
         "statistics": {"confidence": config.statistics.confidence, "resamples": config.statistics.resamples,
-                       "seed": config.statistics.seed, "compare": compare},
+                       "seed": config.statistics.seed, "compare": compare, "paired_test": PAIRED_TEST,
+                       "permutations": sign_flip.permutations, "correction": CORRECTION, "families": families},
         "races": [record for record, _ in analysed],
         "table": {entry.label: table_cells(by_study[TABLE][entry.label], bootstrap)
                   for entry in config.predictors if entry.label in by_study[TABLE]},
         "unseen": {entry.label: unseen_cells(by_study[UNSEEN][entry.label], bootstrap)
                    for entry in config.unseen.predictors if entry.label in by_study[UNSEEN]},
         "comparisons": {
-            TABLE: _paired_races(by_study[TABLE], compare, {m: _table_metric(m) for m in TABLE_METRICS}, bootstrap),
-            UNSEEN: _paired_races(by_study[UNSEEN], compare, {"nll_band": _unseen_metric("nll"),
-                                                              "coverage_2sigma_band": _unseen_metric("in2")},
-                                  bootstrap),
+            TABLE: holm_family(_paired_races(by_study[TABLE], compare, {m: _table_metric(m) for m in TABLE_METRICS},
+                                             bootstrap, sign_flip), TABLE, families),
+            UNSEEN: holm_family(_paired_races(by_study[UNSEEN], compare,
+                                              {"nll_band": _unseen_metric("nll"),
+                                               "coverage_2sigma_band": _unseen_metric("in2")},
+                                              bootstrap, sign_flip), UNSEEN, families),
         },
         "open_loop": {},
     }
     if sources and replays:
         results = {str(job.directory(".")): record["result"] for (record, _), job in zip(analysed, jobs)}
         units = open_loop_units(config, sources, replays, results)
-        summary["open_loop"] = open_loop_summary(config, units, bootstrap)
+        summary["open_loop"] = open_loop_summary(config, units, bootstrap, sign_flip, families)
     extras = {"unseen_nll": {label: [a["nll"][a["in_band"]] for _, a in pairs]
                              for label, pairs in by_study[UNSEEN].items()}}
     return summary, extras

@@ -3,11 +3,20 @@
 report.md (`report.write_report`) and the README's results section (`results_section`) are both
 made by these functions from the same results, so the two cannot disagree. A cell is a value and
 its bootstrap interval, `0.011 [0.008, 0.015]`; a comparison is the difference of the compared
-entry minus the other one, its interval and the Wilcoxon p-value, and says when the interval
-includes no difference.
+entry minus the other one, its interval and p-value, read by `reading`.
+
+A results file is read by the method that made it (`statistics_method`): one that records
+`statistics.paired_test` has sign-flip p-values of the interval's own difference and their Holm
+adjustment within each table (`p_holm`, which decides "shown"); an older one has Wilcoxon
+signed-rank p-values of the per-unit ratios (another statistic than the interval's ratio of sums),
+uncorrected, and is labelled so. Races (and common logs) left out of a cell because their score is
+not finite are counted beside it (`band_races_without_mse`, `open_loop_note`), with the reason
+where the file records one.
 """
 import math
 from typing import Dict, List, Optional, Sequence
+
+from .scoring import UNSCORED
 
 #: Table I of the paper (hardware races), for the side-by-side.
 PAPER_TABLE = {
@@ -78,17 +87,53 @@ def includes_zero(comparison: dict) -> bool:
     return not (_finite(comparison.get("low")) and (comparison["low"] > 0.0 or comparison["high"] < 0.0))
 
 
-def reading(comparison: dict, alpha: float = 0.05) -> str:
+def statistics_method(statistics: dict) -> dict:
+    """How a results file's paired p-values were made, from its `statistics` record: `recorded`
+    (the sign-flip test and Holm, `p_key` "p_holm") or not (an older file: Wilcoxon signed-rank on
+    the per-unit ratios, uncorrected, `p_key` "p"); `alpha` = 1 - confidence."""
+    alpha = 1.0 - statistics["confidence"]
+    if "paired_test" in statistics:
+        return {"recorded": True, "p_key": "p_holm", "alpha": alpha, "permutations": statistics["permutations"],
+                "families": statistics.get("families", {})}
+    return {"recorded": False, "p_key": "p", "alpha": alpha, "families": {}}
+
+
+def reading(comparison: dict, statistics: dict) -> str:
     """What a paired comparison supports: a difference only where its interval excludes zero and
-    the signed-rank test agrees (p < alpha)."""
-    name = display(comparison["compare"])
-    if includes_zero(comparison):
+    the deciding p-value (Holm-adjusted, or an older file's uncorrected Wilcoxon p) is below
+    alpha; where the two disagree, both and the reason."""
+    method = statistics_method(statistics)
+    alpha = method["alpha"]
+    p = comparison.get(method["p_key"])
+    rejects = _finite(p) and p < alpha
+    excludes = not includes_zero(comparison)
+    if excludes and rejects:
+        return "%s %s" % (display(comparison["compare"]), "lower" if comparison["difference"] < 0 else "higher")
+    if not method["recorded"]:
+        if excludes:
+            return ("not conclusive: the interval (ratio of sums) excludes 0 but the Wilcoxon test, on the per-unit"
+                    " ratios (another statistic), does not (p %s)" % p_value(p))
+        if rejects:
+            return ("not conclusive: the Wilcoxon test, on the per-unit ratios (another statistic), has p %s but the"
+                    " interval (ratio of sums) includes 0" % p_value(p))
         return "no difference shown: the interval includes 0"
-    word = "lower" if comparison["difference"] < 0 else "higher"
-    if not (_finite(comparison.get("p")) and comparison["p"] < alpha):
-        return "not conclusive: the interval excludes 0 but the signed-rank test does not (p %s)" % p_value(
-            comparison.get("p"))
-    return "%s %s" % (name, word)
+    raw = comparison.get("p")
+    if excludes and _finite(raw) and raw < alpha:
+        return ("not shown after the correction: the interval (%d %%, per comparison) excludes 0 and p %s, but the"
+                " Holm-adjusted p over its table's %s comparisons is %s"
+                % (round(100 * statistics["confidence"]), p_value(raw),
+                   method["families"].get(comparison.get("family"), "?"), p_value(p)))
+    if excludes and _finite(comparison.get("n")) and 2.0 / 2.0 ** comparison["n"] >= alpha:
+        return ("not conclusive: the interval excludes 0 but with %d pairs the sign-flip test cannot give p below"
+                " %s (the identity and the full swap reach |D|; p %s): too few units, whose bootstrap interval is"
+                " too narrow" % (comparison["n"], p_value(2.0 / 2.0 ** comparison["n"]), p_value(raw)))
+    if excludes:
+        return ("not conclusive: the interval excludes 0 but the sign-flip test of the same difference does not"
+                " reject (p %s): the percentile bootstrap and the test disagree near the edge" % p_value(raw))
+    if rejects:
+        return ("not conclusive: the test rejects (Holm-adjusted p %s) but the interval includes 0: the percentile"
+                " bootstrap and the test disagree near the edge" % p_value(p))
+    return "no difference shown: the interval includes 0"
 
 
 def _markdown(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -111,7 +156,33 @@ def open_loop_markdown(results: dict, group: str = "trained", window: str = "ban
         ("2σ coverage at step 12 (nominal 0.86)", lambda r: cell(r["coverage_2sigma_last"], 2)),
         ("Windows scored", lambda r: str(r["windows"])),
     ]
-    return _markdown([""] + [display(n) for n in names], [[label] + [f(data[n]) for n in names] for label, f in rows])
+    table = _markdown([""] + [display(n) for n in names], [[label] + [f(data[n]) for n in names] for label, f in rows])
+    note = open_loop_note(results, group, window)
+    return table + ("\n\n" + note if note else "")
+
+
+def open_loop_note(results: dict, group: str = "trained", window: str = "band") -> str:
+    """The common logs left out of the accuracy table's cells (a non-finite per-log sum: some window
+    of the log has no finite score), per cell; empty when there are none."""
+    data = results["open_loop"]["groups"][group]
+    logs = data["logs"]
+    cells = (("longitudinal MSE", lambda r: r["mse_lon"][-1]), ("lateral MSE", lambda r: r["mse_lat"][-1]),
+             ("mean NLL", lambda r: r["nll_last"]), ("1σ coverage", lambda r: r["coverage_1sigma_last"]),
+             ("2σ coverage", lambda r: r["coverage_2sigma_last"]))
+    predictors = data[window]["predictors"]
+    names = open_loop_labels(results, predictors)
+    missing = []
+    for title, get in cells:
+        counts = {n: logs - get(predictors[n])["n"] for n in names}
+        if any(counts.values()):
+            if len(set(counts.values())) == 1:
+                missing.append("%s: %d for every predictor" % (title, counts[names[0]]))
+            else:
+                missing.append("%s: %s" % (title, ", ".join("%s %d" % (display(n), c) for n, c in counts.items() if c)))
+    if not missing:
+        return ""
+    return ("Logs left out of the step-12 cells, of %d (a window of theirs has no finite score there; their windows"
+            " are still counted in \"Windows scored\"): %s." % (logs, "; ".join(missing)))
 
 
 def open_loop_steps_markdown(results: dict, group: str = "trained", window: str = "band") -> str:
@@ -145,8 +216,45 @@ def table_markdown(results: dict) -> str:
         ("Closed-loop 2σ coverage at step 12", lambda r: cell(r["coverage_2sigma_last"], 2)),
         ("Mean prediction time (ms, this machine)", lambda r: cell(r.get("prediction_time_mean_ms"), 1)),
         ("Races (with the EV in the band)", lambda r: "%d (%d)" % (r["races"], r["races_with_band"])),
+        ("Band races without an MSE (left out of the MSE cells)", lambda r: str(band_races_without_mse(r))),
     ]
-    return _markdown([""] + [display(n) for n in names], [[label] + [f(table[n]) for n in names] for label, f in rows])
+    text = _markdown([""] + [display(n) for n in names], [[label] + [f(table[n]) for n in names] for label, f in rows])
+    note = unscored_note(results)
+    return text + ("\n\n" + note if note else "")
+
+
+def band_races_without_mse(cells: dict) -> int:
+    """An entry's races with band predictions but no MSE (not in its MSE cells): counted by the
+    summary, or in an older file the band races the MSE cells lack."""
+    if "races_band_unscored" in cells:
+        return int(cells["races_band_unscored"])
+    return int(cells["races_with_band"] - min(cells["mse_lon"]["n"], cells["mse_lat"]["n"]))
+
+
+def unscored_note(results: dict) -> str:
+    """Why band races have no MSE (empty when none): the reasons the file records, or for an older
+    file the cause found since."""
+    table = results["table"]
+    names = labels(results)
+    counts = {n: band_races_without_mse(table[n]) for n in names}
+    if not any(counts.values()):
+        return ""
+    listed = ", ".join("%s %d" % (display(n), c) for n, c in counts.items() if c)
+    if all("band_unscored_reasons" in table[n] for n in names):
+        reasons = {}
+        for n in names:
+            for reason, races in table[n]["band_unscored_reasons"].items():
+                reasons[reason] = reasons.get(reason, 0) + races
+        why = "; ".join("%s in %d race(s)" % (UNSCORED.get(reason, reason), races)
+                        for reason, races in reasons.items() if races)
+        return ("Band races without an MSE (%s): a band prediction without a finite last-step error (%s); each"
+                " such race is left out of its entry's MSE cells." % (listed, why))
+    return ("Band races without an MSE (%s): null in this results file and left out of the MSE cells. The file"
+            " predates the recorded reason; the cause, reproduced by rerunning two such races (realistic CAV"
+            " passive_29, ideal NMPC(GT) aggressive_02): the race's last band prediction had its horizon end about"
+            " 1e-13 s past the log's last row (the times are"
+            " sums of floats), inside the scoring window's 1e-9 s tolerance but not inside the truth look-up, whose"
+            " NaN made the race's MSE NaN. Scoring now clips the look-up to the log's end." % listed)
 
 
 def counts_markdown(results: dict) -> str:
@@ -186,33 +294,104 @@ def unseen_markdown(results: dict) -> str:
 
 
 # ---------------------------------------------------------------------- comparisons
+#: the comparison tables shown (report.md, README) and their Holm families' names in results.json
+SHOWN_FAMILIES = (("open_loop.trained.band", "open loop (trained policies, band)", "open loop"),
+                  ("table", "closed loop (Table I races)", "Table I"),
+                  ("unseen", "unseen policy (closed loop)", "unseen"))
+
+
+def comparison_family(results: dict, family: str) -> dict:
+    """One Holm family's comparisons ({other: {metric: ...}}) by its name in results.json."""
+    if family.startswith("open_loop."):
+        _, group, window = family.split(".")
+        open_loop = results.get("open_loop") or {}
+        return open_loop.get("groups", {}).get(group, {}).get(window, {}).get("comparisons", {})
+    return results["comparisons"].get(family, {})
+
+
 def comparison_rows(results: dict) -> List[dict]:
-    """Every paired comparison of results.json as flat rows: study, against, metric, the numbers."""
+    """Every shown paired comparison of results.json as flat rows: study (and its short name),
+    against, metric, the numbers."""
     compare = results["statistics"]["compare"]
     rows = []
-    open_loop = results.get("open_loop") or {}
-    trained = open_loop.get("groups", {}).get("trained", {}).get("band", {}).get("comparisons", {})
-    for other, metrics in trained.items():
-        for metric, value in metrics.items():
-            rows.append(dict(value, study="open loop (trained policies, band)", compare=compare, other=other,
-                             metric=metric))
-    for study, title in (("table", "closed loop (Table I races)"), ("unseen", "unseen policy (closed loop)")):
-        for other, metrics in results["comparisons"].get(study, {}).items():
-            for metric, value in metrics.items():
-                rows.append(dict(value, study=title, compare=compare, other=other, metric=metric))
+    order = list(METRIC_NAMES)
+    for family, title, short in SHOWN_FAMILIES:
+        for other, metrics in comparison_family(results, family).items():
+            for metric in sorted(metrics, key=lambda m: (order.index(m) if m in order else len(order), m)):
+                rows.append(dict(metrics[metric], study=title, short=short, compare=compare, other=other,
+                                 metric=metric))
     return rows
 
 
+def metric_digits(metric: str) -> int:
+    return 2 if "rate" in metric or "coverage" in metric or "nll" in metric else 4
+
+
+def comparison_method(results: dict) -> str:
+    """What the comparisons' numbers are, by the method that made the file (`statistics_method`)."""
+    statistics = results["statistics"]
+    method = statistics_method(statistics)
+    confidence = int(round(100 * statistics["confidence"]))
+    head = ("%s minus each other entry on the same units (the same seeds in closed loop, the same windows of the"
+            " common logs in open loop): the difference of their ratios of sums (means over races, pooled over"
+            " windows) and its paired %d %% bootstrap interval, per comparison" % (display(statistics["compare"]),
+                                                                                    confidence))
+    if method["recorded"]:
+        sizes = "; ".join("%s %d" % (short, method["families"][family])
+                          for family, _, short in SHOWN_FAMILIES if family in method["families"])
+        return ("%s. p: sign-flip permutation test of that same difference on the same units (each unit's two"
+                " entries swapped at random, R = %d swaps, seeded; p = (1 + #{|D*| >= |D|}) / (1 + R)), raw and"
+                " Holm-adjusted within each table's family of comparisons (%s; every other open-loop table of"
+                " results.json is a family of its own). Shown: Holm-adjusted p < %s and the interval excludes 0;"
+                " where the two disagree the reading says why." % (head, method["permutations"], sizes,
+                                                                   number(method["alpha"], 2)))
+    return ("%s. This results file predates the recorded method: its p-values are the Wilcoxon signed-rank test on"
+            " the per-race (per-log) ratios, another statistic than the interval's ratio of sums, and uncorrected"
+            " for the %d comparisons listed (no multiplicity correction). Read here as a difference where the"
+            " interval excludes 0 and p < %s; where the two disagree the reading says so."
+            % (head, len(comparison_rows(results)), number(method["alpha"], 2)))
+
+
 def comparisons_markdown(results: dict) -> str:
+    """Every shown comparison with its raw (and adjusted) p and reading (report.md)."""
+    statistics = results["statistics"]
+    recorded = statistics_method(statistics)["recorded"]
     rows = []
     for row in comparison_rows(results):
-        digits = 2 if "rate" in row["metric"] or "coverage" in row["metric"] or "nll" in row["metric"] else 4
-        verdict = reading(row, 1.0 - results["statistics"]["confidence"])
+        interval = {"value": row["difference"], "low": row["low"], "high": row["high"]}
+        numbers = [cell(interval, metric_digits(row["metric"])), p_value(row["p"])]
+        numbers += [p_value(row.get("p_holm"))] if recorded else []
         rows.append([row["study"], "%s − %s" % (display(row["compare"]), display(row["other"])),
-                     METRIC_NAMES.get(row["metric"], row["metric"]),
-                     cell({"value": row["difference"], "low": row["low"], "high": row["high"]}, digits),
-                     p_value(row["p"]), str(row["n"]), verdict])
-    return _markdown(["study", "pair", "metric", "difference [95 % interval]", "Wilcoxon p", "pairs", "reading"], rows)
+                     METRIC_NAMES.get(row["metric"], row["metric"])] + numbers
+                    + [str(row["n"]), reading(row, statistics)])
+    tests = (["sign-flip p", "Holm-adjusted p"] if recorded else ["Wilcoxon p (per-unit ratios, uncorrected)"])
+    return _markdown(["study", "pair", "metric", "difference [95 % interval]"] + tests + ["pairs", "reading"], rows)
+
+
+def comparison_matrix_markdown(results: dict) -> str:
+    """The shown comparisons in one table, metric x other entry: `difference [interval], p` with
+    the deciding p (Holm-adjusted, or an older file's uncorrected Wilcoxon p); bold where shown,
+    † where the interval and the p-value disagree (report.md gives the reason)."""
+    statistics = results["statistics"]
+    p_key = statistics_method(statistics)["p_key"]
+    rows = comparison_rows(results)
+    config = results["config"]
+    order = [e["label"] for e in config["predictors"] + config.get("open_loop", {}).get("variants", [])]
+    others = [label for label in order if any(row["other"] == label for row in rows)]
+    others += [label for label in dict.fromkeys(row["other"] for row in rows) if label not in others]
+    lines = {}
+    for row in rows:
+        text = "%s, p %s" % (cell({"value": row["difference"], "low": row["low"], "high": row["high"]},
+                                  metric_digits(row["metric"])), p_value(row.get(p_key)))
+        verdict = reading(row, statistics)
+        if verdict.startswith("not "):  # not conclusive, or not shown after the correction
+            text += " †"
+        elif not verdict.startswith("no difference"):
+            text = "**%s**" % text
+        lines.setdefault((row["short"], row["metric"]), {})[row["other"]] = text
+    header = ["", "metric: %s minus" % display(statistics["compare"])] + [display(other) for other in others]
+    return _markdown(header, [[short, METRIC_NAMES.get(metric, metric)] + [cells.get(other, "") for other in others]
+                              for (short, metric), cells in lines.items()])
 
 
 def paper_table_markdown(names: Sequence[str]) -> str:
