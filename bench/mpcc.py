@@ -4,16 +4,16 @@
 Runs races of the simulator (`kmdkl_racing.apps.race`, CAV predictor, the MPCC YAMLs'
 real-time caps: the simulator's own `solver_time_limit` override is switched off) until
 at least --steps EV solves were made, and prints the EV's solve-time percentiles and
-success rate ("ok" = a converged solve, or one stopped by a cap whose plan satisfies the
-dynamics). The EV's ellipse constraints are live whenever the OV is within the
-activation distance; the share of such solves is printed too, with the OV's figures, the
-solver's compile-or-load time and the machine's load average (the figures are wall time
-on a shared machine: compare runs made under similar load).
+success rate ("ok" = a converged solve, or one stopped by a cap, whose answer passes the
+controller's checks of its bounds and constraints). The EV's ellipse constraints are live
+whenever the OV is within the activation distance; the share of such solves is printed too,
+with the OV's figures, the solver's compile-or-load time and the machine's load average (the
+figures are wall time on a shared machine: compare runs made under similar load).
 
 The candidate (the shipped MPCC, or another --backend and solver settings changed with --set, in
 the EV's and the OV's YAML alike) is raced beside the Ipopt reference (the shipped YAMLs with
-backend ipopt and its 40-iteration cap) in the same run, race by race on the same seeds, so
-both see the same load: the table shows both and the candidate's ratios.
+backend ipopt and their solver.limits.ipopt: 40 iterations) in the same run, race by race on
+the same seeds, so both see the same load: the table shows both and the candidate's ratios.
 --profile realistic races on the drawn plants (model mismatch), the shipped one on the nominal car.
 --agreement repeats each of the candidate EV's solves with a converged Ipopt solve of the same
 problem (same state, other car's distribution, stamp and initial guess; to tolerance 1e-6 within 200
@@ -22,7 +22,7 @@ iterations) and prints how far the candidate's commands and plans are from it
 
     python bench/mpcc.py                 # the shipped MPCC beside the Ipopt reference
     python bench/mpcc.py --json          # one JSON object: p50_ms, p99_ms, max_ms, success_rate, ...
-    python bench/mpcc.py --set solver.warm_start_mu=1e-3 --set solver.max_iter=20
+    python bench/mpcc.py --set solver.warm_start_mu=1e-3 --set solver.limits.ipopt.max_iter=20 --backend ipopt
     python bench/mpcc.py --backend fatrop --steps 600 --profile realistic
     python bench/mpcc.py --agreement     # and how far its plans are from converged ones
 """
@@ -49,7 +49,7 @@ from kmdkl_racing.track import Track
 from kmdkl_racing.vehicle import VehicleParams
 
 RACE_SECONDS = 20.0  # s of simulated race per seed (400 control ticks at 20 Hz)
-REFERENCE = ("ipopt", [("solver.max_iter", 40)])  # backend and settings of the Ipopt reference
+REFERENCE = ("ipopt", [])  # backend and settings of the Ipopt reference (limits: the YAMLs' solver.limits.ipopt)
 CONVERGED_ITERATIONS = 200  # the agreement reference: Ipopt run to its tolerance
 CONVERGED_WALL_TIME = 1.0   # s
 CONVERGED_TOLERANCE = 1.0e-6  # and no "acceptable" early stop
@@ -271,7 +271,8 @@ def main(argv=None) -> int:
                         help="the candidate's solver back end (default: the shipped YAMLs')")
     parser.add_argument("--seed", type=int, default=1, help="first race seed (default 1)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="a candidate's MPCC setting, e.g. solver.max_iter=20 (repeatable; YAML values)")
+                        help="a candidate's MPCC setting, e.g. solver.limits.sqp.max_iter=3 (repeatable; "
+                             "YAML values)")
     parser.add_argument("--profile", default="ideal", help="simulation profile of the races (default ideal)")
     parser.add_argument("--agreement", action="store_true",
                         help="compare each candidate EV solve with a converged Ipopt solve of the same problem")
@@ -280,7 +281,7 @@ def main(argv=None) -> int:
     if args.steps < 1:
         parser.error("--steps must be positive")
     if any("=" not in item for item in args.set):
-        parser.error("--set takes KEY=VALUE, e.g. solver.max_iter=20")
+        parser.error("--set takes KEY=VALUE, e.g. solver.limits.sqp.max_iter=3")
     try:
         report = run(args)
     except KeyError as error:

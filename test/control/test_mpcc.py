@@ -27,8 +27,10 @@ HOME_STRAIGHT = -2.0  # s (wrapped) where the 4.3 m straight across the lap line
 LOAD_INDEPENDENT_WALL_TIME = 1.0
 
 
-def _config(name, **solver):
+def _config(name, backend=None, **solver):
     config = MPCCConfig.from_yaml(config_path(name))
+    if backend is not None:
+        config = config.with_backend(backend)  # with that back end's own limits
     solver = dict({"max_wall_time": LOAD_INDEPENDENT_WALL_TIME}, **solver)
     return dataclasses.replace(config, solver=dataclasses.replace(config.solver, **solver))
 
@@ -39,7 +41,7 @@ def controllers(track, vehicle_params):
              "passive": "mpcc_opponent_passive.yaml", "cooperative": "mpcc_opponent_cooperative.yaml"}
     built = {key: MPCCController(track, vehicle_params, _config(name)) for key, name in names.items()}
     # the Ipopt reference back end (the shipped one is the real-time iteration, sqp)
-    built["ego_ipopt"] = MPCCController(track, vehicle_params, _config("mpcc_ego.yaml", backend="ipopt", max_iter=40))
+    built["ego_ipopt"] = MPCCController(track, vehicle_params, _config("mpcc_ego.yaml", backend="ipopt"))
     return built
 
 

@@ -12,8 +12,8 @@ from kmdkl_racing.paths import config_path
 STRAIGHT_S = 5.6  # m, on the straight after the first hairpin
 
 
-def _config(**solver):
-    config = MPCCConfig.from_yaml(config_path("mpcc_ego.yaml"))
+def _config(backend="sqp", **solver):
+    config = MPCCConfig.from_yaml(config_path("mpcc_ego.yaml")).with_backend(backend)
     solver = dict({"max_wall_time": 60.0}, **solver)  # no binding time cap: answers independent of the load
     return dataclasses.replace(config, solver=dataclasses.replace(config.solver, **solver))
 

@@ -6,6 +6,6 @@ A room: may import the base modules (track, vehicle, trajectory for the predicte
 and `sim`'s types, never `estimation` or `prediction`.
 """
 from .config import MPCCConfig
-from .controller import MPCCController, MPCCResult
+from .controller import SOLVER_OUTCOMES, MPCCController, MPCCResult
 
-__all__ = ["MPCCConfig", "MPCCController", "MPCCResult"]
+__all__ = ["MPCCConfig", "MPCCController", "MPCCResult", "SOLVER_OUTCOMES"]

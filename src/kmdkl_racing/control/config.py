@@ -8,11 +8,14 @@ solver: horizon, step, substeps, disks, backend, compiler flags) and "numeric" s
 changing them needs no recompile) is what `MPCCConfig.structure_key` encodes. An opponent
 policy is such a file (see `control.policies`).
 """
+import logging
 from dataclasses import dataclass, fields, replace
 from typing import Any, Dict, Optional, Tuple
 
-from ..config_files import dataclass_from_dict, load_yaml
+from ..config_files import check_value, dataclass_from_dict, load_yaml
 from ..errors import InputError
+
+LOG = logging.getLogger(__name__)
 
 ROLES = ("ego", "opponent")
 BACKENDS = ("ipopt", "fatrop", "sqp")
@@ -93,24 +96,76 @@ class BlockingConfig:
 
 
 @dataclass(frozen=True)
-class SolverConfig:
-    """Solver back-end and its limits.
+class BackendLimits:
+    """The caps of one solve on one back end: `max_iter` iterations and `max_wall_time` s (null:
+    none, which only fatrop has, since CasADi's fatrop interface takes no time cap)."""
 
-    backend: sqp (shipped: SQP over HPIPM, see `control.sqp`), ipopt (the reference) or fatrop.
+    max_iter: int
+    max_wall_time: Optional[float]
+
+
+@dataclass(frozen=True)
+class SolverLimits:
+    """`solver.limits`: each back end's own caps, so that switching `backend` never gives one
+    solver another's numbers (Ipopt with the SQP's 2 iterations cannot converge). null: this
+    file has no limits for that back end (it cannot be switched to it)."""
+
+    sqp: Optional[BackendLimits]
+    ipopt: Optional[BackendLimits]
+    fatrop: Optional[BackendLimits]
+
+    def of(self, backend: str) -> Optional[BackendLimits]:
+        return getattr(self, backend)
+
+
+@dataclass(frozen=True)
+class AcceptanceTolerances:
+    """How far a used answer may violate the two groups of `MPCCController._violations` that the
+    SQP's closing simulation moves (its states; inputs and slacks stay within their bounds), each
+    an error the car cannot tell from none: the standard deviation of the EV's state estimate
+    from its true state in realistic headless races (3 races, 610 ticks).
+
+    speed_limit (m/s): the estimate's speed error, 0.02 m/s.
+    track (m): how far the planned CG may be beyond the hard track line: the estimate's lateral
+        error, 0.005 m.
+    In 48 realistic races (CAV predictor, 16 seeds per policy), 1e-3 for these would have
+    rejected 0.93 % of the EV's 8851 solves (the speed limit 64 times, by up to 0.043 m/s; the
+    line 18 times, by up to 0.15 m) and 0.16 % of the OV's; these numbers reject 0.21 % (the
+    line 16 times, 11 of them answers of the SQP's QP retried without the line) and none of the
+    OV's. Every other group (dynamics, initial state, input, progress-rate and slack bounds,
+    which no converged answer missed by more than 1e-3) is held to `SolverConfig.constraint_tolerance`."""
+
+    speed_limit: float
+    track: float
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Solver back end, its limits and the acceptance of its answers.
+
+    backend: sqp (shipped: SQP over HPIPM, see `control.sqp`), ipopt (the reference) or fatrop;
+        `MPCCConfig.with_backend` switches it together with its limits.
+    limits: per back end, `max_iter` and `max_wall_time` (`BackendLimits`); the YAML's
+        `limits.<backend>` become this config's `max_iter` and `max_wall_time`.
     compile: generate C code for the NLP functions and compile it with `compiler` and
         `compiler_flags` (cached, see `control.cache`).
-    max_iter: iteration cap per solve (sqp: SQP iterations, 1 = the real-time iteration; a solve
-        without multipliers takes at least `sqp.COLD_START_ITERATIONS`); max_wall_time: time cap
-        per solve (s; Ipopt, and the SQP between iterations; fatrop has none).
+    max_iter, max_wall_time: the caps in effect (not YAML keys: `limits` of `backend`; a
+        `dataclasses.replace` of max_wall_time, the simulator's and the ROS node's time cap
+        override, changes only this solve's cap). max_iter: iterations per solve (sqp: SQP
+        iterations, 1 = the real-time iteration; a solve without multipliers takes at least
+        `sqp.COLD_START_ITERATIONS`); max_wall_time: s per solve (Ipopt's, and the SQP's between
+        iterations; None: no cap).
     objective_scale: factor on every weight inside the NLP. The DESIGN weights make the
         objective O(1e3..1e4); scaled to O(10) the multipliers and the interior point's
         barrier parameter and tolerances are on a sensible scale (fewer iterations).
     tol, acceptable_tol, acceptable_iter: convergence tolerances on the scaled problem; an
         iterate within acceptable_tol for acceptable_iter iterations ends the solve (Ipopt,
         fatrop; the SQP stops when its largest step is below tol).
-    constraint_tolerance: largest violation of the dynamics (m, rad, m/s) a plan may have:
-        Ipopt's (acceptable) constraint violation tolerance, and the bar for using a solve
-        stopped by the iteration or time cap (status "ok") instead of the fallback.
+    constraint_tolerance: Ipopt's and fatrop's (acceptable) constraint violation tolerance (m,
+        rad, m/s), and how far a used answer of any back end may violate its dynamics, initial
+        state and input, progress-rate and slack bounds (`MPCCController._violations`).
+    acceptance: how far it may violate the speed limit and the hard track line
+        (`AcceptanceTolerances`: what a re-simulated plan can move).
     warm_start_push: how far a warm start's variables and multipliers are pushed off their
         bounds (Ipopt's warm_start_*_push): large enough to let active sets change quickly.
     warm_start_mu: the barrier parameter a warm-started Ipopt solve begins with (mu_init;
@@ -120,25 +175,82 @@ class SolverConfig:
     """
 
     backend: str
+    limits: SolverLimits
     compile: bool
     compiler: str
     compiler_flags: Tuple[str, ...]
     max_iter: int
-    max_wall_time: float
+    max_wall_time: Optional[float]
     objective_scale: float
     tol: float
     acceptable_tol: float
     acceptable_iter: int
     constraint_tolerance: float
+    acceptance: AcceptanceTolerances
     warm_start_push: float
     warm_start_mu: Optional[float]
     force_failure: bool
 
     def solver_settings(self) -> Dict[str, Any]:
-        """The settings baked into the solver instances (all but objective_scale and
-        force_failure, which the controller applies itself)."""
+        """The settings baked into the solver instances (all but `limits`, whose selected entry
+        is max_iter and max_wall_time, and objective_scale, acceptance and force_failure, which
+        the controller applies itself)."""
         return {f.name: getattr(self, f.name) for f in fields(self)
-                if f.name not in ("objective_scale", "force_failure")}
+                if f.name not in ("limits", "objective_scale", "acceptance", "force_failure")}
+
+
+# The caps in effect: SolverConfig fields filled from `solver.limits.<backend>`, not YAML keys.
+LIMIT_KEYS = tuple(f.name for f in fields(BackendLimits))
+
+
+def _solver_section(data: Any, source: str) -> Any:
+    """`data` with solver.max_iter and solver.max_wall_time filled in from solver.limits of the
+    selected back end. A file of the earlier layout (those two keys, no `limits` and no
+    `acceptance`) still loads, with a warning: its caps are its backend's only, and its one
+    constraint_tolerance holds for every group, as it did."""
+    if not isinstance(data, dict) or not isinstance(data.get("solver"), dict):
+        return data  # dataclass_from_dict names what is wrong
+    solver = dict(data["solver"])
+    where = "%s: solver" % source
+    backend = solver.get("backend")
+    if backend not in BACKENDS:
+        raise InputError("%s: solver.backend must be one of %s, got %r" % (source, BACKENDS, backend))
+    flat = [key for key in LIMIT_KEYS if key in solver]
+    if "limits" in solver:
+        if flat:
+            raise InputError("%s: %s belong in limits.<backend>, not beside limits" % (where, flat))
+        limits = check_value(solver["limits"], SolverLimits, "%s: limits" % where, required=True)
+    else:
+        if len(flat) != len(LIMIT_KEYS):
+            raise InputError("%s: missing key(s) ['limits']" % where)
+        LOG.warning("%s: max_iter and max_wall_time beside backend are the earlier layout: they are the "
+                    "limits of %s only, and constraint_tolerance is every group's acceptance unless "
+                    "`acceptance` is given; write solver.limits.{sqp,ipopt,fatrop} and solver.acceptance "
+                    "as config/mpcc_ego.yaml does", where, backend)
+        if "acceptance" not in solver and "constraint_tolerance" in solver:
+            solver["acceptance"] = {f.name: solver["constraint_tolerance"] for f in fields(AcceptanceTolerances)}
+        own = check_value({key: solver.pop(key) for key in LIMIT_KEYS}, BackendLimits,
+                          "%s: limits: %s" % (where, backend), required=True)
+        limits = SolverLimits(**{name: own if name == backend else None for name in BACKENDS})
+        solver["limits"] = {name: None if value is None else {key: getattr(value, key) for key in LIMIT_KEYS}
+                            for name, value in ((name, limits.of(name)) for name in BACKENDS)}
+    for name in BACKENDS:
+        entry = limits.of(name)
+        if entry is None:
+            continue
+        if entry.max_iter < 1:
+            raise InputError("%s.limits.%s.max_iter must be at least 1, got %r" % (where, name, entry.max_iter))
+        if name == "fatrop" and entry.max_wall_time is not None:
+            raise InputError("%s.limits.fatrop.max_wall_time must be null: CasADi's fatrop takes no time cap"
+                             % where)
+        if name != "fatrop" and (entry.max_wall_time is None or entry.max_wall_time <= 0.0):
+            raise InputError("%s.limits.%s.max_wall_time must be positive (a time cap per solve), got %r"
+                             % (where, name, entry.max_wall_time))
+    selected = limits.of(backend)
+    if selected is None:
+        raise InputError("%s.limits.%s is null: no limits for the selected backend %s" % (where, backend, backend))
+    solver.update({key: getattr(selected, key) for key in LIMIT_KEYS})
+    return dict(data, solver=solver)
 
 
 @dataclass(frozen=True)
@@ -215,7 +327,7 @@ class MPCCConfig:
     @classmethod
     def from_dict(cls, data: Any, source: str = "<dict>") -> "MPCCConfig":
         """Validate a parsed config (every key required); every problem names the file and the key."""
-        config = dataclass_from_dict(cls, data, source, required=True)
+        config = dataclass_from_dict(cls, _solver_section(data, source), source, required=True)
         config._check(source)
         return config
 
@@ -229,9 +341,11 @@ class MPCCConfig:
             fail("solver.backend must be one of %s, got %r" % (BACKENDS, self.solver.backend))
         positive = {"horizon": self.horizon, "dt": self.dt, "substeps": self.substeps,
                     "speed_limit": self.speed_limit, "obstacle.disks": self.obstacle.disks,
-                    "solver.max_wall_time": self.solver.max_wall_time, "solver.tol": self.solver.tol,
+                    "solver.tol": self.solver.tol,
                     "solver.objective_scale": self.solver.objective_scale,
                     "solver.constraint_tolerance": self.solver.constraint_tolerance,
+                    "solver.acceptance.speed_limit": self.solver.acceptance.speed_limit,
+                    "solver.acceptance.track": self.solver.acceptance.track,
                     "solver.warm_start_push": self.solver.warm_start_push, "blocking.range": self.blocking.range}
         if self.solver.warm_start_mu is not None:
             positive["solver.warm_start_mu"] = self.solver.warm_start_mu
@@ -253,7 +367,6 @@ class MPCCConfig:
                              "obstacle.k_sigma": self.obstacle.k_sigma,
                              "obstacle.extra_margin": self.obstacle.extra_margin,
                              "obstacle.activation_distance": self.obstacle.activation_distance,
-                             "solver.max_iter": self.solver.max_iter,
                              "solver.acceptable_iter": self.solver.acceptable_iter,
                              "fallback.max_force": self.fallback.max_force})
         for key, value in non_negative.items():
@@ -263,6 +376,18 @@ class MPCCConfig:
         if hard is not None and not 0.0 <= hard <= self.track_bounds.margin:
             fail("track_bounds.hard_margin must be null or in [0, track_bounds.margin = %g], got %r"
                  % (self.track_bounds.margin, hard))
+
+    def with_backend(self, name: str) -> "MPCCConfig":
+        """This config on back end `name` with that back end's own `solver.limits` (a max_wall_time
+        set with `dataclasses.replace` is not carried over: it was the other back end's)."""
+        if name not in BACKENDS:
+            raise InputError("MPCC %s: unknown solver backend %r; choose one of %s" % (self.name, name, BACKENDS))
+        limits = self.solver.limits.of(name)
+        if limits is None:
+            raise InputError("MPCC %s: solver.limits.%s is null in its file: it has no limits for %s"
+                             % (self.name, name, name))
+        return replace(self, solver=replace(self.solver, backend=name, max_iter=limits.max_iter,
+                                            max_wall_time=limits.max_wall_time))
 
     def drawn_driver(self, rng) -> Tuple["MPCCConfig", Dict[str, float]]:
         """This config with its driver's numbers drawn from `driver`'s ranges (uniform, in the

@@ -4,9 +4,12 @@
 into a command and an open-loop plan. Between calls it keeps the previous solution, shifts
 it by the time that has passed (the control loop may run faster than the MPCC step) and
 uses it, primal and dual, as the next initial guess; that is what keeps the interior point
-iterations few. When a solve fails or overruns its caps, the shifted previous plan is
-returned with a conservative command and status "fallback", so the race loop and the ROS
-node always get something safe to apply.
+iterations few. Every answer of the back end is judged before it is used (`_judge`): it
+must satisfy the bounds and constraints of this solve after the fact (`_violations`), since
+a capped iterate, and even a converged one whose plan the SQP re-simulated, may not. When a
+solve fails, is rejected or raises, the shifted previous plan is returned with a conservative
+command and status "fallback" (`MPCCResult.outcome` says which), so the race loop and the
+ROS node always get something safe to apply.
 """
 import copy
 import logging
@@ -38,6 +41,15 @@ JUMP_DISTANCE = 1.0            # m between the car and its last plan beyond whic
 HARD_BOUND_RECOVERY = 0.5      # m/s at which a plan starting beyond the hard track line must come back
 HARD_BOUND_HOLD = 2             # stages a plan starting beyond the hard track line may stay there (time to steer)
 
+# What became of a solve (MPCCResult.outcome): the first two are used (status "ok"), the rest
+# answered with the fallback. converged: the back end converged and its answer passed the
+# checks; capped: stopped by an iteration or time cap, and passed them; qp_failed: an SQP QP
+# failed (even without the hard track line), at any iteration; rejected: a converged or capped
+# answer that violates a bound or constraint of its solve; fallback: any other (forced failure,
+# bad input, a back-end failure, an internal error, coasting).
+SOLVER_OUTCOMES = ("converged", "capped", "qp_failed", "rejected", "fallback")
+USED_OUTCOMES = ("converged", "capped")
+
 
 @dataclass
 class MPCCResult:
@@ -46,8 +58,9 @@ class MPCCResult:
     command (2,) [F_xx, delta], within the input bounds; plan_states (N+1, 6) X_0..X_N;
     plan_frenet (N+1, 4) [s, e_lat, e_psi, v_lon] of those states (s wrapped);
     plan_inputs (N, 2); plan_progress (N+1,) the MPCC's progress variables (not wrapped);
-    status "ok" or "fallback" (the reason in `message`); solve_time (s, wall time of the
-    whole solve() call); iterations of the NLP solver; stamp and dt of the plan's step 0.
+    status "ok" or "fallback" (the reason in `message`); outcome, one of `SOLVER_OUTCOMES`
+    (status "ok" exactly for converged and capped); solve_time (s, wall time of the whole
+    solve() call); iterations of the NLP solver; stamp and dt of the plan's step 0.
     """
 
     command: np.ndarray
@@ -61,6 +74,11 @@ class MPCCResult:
     iterations: int
     stamp: float
     dt: float
+    outcome: str
+
+    def __post_init__(self):
+        if self.outcome not in SOLVER_OUTCOMES or (self.status == "ok") != (self.outcome in USED_OUTCOMES):
+            raise ValueError("MPCCResult: status %r with outcome %r" % (self.status, self.outcome))
 
     @property
     def ok(self) -> bool:
@@ -171,6 +189,7 @@ class MPCCController:
         self._use_config(config)
         self._variable_groups = _StageGroups(self.problem.variable_table)
         self._constraint_groups = _StageGroups(self.problem.constraint_table)
+        self._checks = _Checks(self.problem)
         self.reset()
 
     # ------------------------------------------------------------------ public API
@@ -268,7 +287,7 @@ class MPCCController:
         frenet = np.tile([float(s), float(e_lat), float(e_psi), state[3]], (n + 1, 1))
         self._u_prev = np.zeros(NU)
         return MPCCResult(np.zeros(NU), states, frenet, np.zeros((n, NU)), np.full(n + 1, float(s)), "fallback",
-                          reason, time.perf_counter() - started, 0, float(stamp), self.config.dt)
+                          reason, time.perf_counter() - started, 0, float(stamp), self.config.dt, "fallback")
 
     # ------------------------------------------------------------------ the solve
     def _solve(self, state: np.ndarray, opponent, stamp: float, started: float, speed_limit=None) -> MPCCResult:
@@ -287,32 +306,61 @@ class MPCCController:
         output = solver(**arguments)
         stats = solver.stats()
         iterations = int(stats.get("iter_count", -1))
-        w = np.asarray(output["x"]).ravel()
-        accepted, message = self._judge(stats, w, np.asarray(output["g"]).ravel())
-        if not accepted:
-            return self._fallback(state, stamp, started, message, iterations, guess)
+        w = np.asarray(output["x"], dtype=float).ravel()
+        outcome, message = self._judge(stats, w, np.asarray(output["g"], dtype=float).ravel(), lbx, ubx)
+        if outcome not in USED_OUTCOMES:
+            return self._fallback(state, stamp, started, message, iterations, guess, outcome)
         self._previous = _Previous(stamp, state, _Guess(w, np.asarray(output["lam_x"]).ravel(),
                                                         np.asarray(output["lam_g"]).ravel()))
-        return self._result(state, w, "ok", message, started, iterations, stamp)
+        return self._result(state, w, "ok", message, started, iterations, stamp, outcome)
 
-    def _judge(self, stats: Dict, w: np.ndarray, g: np.ndarray):
-        """Whether to use the solver's answer, and why (the result's message).
+    def _judge(self, stats: Dict, w: np.ndarray, g: np.ndarray, lbx: np.ndarray, ubx: np.ndarray):
+        """The outcome of the back end's answer (one of `SOLVER_OUTCOMES`) and the result's message.
 
-        Converged answers are used; so are answers stopped by the iteration or time cap
-        whose dynamics residual is small (a feasible, if suboptimal, plan: what early
-        termination in real-time MPC relies on). Anything else takes the fallback.
+        A converged answer or one stopped by the iteration or time cap (a suboptimal plan: what
+        early termination in real-time MPC relies on) is used only if it satisfies this solve's
+        bounds and constraints (`_violations`): neither the back end's status nor the dynamics
+        residual, which the SQP's closing simulation makes zero, says that it does. A failed QP
+        is never used, whatever the iteration it failed at.
         """
         status = "%s %s" % (self.config.solver.backend, stats.get("return_status", "unknown"))
-        if not np.all(np.isfinite(w)):
-            return False, "%s: non-finite solution" % status
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(g))):
+            return "fallback", "%s: non-finite solution" % status
+        if stats.get("qp_failed", False):
+            return "qp_failed", "fallback: %s" % status
         if stats.get("success", False):
-            return True, status
-        residual = self.problem.dynamics_residual(g)
-        capped = (stats.get("unified_return_status") == "SOLVER_RET_LIMITED"
-                  or int(stats.get("iter_count", 0)) >= self.config.solver.max_iter)
-        if capped and residual <= self.config.solver.constraint_tolerance:
-            return True, "%s: capped, iterate used (dynamics residual %.1e)" % (status, residual)
-        return False, "%s (dynamics residual %.1e)" % (status, residual)
+            outcome = "converged"
+        elif (stats.get("unified_return_status") == "SOLVER_RET_LIMITED"
+              or int(stats.get("iter_count", 0)) >= self.config.solver.max_iter):
+            outcome = "capped"
+        else:
+            return "fallback", "fallback: %s" % status
+        violations = self._violations(w, g, lbx, ubx)
+        if violations:
+            group, size = violations[0]
+            others = "" if len(violations) == 1 else "; also %s" % ", ".join(name for name, _ in violations[1:])
+            return "rejected", "rejected: %s (%s): %s violated by %.3g %s (tolerance %.3g%s)" % (
+                status, outcome, group, size, VIOLATION_UNITS[group], self._tolerance(group), others)
+        return outcome, status if outcome == "converged" else "%s: capped, iterate used" % status
+
+    def _violations(self, w: np.ndarray, g: np.ndarray, lbx: np.ndarray, ubx: np.ndarray):
+        """[(group, size)] of the groups of bounds and constraints that `w` (and g, the constraints
+        at w) violates by more than the group's tolerance, worst (relative to it) first: the
+        variable bounds of this solve (`lbx`, `ubx`: inputs, progress rate, the speed limit with
+        its braking ramp, slacks >= 0) and every row of g: the dynamics and initial state as they
+        are, the track and collision rows with their slacks closed, so that the hard track line
+        (the track slack's upper bound) is where the planned CG is (`_Checks`). Sizes are in the
+        units of `VIOLATION_UNITS`; the tolerances are `solver.acceptance` where it names the
+        group, else `solver.constraint_tolerance`."""
+        excess = [(size / self._tolerance(group), group, size)
+                  for group, size in self._checks.sizes(w, g, lbx, ubx).items() if size > self._tolerance(group)]
+        return [(group, size) for _, group, size in sorted(excess, reverse=True)]
+
+    def _tolerance(self, group: str) -> float:
+        solver = self.config.solver
+        if group in ACCEPTANCE_GROUPS:
+            return getattr(solver.acceptance, ACCEPTANCE_GROUPS[group])
+        return solver.constraint_tolerance
 
     # ------------------------------------------------------------------ guesses
     def _initial_guess(self, state: np.ndarray, stamp: float):
@@ -496,7 +544,7 @@ class MPCCController:
         return stages
 
     # ------------------------------------------------------------------ results
-    def _result(self, state, w, status, message, started, iterations, stamp) -> MPCCResult:
+    def _result(self, state, w, status, message, started, iterations, stamp, outcome) -> MPCCResult:
         problem = self.problem
         states = w[problem.state_index]
         states[0] = state
@@ -510,10 +558,10 @@ class MPCCController:
             command[0] = min(command[0], self.config.fallback.max_force)
         self._u_prev = command.copy()
         return MPCCResult(command, states, frenet, inputs, progress, status, message,
-                          time.perf_counter() - started, iterations, stamp, self.config.dt)
+                          time.perf_counter() - started, iterations, stamp, self.config.dt, outcome)
 
     def _fallback(self, state: Optional[np.ndarray], stamp: float, started: float, reason: str,
-                  iterations: int = 0, guess: Optional[_Guess] = None) -> MPCCResult:
+                  iterations: int = 0, guess: Optional[_Guess] = None, outcome: str = "fallback") -> MPCCResult:
         """The shifted previous plan with a conservative command (or a rollout without a plan).
 
         `guess` is `_initial_guess(state, stamp)` when the caller has already built it (a
@@ -526,7 +574,76 @@ class MPCCController:
         if guess is None:
             guess = self._initial_guess(state, stamp)[0]
         self._previous = _Previous(stamp, state, _Guess(guess.w))
-        return self._result(state, guess.w, "fallback", reason, started, iterations, stamp)
+        return self._result(state, guess.w, "fallback", reason, started, iterations, stamp, outcome)
+
+
+# The groups `MPCCController._violations` checks, with the units of their sizes: variable bounds,
+# the equality rows, and the soft rows with their slacks closed (`_Checks`).
+VIOLATION_UNITS = {"force bound": "N", "steering bound": "rad", "progress rate bound": "m/s",
+                   "speed limit": "m/s", "track slack >= 0": "m", "obstacle slack >= 0": "(of q)",
+                   "dynamics": "(m, rad, m/s, rad/s, N)", "initial state": "(m, rad, m/s, rad/s, N)",
+                   "hard track line": "m", "collision rows": "(of q)"}
+# the groups held to a field of `solver.acceptance` (AcceptanceTolerances) instead of constraint_tolerance
+ACCEPTANCE_GROUPS = {"speed limit": "speed_limit", "hard track line": "track"}
+_BOUND_GROUPS = (("force bound", "force", slice(None), "both"), ("steering bound", "steering", slice(None), "both"),
+                 ("progress rate bound", "progress_rate", slice(None), "both"),
+                 ("speed limit", "v_lon", slice(1, None), "upper"),
+                 ("track slack >= 0", "track_slack", slice(None), "lower"),
+                 ("obstacle slack >= 0", "obstacle_slack", slice(None), "lower"))
+_ROW_GROUPS = (("dynamics", "gap"), ("initial state", "initial"))
+# soft rows: (group, constraint kind, slack); each row holds for a slack at least its row value + slack
+_SOFT_GROUPS = (("hard track line", "track", "track_slack"), ("collision rows", "obstacle", "obstacle_slack"))
+
+
+class _Checks:
+    """The sizes of the groups in VIOLATION_UNITS in a few vector operations (a loop over the
+    groups cost ~0.13 ms a solve): the bounds and equality rows as segments of one gathered
+    vector, and the soft rows with their slacks closed.
+
+    The track and collision rows hold their slack (e_lat beyond the margin <= sigma; 1 - q <= xi,
+    see `problem`): they are judged at the smallest slack that satisfies them and its lower
+    bound, which must be within its upper bound. A slack prices a plan, the car does not drive it:
+    a re-simulated plan whose returned slack understates its rows is still the plan of a feasible
+    iterate unless no slack within its bounds would do, i.e. unless its CG is beyond the hard
+    track line (the collision slack has no upper bound: those constraints are soft)."""
+
+    def __init__(self, problem: MPCCProblem):
+        self.groups = list(VIOLATION_UNITS)
+        parts = {"lower": [], "upper": [], "rows": []}  # per part: (group number, indices), in gather order
+        for group, name, stages, side in _BOUND_GROUPS:
+            index = problem.index[name][stages]
+            for part in ("lower", "upper"):
+                if side in ("both", part):
+                    parts[part].append((self.groups.index(group), index[index >= 0]))
+        for group, kind in _ROW_GROUPS:
+            parts["rows"].append((self.groups.index(group), np.flatnonzero(problem.constraint_kind == kind)))
+        self.lower, self.upper, self.rows = (np.concatenate([index for _, index in parts[part]])
+                                             for part in ("lower", "upper", "rows"))
+        segments = parts["lower"] + parts["upper"] + parts["rows"]
+        self.segment_group = np.array([number for number, _ in segments])
+        self.starts = np.cumsum([0] + [index.size for _, index in segments[:-1]])
+        self.lbg, self.ubg = problem.lbg[self.rows], problem.ubg[self.rows]
+        # track rows [e_c - sigma - b <= 0, e_c + sigma + b >= 0]: as "<= 0" rows, the second negated
+        self.soft = []
+        for group, kind, slack in _SOFT_GROUPS:
+            rows = problem.constraint_table[:, problem.slots(kind)]
+            sign = np.ones(rows.shape[1])
+            if kind == "track":
+                sign[1] = -1.0
+            self.soft.append((group, rows, sign, problem.index[slack]))
+
+    def sizes(self, w: np.ndarray, g: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> Dict[str, float]:
+        """The largest violation in each group (0 where none)."""
+        rows = g[self.rows]
+        values = np.concatenate([lbx[self.lower] - w[self.lower], w[self.upper] - ubx[self.upper],
+                                 np.maximum(self.lbg - rows, rows - self.ubg)])
+        largest = np.zeros(len(self.groups))
+        np.maximum.at(largest, self.segment_group, np.maximum.reduceat(values, self.starts))
+        sizes = dict(zip(self.groups, largest.tolist()))
+        for group, soft_rows, sign, slack in self.soft:
+            needed = np.maximum(np.max(g[soft_rows] * sign, axis=1) + w[slack], lbx[slack])
+            sizes[group] = float(max(0.0, np.max(needed - ubx[slack])))
+        return sizes
 
 
 def _finite_distribution(distribution: TrajectoryDistribution) -> bool:

@@ -48,7 +48,6 @@ def _ipopt_options(config: SolverConfig, warm: bool) -> Dict:
         "ipopt.mumps_pivot_order": 0,
         "ipopt.max_soc": 0,
         "ipopt.max_iter": int(config.max_iter),
-        "ipopt.max_wall_time": float(config.max_wall_time),
         "ipopt.tol": float(config.tol),
         "ipopt.acceptable_tol": float(config.acceptable_tol),
         "ipopt.acceptable_iter": int(config.acceptable_iter),
@@ -57,6 +56,8 @@ def _ipopt_options(config: SolverConfig, warm: bool) -> Dict:
         "ipopt.mu_strategy": "adaptive",
         "ipopt.nlp_scaling_method": "none",
     }
+    if config.max_wall_time is not None:  # None: no cap (Ipopt's own default, 1e20 s)
+        options["ipopt.max_wall_time"] = float(config.max_wall_time)
     if warm:
         push = float(config.warm_start_push)
         options.update({

@@ -8,7 +8,8 @@ the stages: its cost grows linearly with the horizon). The full step is taken, t
 multipliers become the NLP's, and the car states are simulated again from the new inputs
 (the QP closes the linearised gaps only), so every iterate is a plan the model drives; a QP
 the linearisation made infeasible is retried without the hard track line (the soft margin's
-penalty stays). With `max_iter: 1` this is the real-time iteration of Diehl
+penalty stays: the controller uses such an answer only if its plan keeps within the line after
+all, see `MPCCController._violations`). With `max_iter: 1` this is the real-time iteration of Diehl
 et al. (2005): one QP per control period from the shifted previous solution, at a cost that
 hardly varies from period to period; with more iterations it stops once the step is below
 `tol`.
@@ -20,8 +21,13 @@ replaced by their magnitudes, at least `CURVATURE_FLOOR` (acados' MIRROR regular
 
 The solver is called like a CasADi nlpsol Function (x0, p, lbx, ubx, lbg, ubg, lam_x0,
 lam_g0 -> x, g, lam_x, lam_g) and reports `stats()` with the keys the controller reads, so
-the controller's warm start, acceptance test and fallback are the same for every back end.
+the controller's warm start, acceptance test and fallback are the same for every back end; its
+own key `qp_failed` says that a QP failed even without the hard line (at whatever iteration:
+the controller then falls back). g is the constraints at the closed iterate, which the
+controller checks like any back end's answer: the simulation may leave bounds that the
+linearised step kept (the speed limit, the track line).
 """
+import math
 import time
 from typing import Dict, Optional
 
@@ -152,7 +158,7 @@ class SQPSolver:
                  constraints: ca.Function, rollout: ca.Function):
         self.problem = problem
         self.max_iter = int(config.max_iter)
-        self.max_wall_time = float(config.max_wall_time)
+        self.max_wall_time = math.inf if config.max_wall_time is None else float(config.max_wall_time)
         self.tol = float(config.tol)
         self._hard_line = np.zeros(problem.n_variables, dtype=bool)
         self._hard_line[problem.index["track_slack"]] = True
@@ -193,7 +199,7 @@ class SQPSolver:
         lbx, ubx, lbg, ubg = (np.asarray(bound, dtype=float).ravel() for bound in (lbx, ubx, lbg, ubg))
         data.args[_P][:] = np.asarray(p, dtype=float).ravel()
         status, converged, iterations, step = "iteration cap", False, 0, np.inf
-        relaxed = 0
+        relaxed, qp_failed = 0, False
         limit = self.max_iter if lam_g0 is not None else max(self.max_iter, COLD_START_ITERATIONS)
         while iterations < limit:
             data.args[_X][:] = w
@@ -219,7 +225,9 @@ class SQPSolver:
                 relaxed += 1
                 qp_stats = qp.stats()
                 if not qp_stats.get("success", False):
-                    status = "QP failed (HPIPM status %s)" % qp_stats.get("return_status")
+                    status = "QP failed (HPIPM status %s) at iteration %d of %d" % (
+                        qp_stats.get("return_status"), iterations, limit)
+                    qp_failed = True
                     break
             d = qp.results[_QP_X]
             w = self._closed(w + d)
@@ -239,8 +247,9 @@ class SQPSolver:
         capped = status in ("iteration cap", "time cap")  # before the note on relaxation
         if relaxed:
             status += " (hard track line relaxed in %d QP)" % relaxed
+        # a failed QP is never "capped", even at the last allowed iteration: the controller falls back
         self._stats = {"success": converged, "iter_count": iterations, "return_status": status,
                        "unified_return_status": "SOLVER_RET_LIMITED" if capped else
                        ("SOLVER_RET_SUCCESS" if converged else "SOLVER_RET_UNKNOWN"),
-                       "last_step": step, "hard_line_relaxed": relaxed}
+                       "last_step": step, "hard_line_relaxed": relaxed, "qp_failed": qp_failed}
         return {"x": w, "g": g, "lam_x": lam_x, "lam_g": lam_g}
