@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """MPCC solve-time benchmark: receding-horizon races of the EV against an OV policy.
 
-Runs races of the simulator (`kmdkl_racing.apps.race`, CAV predictor, the MPCC YAMLs'
+Runs races of the simulator (`kmdkl_racing.session.race`, CAV predictor, the MPCC YAMLs'
 real-time caps: the simulator's own `solver_time_limit` override is switched off) until
 at least --steps EV solves were made, and prints the EV's solve-time percentiles and
 success rate ("ok" = a converged solve, or one stopped by a cap, whose answer passes the
@@ -44,7 +44,8 @@ from kmdkl_racing.control import MPCCConfig, MPCCController
 from kmdkl_racing.errors import InputError
 from kmdkl_racing.control.policies import policy_file, shipped_policies
 from kmdkl_racing.paths import config_path, default_track_path
-from kmdkl_racing.apps.race import Racer, RaceConfig
+from kmdkl_racing.apps.race import Racer
+from kmdkl_racing.session.config import RaceConfig
 from kmdkl_racing.track import Track
 from kmdkl_racing.vehicle import VehicleParams
 
@@ -73,9 +74,9 @@ class Agreement:
         self.rows = []
         self.skipped = 0
 
-    def observe(self, state, opponent, stamp: float, warm_start, result) -> None:
+    def observe(self, state, opponent, stamp: float, warm_start, result, speed_limit=None) -> None:
         self.reference.start_from(warm_start)
-        reference = self.reference.solve(state, opponent=opponent, stamp=stamp)
+        reference = self.reference.solve(state, opponent=opponent, stamp=stamp, speed_limit=speed_limit)
         if not (reference.ok and result.ok):
             self.skipped += 1
             return
@@ -94,18 +95,19 @@ class Agreement:
 
 
 def _watch(agreement: Agreement) -> None:
-    """Make the race loop report every solve of the agreement's watched controller to it."""
-    decide = Racer._decide
+    """Make every solve of the agreement's watched controller (the EV's, in the race's control loop)
+    report what it was given and its answer to it."""
+    solve = MPCCController.solve
 
-    def decide_and_compare(controller, own, opponent, now):
-        if own is None or controller.config != agreement.watched:
-            return decide(controller, own, opponent, now)
+    def solve_and_compare(controller, state, opponent=None, stamp=0.0, speed_limit=None):
+        if controller.config != agreement.watched:
+            return solve(controller, state, opponent, stamp, speed_limit)
         warm_start = controller.warm_start()
-        result = decide(controller, own, opponent, now)
-        agreement.observe(own.state, opponent, now, warm_start, result)
+        result = solve(controller, state, opponent, stamp, speed_limit)
+        agreement.observe(state, opponent, stamp, warm_start, result, speed_limit)
         return result
 
-    Racer._decide = staticmethod(decide_and_compare)
+    MPCCController.solve = solve_and_compare
 
 
 def _percentiles(seconds, ok):
@@ -157,10 +159,10 @@ def _race_figures(racer, args, seed, ego_file, opponent_file, figures) -> None:
                                   max_duration=RACE_SECONDS, solver_time_limit=None, ego_mpcc=ego_file)
     outcome = racer.run(config)
     log = outcome.log
-    figures["ev_time"].extend(log["ev_solve_time"])
-    figures["ev_ok"].extend(log["ev_solve_ok"])
-    figures["ov_time"].extend(log["ov_solve_time"])
-    figures["ov_ok"].extend(log["ov_solve_ok"])
+    for car in ("ev", "ov"):  # the periods with a solve (a safe stop without an own state solves nothing)
+        solved = np.isfinite(log["%s_solve_time" % car])
+        figures["%s_time" % car].extend(log["%s_solve_time" % car][solved])
+        figures["%s_ok" % car].extend(log["%s_solve_ok" % car][solved])
     gap = np.hypot(*(log["ev_state"][:, :2] - log["ov_state"][:, :2]).T)
     figures["near"].extend(gap <= figures["activation"])
     figures["races"].append({key: outcome.result[key] for key in ("seed", "end_reason", "overtakes",

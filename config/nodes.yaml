@@ -18,6 +18,7 @@ mpcc_node:
   role: ego               # ego | opponent
   policy: aggressive      # the opponent's policy: a shipped name or a policy file (dynamic_reconfigure switches it)
   config: ""              # MPCC YAML ("": mpcc_ego.yaml, or the opponent's policy file)
+  backend: ""             # solver back end: sqp | ipopt | fatrop, each with its own limits ("": the MPCC YAML's)
   max_wall_time: 0.0      # s, solver time cap (0: the MPCC YAML's); raise it when simulated time runs slower
   rate: 20.0              # Hz
   state_timeout: 0.25     # s: an older own state commands a safe stop

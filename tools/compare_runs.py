@@ -6,7 +6,7 @@
 
 For each predictor of the study (table: the Table I races; unseen: the cooperative OV), the
 outcomes of run A and run B on the same races, and A - B with its paired bootstrap interval
-(the protocol's own statistics, `apps.stats.paired`) and the Wilcoxon p-value: overtaking rate,
+(the protocol's own statistics, `apps.stats.paired`) and its sign-flip permutation p-value: overtaking rate,
 major collisions, EV off the track, and the EV MPCC's solve time p99 per race. Prints a
 Markdown table. Races are matched by (study, label, policy, seed); a race in only one run is
 left out and counted. A run directory instead of a results.json reads the result.json of every

@@ -6,3 +6,11 @@ The CLI prints these as one clear line instead of a traceback; nodes log them an
 
 class InputError(ValueError):
     """Bad input, with a message that names what is wrong and where."""
+
+
+class TruthLeak(BaseException):
+    """A car's software read the simulated world's true state (`sim.world.World.sealed`).
+
+    A BaseException on purpose: the guards that keep a car running whatever goes wrong (the
+    predictor's CAV fallback, the MPCC's fallback) catch Exception, and must not absorb this.
+    """

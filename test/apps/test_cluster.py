@@ -15,7 +15,7 @@ from kmdkl_racing.apps import experiment, parallel
 from kmdkl_racing.apps.evaluate import evaluate
 from kmdkl_racing.apps.experiment import ExperimentConfig
 from kmdkl_racing.apps.generate import generate
-from kmdkl_racing.apps.race import RaceConfig
+from kmdkl_racing.session.config import RaceConfig
 from kmdkl_racing.apps.summary import comparable
 from kmdkl_racing.errors import InputError
 

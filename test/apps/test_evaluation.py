@@ -320,6 +320,13 @@ def test_quick_evaluation_produces_a_complete_report(tmp_path):
             assert value["family"] == "table" and value["p_holm"] >= value["p"] > 0.0
     assert "Holm-adjusted" in report and "Wilcoxon" not in report
     assert all("band_unscored" in race["scores"] for race in results["races"])
+    # every race's cars drove through their control loops, whose counts the report sums per entry
+    assert all(race["result"]["schema_version"] == 2 and set(race["result"]["solver"]) == {"ev", "ov"}
+               for race in results["races"])
+    loops = report[report.index("The cars' control loops"):]
+    solves = sum(race["result"]["solver"]["ev"]["solves"] for race in results["races"]
+                 if race["study"] == "table" and race["label"] == "kmdkl")
+    assert "| KM-DKL | EV | %d |" % solves in loops
     for figure in ("nll_unseen.png", "calibration.png"):
         assert (tmp_path / figure).stat().st_size > 10000
 

@@ -11,7 +11,8 @@ from kmdkl_racing.prediction.training_data import load_windows
 from kmdkl_racing.errors import InputError
 from kmdkl_racing.prediction.features import FeatureSpec
 from kmdkl_racing.apps.generate import dataset_presets, generate
-from kmdkl_racing.apps.race import RaceConfig, Racer
+from kmdkl_racing.apps.race import Racer
+from kmdkl_racing.session.config import RaceConfig
 from kmdkl_racing.paths import config_path
 
 

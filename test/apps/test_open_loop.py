@@ -3,7 +3,8 @@ recalibration included (it is fed the OV's states as the EV had them, as in the 
 import numpy as np
 
 from kmdkl_racing.apps.open_loop import prediction_ticks, replay
-from kmdkl_racing.apps.race import RaceConfig, Racer
+from kmdkl_racing.apps.race import Racer
+from kmdkl_racing.session.config import RaceConfig
 from kmdkl_racing.prediction.base import Predictor
 from kmdkl_racing.prediction.registry import create_predictor
 

@@ -13,7 +13,8 @@ from kmdkl_racing.prediction.base import Predictor
 from kmdkl_racing.trajectory import align_plan
 from kmdkl_racing.prediction.cav import ConstantVelocityPredictor
 from kmdkl_racing.sim.collision import footprint_contact
-from kmdkl_racing.apps.race import RaceConfig, Racer, StartConfig, starting_states
+from kmdkl_racing.apps.race import Racer
+from kmdkl_racing.session.config import RaceConfig, StartConfig, starting_states
 from kmdkl_racing.paths import config_path
 from kmdkl_racing.sim.world import WorldConfig
 
@@ -308,7 +309,7 @@ def test_a_recalibrated_predictor_learns_from_the_race_and_restarts_for_the_next
 
 def test_prediction_scores_count_the_true_positions_inside_the_ellipses(track):
     """Predictions whose step h misses the truth by a known multiple of sigma."""
-    from kmdkl_racing.apps.race import prediction_scores
+    from kmdkl_racing.session.scores import prediction_scores
 
     t = np.arange(0.0, 5.0, 0.05)
     ov_state = np.zeros((len(t), 6))
@@ -350,7 +351,7 @@ class AlwaysOutOfDistribution(ConstantVelocityPredictor):
 
 
 def test_the_ev_reacts_to_the_ood_flag_as_configured_and_only_then(monkeypatch, racer):
-    from kmdkl_racing.apps.race import OODReaction
+    from kmdkl_racing.session.config import OODReaction
     from kmdkl_racing.control import MPCCConfig
 
     monkeypatch.setitem(registry.FACTORIES, "always_ood", lambda track, options: AlwaysOutOfDistribution(track))

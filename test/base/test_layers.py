@@ -1,6 +1,8 @@
 """The package's layers: each imports only from the layers below it, and no package imports
 another in a circle (imports inside functions included). The layout is ../../README.md's
-"Layout" section; a new top-level module or package has to be given a layer here."""
+"Layout" section; a new top-level module or package has to be given a layer here. The ROS nodes
+in scripts/ sit beside `ros` and `session`: they may import those and everything below, never
+the applications (`apps`, `cli`)."""
 import ast
 from pathlib import Path
 from typing import Dict, List, Set, Tuple
@@ -8,7 +10,9 @@ from typing import Dict, List, Set, Tuple
 import pytest
 
 PACKAGE = "kmdkl_racing"
-SOURCE = Path(__file__).resolve().parents[2] / "src" / PACKAGE
+REPOSITORY = Path(__file__).resolve().parents[2]
+SOURCE = REPOSITORY / "src" / PACKAGE
+SCRIPTS = REPOSITORY / "scripts"
 
 # Lowest first. A unit is a top-level module (base) or a subpackage of kmdkl_racing.
 LAYERS: List[Tuple[str, Set[str]]] = [
@@ -19,11 +23,13 @@ LAYERS: List[Tuple[str, Set[str]]] = [
     ("data", {"data"}),
     ("rooms", {"estimation", "prediction", "control"}),
     ("ros", {"ros"}),
+    ("session", {"session"}),
     ("apps", {"apps"}),
     ("cli", {"cli"}),
 ]
 # Units of one layer that may import each other (the base modules); the rooms may not.
 SHARED_LAYERS = {"base"}
+NODES_MAY_NOT_IMPORT = {"apps", "cli"}  # the layers above the nodes
 
 
 def unit_of(relative: Path) -> str:
@@ -32,7 +38,8 @@ def unit_of(relative: Path) -> str:
 
 
 def imported_units(path: Path, root: Path) -> Set[str]:
-    """The kmdkl_racing units that one file imports, at any depth of its syntax tree."""
+    """The kmdkl_racing units that one file imports, at any depth of its syntax tree (a file
+    outside the package, a node script, has no relative imports)."""
     relative = path.relative_to(root)
     package = [PACKAGE] + list(relative.parts[:-1])
     units = set()
@@ -98,6 +105,28 @@ def layer_violations(root: Path, layers=LAYERS, shared=SHARED_LAYERS) -> List[st
 
 def test_the_package_keeps_its_layers():
     assert layer_violations(SOURCE) == []
+
+
+def node_violations(scripts: Path) -> List[str]:
+    """Every import of a layer above the nodes by a Python file in `scripts`."""
+    problems = []
+    for path in sorted(scripts.iterdir()):
+        if not path.is_file() or not path.read_text(errors="replace").startswith("#!/usr/bin/env python3"):
+            continue
+        for unit in sorted(imported_units(path, scripts) & NODES_MAY_NOT_IMPORT):
+            problems.append("node %s imports %s" % (path.name, unit))
+    return problems
+
+
+def test_no_node_imports_the_applications():
+    assert node_violations(SCRIPTS) == []
+
+
+def test_a_node_that_imports_the_applications_is_found(tmp_path):
+    (tmp_path / "good_node").write_text("#!/usr/bin/env python3\nfrom kmdkl_racing.session.profiles import x\n")
+    (tmp_path / "bad_node").write_text("#!/usr/bin/env python3\ndef main():\n    from kmdkl_racing.apps.race import Racer\n")
+    (tmp_path / "notes.txt").write_text("from kmdkl_racing.apps import race\n")
+    assert node_violations(tmp_path) == ["node bad_node imports apps"]
 
 
 def test_every_unit_has_a_layer():

@@ -124,3 +124,20 @@ def test_starting_ahead_or_ending_during_the_hold_is_no_overtake():
     detector = OvertakeDetector(hold=1.0)
     feed(detector, [0.0, 0.5, 1.0], [-0.5, 0.5, 0.5])
     assert detector.overtakes == [] and detector.pending == pytest.approx(0.5)
+
+
+def test_a_sealed_world_refuses_every_read_of_the_truth_and_keeps_its_clock(track, vehicle_params):
+    from kmdkl_racing.errors import TruthLeak
+
+    world = World(track, vehicle_params)
+    world.reset({"ev": place(track, 1.0)})
+    truth = world.state("ev")
+    with world.sealed("the test's car"):
+        assert world.time == 0.0
+        for read in (lambda: world.state("ev"), lambda: world.frenet("ev"), lambda: world.progress("ev"),
+                     lambda: world.laps("ev"), lambda: world.has_major_collision(), lambda: world.names):
+            with pytest.raises(TruthLeak, match="the test's car read the true state"):
+                read()
+    np.testing.assert_array_equal(world.state("ev"), truth)
+    world.step()
+    assert world.laps("ev") == 0 and not world.has_major_collision()

@@ -19,6 +19,7 @@ from ..control.policies import absolute_policy, load_policy, shipped_policies
 from ..errors import InputError
 from ..paths import config_path
 from ..ros.params import node_settings
+from ..session.result import loop_lines
 
 
 def add_arguments(parser) -> None:
@@ -53,7 +54,7 @@ def outcome_lines(result: dict) -> list:
             fmt(prediction), result["predictions"], result["predictor_fallbacks"]),
         "rates (simulated time): EV plan %s Hz, OV plan %s Hz, prediction %s Hz" % tuple(
             "%.1f" % rates[k] if rates.get(k) else "n/a" for k in ("ev_plan", "ov_plan", "prediction")),
-    ] + real_time_lines(result) + missed_periods_lines(result)
+    ] + loop_lines(result) + real_time_lines(result) + missed_periods_lines(result)
 
 
 def scheduling_line(normal_priority: bool) -> str:

@@ -87,7 +87,7 @@ class PredictorEntry:
 
     def reaction(self):
         """The entry's `RaceConfig.ood_reaction` (an InputError for unknown or bad fields)."""
-        from .race import OODReaction
+        from ..session.config import OODReaction
 
         reaction = dataclass_from_dict(OODReaction, self.ood_reaction, "predictor %s: ood_reaction" % self.label)
         reaction.check()
@@ -228,7 +228,7 @@ class ExperimentConfig(ExperimentSettings):
 
     def validate(self, source: str = "experiment config") -> None:
         """Raise InputError for settings no experiment can run with (a bad policy file included)."""
-        from .race import RaceConfig
+        from ..session.config import RaceConfig
 
         RaceConfig.from_yaml(self.sim_config, profile=self.profile)  # an unknown profile is refused here
         for study, entries in ((TABLE, self.predictors), (UNSEEN, self.unseen.predictors),
@@ -313,7 +313,7 @@ class RaceJob:
         return Path(out) / "races" / self.study / self.label / ("%s_%02d" % (policy_name(self.policy), self.index))
 
     def race_config(self):
-        from .race import RaceConfig
+        from ..session.config import RaceConfig
 
         overrides = dict(policy=self.policy, predictor=self.predictor, seed=self.seed, laps=self.laps,
                          profile=self.profile, predictor_options=dict(self.entry.options))

@@ -5,7 +5,7 @@ predictor's (`prediction.features`). With `--prediction-topic`, the predictions 
 (TrajectoryPrediction, old recordings without the calibration fields included) are written
 beside the dataset as `predictions.npz` (the race log's `pred_*` arrays: means, covariances,
 covariance scales, OOD scores and flags) and scored against the OV's state stream as the race
-scores its predictions (`apps.race.prediction_scores`): the coverage of the 1- and 2-sigma
+scores its predictions (`session.scores.prediction_scores`): the coverage of the 1- and 2-sigma
 ellipses at the last step, the median NLL, the share with the OOD flag up.
 """
 import numpy as np
@@ -84,7 +84,7 @@ def extract_predictions(args, ov, track: Track) -> dict:
     """Write the predictions of `--prediction-topic` beside the dataset and print their scores."""
     from pathlib import Path
 
-    from .race import prediction_scores
+    from ..session.scores import prediction_scores
 
     stream, reports = read_prediction_stream(args.bags, args.prediction_topic, args.reader)
     arrays = stream.arrays()

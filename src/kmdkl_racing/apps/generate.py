@@ -29,7 +29,8 @@ from ..paths import config_path
 from ..prediction.features import FEATURE_NAMES, FeatureSpec, training_windows
 from ..prediction.registry import predictor_names
 from .parallel import connect, run_tasks, worker_count, worker_racer
-from .race import RaceConfig, Racer
+from ..session.config import RaceConfig
+from .race import Racer
 from .race_command import POLICY_HELP, config_from_args, writable_directory
 
 SEEN_ARRAYS = {"ev_state": "ev_est_state", "ev_frenet": "ev_est_frenet",

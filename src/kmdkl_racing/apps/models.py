@@ -22,7 +22,7 @@ def make_models(datasets_dir=None, models_dir=None, kinds: Sequence[str] = MODEL
                 workers: Optional[int] = None, progress: bool = True) -> dict:
     """Regenerate the datasets into `datasets_dir` and train `kinds` into `models_dir`/<kind>."""
     from .generate import collection_settings, dataset_presets, generate
-    from .race import RaceConfig
+    from ..session.config import RaceConfig
     from ..prediction.training import train_model
 
     datasets_dir = Path(datasets_dir) if datasets_dir else package_root() / "datasets"

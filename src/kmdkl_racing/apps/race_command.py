@@ -5,10 +5,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.config import BACKENDS
 from ..control.policies import absolute_policy, shipped_policies
 from ..errors import InputError
 from ..track import Track
-from .race import OODReaction, RaceConfig, RaceOutcome, Racer
+from ..session.config import OODReaction, RaceConfig
+from ..session.race import RaceOutcome
+from ..session.result import summary_line
+from .race import Racer
 
 RESULT_FILE, LOG_FILE, PLOT_FILE = "result.json", "log.npz", "race.png"
 POLICY_HELP = "OV policy: %s, or a policy YAML file" % ", ".join(shipped_policies())
@@ -26,6 +30,9 @@ def add_arguments(parser) -> None:
                         help="while the prediction is out of distribution, the EV keeps this many standard deviations")
     parser.add_argument("--ood-speed-limit", type=float,
                         help="while the prediction is out of distribution, the EV's speed limit (m/s) near the OV")
+    parser.add_argument("--backend", choices=BACKENDS,
+                        help="both cars' MPCC solver back end, each with its own iteration and time limits "
+                             "(default: the MPCC files')")
     parser.add_argument("--laps", type=int, help="EV laps to race (default: config/sim.yaml)")
     parser.add_argument("--seed", type=int, default=CHOICES["seed"],
                         help="seed of the starting grid (default: %(default)s)")
@@ -51,6 +58,8 @@ def config_from_args(args, predictor: str) -> RaceConfig:
         overrides["predictor_options"] = options
     if getattr(args, "ood_k_sigma", None) is not None or getattr(args, "ood_speed_limit", None) is not None:
         overrides["ood_reaction"] = OODReaction(k_sigma=args.ood_k_sigma, speed_limit=args.ood_speed_limit)
+    if getattr(args, "backend", None):
+        overrides["backend"] = args.backend
     if args.laps is not None:
         overrides["laps"] = args.laps
     if args.track:
@@ -80,7 +89,7 @@ def writable_directory(path) -> Path:
 
 def write_outputs(outcome: RaceOutcome, track: Track, directory) -> Path:
     """result.json, log.npz (every array of the race log) and race.png in `directory`."""
-    from .plot import plot_race
+    from ..session.plot import plot_race
 
     directory = writable_directory(directory)
     with open(directory / RESULT_FILE, "w") as handle:
@@ -88,21 +97,6 @@ def write_outputs(outcome: RaceOutcome, track: Track, directory) -> Path:
     np.savez_compressed(directory / LOG_FILE, **outcome.log)
     plot_race(track, outcome.log, outcome.result, directory / PLOT_FILE)
     return directory
-
-
-def summary_line(result: dict) -> str:
-    solve = result["solve_time_ms"]
-    line = ("%s vs %s OV (seed %d): %d/%d laps in %.1f s (%s), %d overtake(s), %d minor / %d major collision(s), "
-            "EV left track: %s, EV solve p50/p99/max %.1f/%.1f/%.1f ms"
-            % (result["predictor"], result["policy"], result["seed"], result["laps_completed"], result["laps"],
-               result["duration_s"], result["end_reason"], result["overtakes"], result["collisions_minor"],
-               result["collisions_major"], result["ev_left_track"], solve["p50"] or 0.0, solve["p99"] or 0.0,
-               solve["max"] or 0.0))
-    if result.get("prediction_coverage_2sigma") is not None:
-        line += ("; step-12 coverage 1/2-sigma %.2f/%.2f (nominal 0.39/0.86, calibration %s)"
-                 % (result["prediction_coverage_1sigma"], result["prediction_coverage_2sigma"],
-                    result["prediction_calibration"]["mode"]))
-    return line
 
 
 def run(args) -> int:

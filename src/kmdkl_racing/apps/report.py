@@ -246,6 +246,14 @@ def report_markdown(results: dict, figures: Dict[str, Optional[Path]]) -> str:
              " collision (README, simulator section). Prediction times are this machine's, one thread.", "",
              tables.table_markdown(results), "", "Overtaking rate per policy:", "", tables.by_policy_markdown(results),
              ""]
+    loops = tables.control_loops_markdown(results)
+    if loops:
+        text += ["The cars' control loops over each entry's races (the loop mpcc_node runs): solves by outcome"
+                 " (converged or capped and passing every bound and constraint of the solve: used; qp_failed,"
+                 " rejected, fallback: the fallback plan went out) and control periods by the supervisor's mode"
+                 " (fresh: on a fresh opponent input or none needed; unseen: no opponent input yet; stand_in: CAV"
+                 " from the opponent's state; held: the last known obstacle; stopped: the planned stop; safe_stop).",
+                 "", loops, ""]
     if results["unseen"]:
         text += ["## Unseen (%s) policy" % unseen_policy, "",
                  "Closed-loop NLL and coverage of the last-step position, in the band with the cooperative (yielding)"

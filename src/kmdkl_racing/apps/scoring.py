@@ -27,6 +27,7 @@ import numpy as np
 
 from .. import metrics
 from ..control.policies import load_policy
+from ..session.scores import logged_one_sigma_scales
 from ..track import Track
 
 #: why a band prediction has no finite last-step error (results.json races' `band_unscored`)
@@ -46,14 +47,6 @@ def blocking_of(result: dict, policy: str) -> Tuple[float, float]:
         return float(driver["blocking_weight"]), float(driver["blocking_range"])
     blocking = load_policy(policy).blocking
     return float(blocking.weight), float(blocking.range)
-
-
-def logged_one_sigma_scales(log: Dict[str, np.ndarray], rows):
-    """The one-sigma scales of the logged predictions `rows` (`metrics.inside_sets`); a log written
-    before the per-level scales has none: 1, its 1-sigma set is the plain ellipse."""
-    if "pred_one_sigma_scale" not in log:
-        return 1.0
-    return np.asarray(log["pred_one_sigma_scale"], dtype=float)[rows]
 
 
 def band_mask(gap: np.ndarray, proximity: Sequence[float], blocking: Optional[Tuple[float, float]] = None):

@@ -268,6 +268,27 @@ def counts_markdown(results: dict) -> str:
                                                           for label, key in rows])
 
 
+def control_loops_markdown(results: dict, study: str = "table") -> str:
+    """Per entry of `study`, the cars' control loops summed over its races: the EV's and the OV's
+    solves by outcome and control periods by mode (result.json `solver`, `supervisor`; "" for a run
+    made before they were recorded, schema 1)."""
+    from ..control import SOLVER_OUTCOMES
+    from ..session.control_loop import MODES
+
+    races = [race for race in results["races"] if race["study"] == study and "solver" in race["result"]]
+    if not races:
+        return ""
+    rows = []
+    for name in labels(results, study):
+        mine = [race["result"] for race in races if race["label"] == name]
+        for car in ("ev", "ov"):
+            solver = {key: sum(r["solver"][car][key] for r in mine) for key in SOLVER_OUTCOMES}
+            modes = {key: sum(r["supervisor"][car][key] for r in mine) for key in MODES}
+            rows.append([display(name), car.upper(), str(sum(solver.values()))]
+                        + [str(solver[key]) for key in SOLVER_OUTCOMES] + [str(modes[key]) for key in MODES])
+    return _markdown(["entry", "car", "solves"] + list(SOLVER_OUTCOMES) + ["periods %s" % key for key in MODES], rows)
+
+
 def by_policy_markdown(results: dict) -> str:
     table = results["table"]
     names = labels(results)

@@ -40,6 +40,7 @@ class MPCCNodeSettings:
     role: str               # ego | opponent
     policy: str             # the opponent's policy
     config: str             # MPCC YAML ("" for the role's default)
+    backend: str            # solver back end: sqp | ipopt | fatrop ("" for the MPCC YAML's)
     max_wall_time: float    # s, solver time cap (0: the MPCC YAML's)
     rate: float             # Hz
     state_timeout: float    # s: an older own state commands a safe stop

@@ -6,7 +6,7 @@ episodes and the nodes' plans and predictions, and asks it when the race is over
 (and its clock) starts when both cars' MPCCs have published a plan: nodes that are still
 loading solvers or models do not eat into the race. The
 result has the keys of the headless race's result.json, and `log()` the arrays
-`apps.plot.plot_race` draws.
+`session.plot.plot_race` draws.
 """
 from typing import Dict, List, Optional, Sequence
 
@@ -139,7 +139,7 @@ class RaceMonitor:
                     duration_s=self.duration)
 
     def log(self) -> Dict[str, np.ndarray]:
-        """The arrays `apps.plot.plot_race` draws."""
+        """The arrays `session.plot.plot_race` draws."""
         ev = np.array(self.states[EV]).reshape(-1, 6)
         collisions = list(self.collisions.values())
         overtake_xy = []

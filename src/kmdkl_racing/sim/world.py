@@ -31,13 +31,14 @@ a collision, classified as exactly one of:
 - **minor** otherwise (any other contact, touching included).
 """
 import itertools
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from ..config_files import dataclass_from_dict, load_yaml
-from ..errors import InputError
+from ..errors import InputError, TruthLeak
 from ..paths import config_path
 from ..track import Track
 from ..vehicle import NX, VehicleModel, VehicleParams
@@ -126,6 +127,19 @@ class _Car:
         self.left_track = False
 
 
+class _Sealed(dict):
+    """What `World.sealed` puts in place of the cars and episodes: every read raises TruthLeak."""
+
+    def __init__(self, who: str):
+        super().__init__()
+        self.who = who
+
+    def _leak(self, *_args, **_kwargs):
+        raise TruthLeak("%s read the true state of the world" % self.who)
+
+    __getitem__ = __iter__ = __len__ = __contains__ = get = items = keys = values = _leak
+
+
 class World:
     """Cars on a track, stepped together at the physics step with zero-order-hold commands."""
 
@@ -171,6 +185,17 @@ class World:
             if footprint_contact(self._cars[a].state, self._cars[b].state,
                                  self.params.length, self.params.width) is not None:
                 raise ValueError("cars %s and %s start with overlapping footprints" % (a, b))
+
+    @contextmanager
+    def sealed(self, who: str):
+        """While inside, any read of a car's true state or of the contacts raises TruthLeak: what
+        runs there (a car's software) sees only what its senses gave it. The clock stays readable."""
+        cars, episodes = self._cars, self.episodes
+        self._cars = self.episodes = _Sealed(who)
+        try:
+            yield
+        finally:
+            self._cars, self.episodes = cars, episodes
 
     @property
     def names(self) -> List[str]:

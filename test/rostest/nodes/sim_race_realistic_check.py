@@ -11,7 +11,7 @@ import numpy as np
 import rospy
 import rostest
 
-from kmdkl_racing.apps.realism import drawn_driver, drawn_plant, load_profile
+from kmdkl_racing.session.profiles import drawn_driver, drawn_plant, load_profile
 from kmdkl_racing.control.policies import load_policy
 from kmdkl_racing.msg import Collision, TrajectoryPrediction, VehicleState
 from kmdkl_racing.paths import config_path, default_track_path

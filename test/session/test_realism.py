@@ -5,8 +5,11 @@ import numpy as np
 import pytest
 import yaml
 
-from kmdkl_racing.apps.race import RaceConfig, Racer
-from kmdkl_racing.apps.realism import ArrivalBuffer, RaceSenses, SimulationProfile, drawn_link, load_profile
+from kmdkl_racing.apps.race import Racer
+from kmdkl_racing.session.config import RaceConfig
+from kmdkl_racing.session.control_loop import ArrivalBuffer
+from kmdkl_racing.session.profiles import SimulationProfile, drawn_link, load_profile
+from kmdkl_racing.session.senses import RaceSenses
 from kmdkl_racing.control.policies import load_policy
 from kmdkl_racing.errors import InputError
 from kmdkl_racing.paths import config_path

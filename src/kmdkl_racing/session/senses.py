@@ -1,114 +1,30 @@
-"""The simulation profiles (config/sim.yaml `profiles`) and what a realistic race puts between
-the world and the cars' software.
+"""What a realistic race puts between the world and the cars' software (`RaceSenses`).
 
-`ideal` is the world without uncertainty: every consumer reads the true state, commands act
-at once, the plant is the nominal car. `realistic` is what the cars live with, each part
-switchable in the YAML:
-
-- `estimation`: each car's MPCC gets its own GTSAM estimate (`CarObserver`: the simulated
-  sensors of `sim.sensors.SensorRig` fed to `estimation.StateEstimator`, the Frenet state from
-  `vehicle_state.ProgressTracker`, as estimator_node does), and the other car's state arrives
-  through `StateChannel`: the sender's estimate over a `sim.link.DelayedLink` (latency drawn
-  per message, drops), checked by `estimation.exchange.ExchangeMonitor` like state_exchange;
-- `actuation`: a command acts after a fixed dead time, the steering through a servo model
-  (`sim.actuation`);
-- `plant`: the plant's parameters drawn per race, plus process noise (`sim.plant`), while
-  the MPCCs and the predictor keep config/vehicle.yaml;
-- `driver`: the opponent's policy parameters drawn per race from the ranges its policy file
-  gives (`control`'s driver variation).
-
-Every draw comes from the race's seed and is written to the result.
+With the `estimation` part of the profile each car's loop gets its own GTSAM estimate
+(`CarObserver`: the simulated sensors of `sim.sensors.SensorRig` fed to
+`estimation.StateEstimator`, the Frenet state from `vehicle_state.ProgressTracker`, as
+estimator_node does), and with `exchange` the other car's state arrives through
+`StateChannel`: the sender's estimate over a `sim.link.DelayedLink` (latency drawn per
+message, drops), checked by `estimation.exchange.ExchangeMonitor` like state_exchange; with
+`actuation` a command reaches the wheels through `sim.actuation.Actuator`. `realism_summary`
+writes what was drawn and how wrong each consumer's states were.
 """
 import dataclasses
 import math
-import zlib
-from dataclasses import dataclass
-from collections import deque
-from typing import Deque, List, Optional, Tuple
+from typing import List, Optional
 
 import numpy as np
 
-from ..config_files import dataclass_from_dict, load_yaml
-from ..errors import InputError
 from ..estimation.config import EstimatorConfig
 from ..estimation.estimator import StateEstimator
 from ..estimation.exchange import ExchangeConfig, ExchangeMonitor
-from ..sim.actuation import ActuationConfig, Actuator
+from ..sim.actuation import Actuator
 from ..sim.link import DelayedLink, LinkConfig
-from ..sim.plant import PlantVariation, ProcessNoise
 from ..sim.sensors import SensorConfig, SensorRig
-from ..prediction.base import InteractionHistory
 from ..track import Track
-from ..trajectory import TrajectoryDistribution
 from ..vehicle_state import OV, CarState, ProgressTracker
-
-
-@dataclass(frozen=True)
-class EstimationSettings:
-    """Whether each car drives on its own estimate; the estimator and sensor files (under config/)."""
-
-    enabled: bool
-    estimator: str
-    sensors: str
-
-
-@dataclass(frozen=True)
-class DriverSettings:
-    """Whether the opponent's policy parameters are drawn per race (ranges in the policy file)."""
-
-    enabled: bool
-
-
-@dataclass(frozen=True)
-class SimulationProfile:
-    """One profile of config/sim.yaml `profiles`; a part that is absent is off."""
-
-    estimation: Optional[EstimationSettings] = None
-    exchange: Optional[LinkConfig] = None
-    actuation: Optional[ActuationConfig] = None
-    plant: Optional[PlantVariation] = None
-    driver: Optional[DriverSettings] = None
-
-    @classmethod
-    def from_dict(cls, data, where: str) -> "SimulationProfile":
-        profile = dataclass_from_dict(cls, data, where) if data else cls()  # an absent part is off; a present one complete
-        for name in ("exchange", "actuation", "plant"):
-            part = getattr(profile, name)
-            if part is not None:
-                part.check("%s: %s" % (where, name))
-        if profile.uses("exchange") and not profile.uses("estimation"):
-            raise InputError("%s: exchange needs estimation (the exchanged states are the estimates)" % where)
-        return profile
-
-    def uses(self, part: str) -> bool:
-        """Whether `part` is present and enabled."""
-        settings = getattr(self, part)
-        return settings is not None and settings.enabled
-
-    @property
-    def ideal(self) -> bool:
-        return not any(self.uses(field.name) for field in dataclasses.fields(self))
-
-
-def profiles_from_dict(data, where: str) -> dict:
-    """name -> SimulationProfile of the `profiles` section."""
-    if not isinstance(data, dict) or not data:
-        raise InputError("%s must map profile names to their parts" % where)
-    return {str(name): SimulationProfile.from_dict(part, "%s: %s" % (where, name)) for name, part in data.items()}
-
-
-def profile_named(profiles: dict, name: str, path) -> SimulationProfile:
-    """The profile `name` of a simulator file's `profiles` (see profiles_from_dict)."""
-    if name not in profiles:
-        raise InputError("%s: unknown simulation profile %r; choose one of %s" % (path, name, ", ".join(profiles)))
-    return profiles[name]
-
-
-def load_profile(name: str, path) -> SimulationProfile:
-    """The profile `name` of the simulator YAML at `path` (config/sim.yaml's layout)."""
-    data = load_yaml(path, "simulator config")
-    profiles = profiles_from_dict(data.get("profiles") if isinstance(data, dict) else None, "%s: profiles" % path)
-    return profile_named(profiles, name, path)
+from .control_loop import ArrivalBuffer
+from .profiles import LINK_STREAM, SENSOR_STREAM, EstimationSettings, SimulationProfile, stream_rng, stream_seed
 
 
 class CarObserver:
@@ -131,37 +47,6 @@ class CarObserver:
         s, e_lat, e_psi, lap = self.progress.update(*estimate.state[:3])
         return CarState(self.car_id, estimate.stamp, estimate.state, s, e_lat, e_psi, lap, estimate.covariance)
 
-
-ACCEPTED_KEPT = 64  # accepted states a channel keeps: > the longest reaction delay x the publish rate
-
-
-class ArrivalBuffer:
-    """States kept with their arrival time, so that a reader can act on what it had `delay` s ago
-    (a driver's reaction delay), on the headless race's exchange and in mpcc_node alike."""
-
-    def __init__(self, kept: int = ACCEPTED_KEPT):
-        self._arrived: Deque[Tuple[float, CarState]] = deque(maxlen=kept)
-
-    def add(self, arrival: float, state: CarState) -> None:
-        self._arrived.append((arrival, state))
-
-    def clear(self) -> None:
-        self._arrived.clear()
-
-    def newest(self, now: float, delay: float = 0.0) -> Optional[CarState]:
-        """The newest state that had arrived by `now - delay` (None until one had)."""
-        for arrival, state in reversed(self._arrived):
-            if arrival <= now - delay + 1e-9:
-                return state
-        return None
-
-
-def cav_view(cav, state: CarState) -> TrajectoryDistribution:
-    """What a car that knows the other only by its exchanged `state` plans against: the `cav`
-    predictor's constant-velocity rollout from it (the realistic OV's view of the EV: the EV's
-    plan does not go over the air)."""
-    frenet = np.array([[state.s, state.e_lat, state.e_psi, state.state[3]]])
-    return cav.predict(InteractionHistory(stamp=state.stamp, ev_frenet=frenet, ov_frenet=frenet, ov_state=state.state))
 
 
 class StateChannel:
@@ -212,44 +97,6 @@ def observer_configs(settings: EstimationSettings, config_path):
             SensorConfig.from_yaml(config_path(settings.sensors)))
 
 
-def _stream_seed(seed: int, stream: int, *key: int) -> int:
-    """An independent integer seed per random stream of a race (plant, noise, sensors, links,
-    driver), and per `key` within a stream (a car's own link in the ROS race)."""
-    return int(np.random.SeedSequence([int(seed), stream, *key]).generate_state(1)[0])
-
-
-PLANT_STREAM, NOISE_STREAM, SENSOR_STREAM, LINK_STREAM, DRIVER_STREAM = range(1, 6)
-
-
-def stream_rng(seed: int, stream: int, *key: int) -> np.random.Generator:
-    return np.random.default_rng(_stream_seed(seed, stream, *key))
-
-
-def drawn_plant(profile: SimulationProfile, nominal, seed: int):
-    """(DrawnPlant, ProcessNoise) of the race `seed` (None, None without the plant part): the one
-    draw the headless race and sim_node make, so that one seed is one car wherever it races."""
-    if not profile.uses("plant"):
-        return None, None
-    return (profile.plant.draw(nominal, stream_rng(seed, PLANT_STREAM)),
-            ProcessNoise(profile.plant.acceleration_noise, stream_rng(seed, NOISE_STREAM)))
-
-
-def drawn_link(profile: SimulationProfile, seed: int, car_id: str) -> Optional[DelayedLink]:
-    """The lossy link into car `car_id`'s state_exchange in the ROS race `seed` (None without the
-    exchange part): the profile's latency and drop rate, drawn from a stream of its own per car."""
-    if not profile.uses("exchange"):
-        return None
-    return DelayedLink(profile.exchange, stream_rng(seed, LINK_STREAM, zlib.crc32(car_id.encode())))
-
-
-def drawn_driver(profile: SimulationProfile, policy, seed: int):
-    """(MPCC config, drawn values) of the opponent's driver in race `seed` (the policy's own
-    config and {} without the driver part), as the headless race and mpcc_node draw it."""
-    if not profile.uses("driver"):
-        return policy, {}
-    return policy.drawn_driver(stream_rng(seed, DRIVER_STREAM))
-
-
 class RaceSenses:
     """What each car's software sees of the world and how its commands reach the wheels.
 
@@ -270,7 +117,7 @@ class RaceSenses:
         self._estimates = {}
         self.truth_at_send = {name: {} for name in self.names}
         if profile.uses("estimation"):
-            self.rig = SensorRig(world, sensor_config, seed=_stream_seed(seed, SENSOR_STREAM))
+            self.rig = SensorRig(world, sensor_config, seed=stream_seed(seed, SENSOR_STREAM))
             self.observers = {name: CarObserver(name, track, estimator_config) for name in self.names}
         if profile.uses("exchange"):
             rng = stream_rng(seed, LINK_STREAM)

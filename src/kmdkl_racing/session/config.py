@@ -1,0 +1,211 @@
+"""The definition of one race (`RaceConfig`: config/sim.yaml's settings and the race's own
+choices) and its seeded starting grid (`starting_states`).
+
+Start (seeded by `RaceConfig.seed`, independent of policy and predictor, so every predictor
+meets the same grids): the OV anywhere on the lap, the EV a random centreline gap behind it,
+each at its own random lateral offset, aligned with the track, moving at a random moderate
+speed with the yaw rate of its path; grids whose footprints overlap are redrawn.
+
+End: after the EV has completed `laps` laps, at the first major collision (when
+`stop_on_major`), or at the time limit (`laps * time_limit_per_lap` simulated seconds, or
+`max_duration` if that is shorter: a short race for tests and smoke runs).
+"""
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Dict, Optional, Tuple
+
+import numpy as np
+
+from ..config_files import dataclass_from_dict, load_yaml
+from ..control.config import BACKENDS
+from ..control.policies import load_policy
+from ..errors import InputError
+from ..paths import config_path
+from ..prediction.registry import predictor_names
+from ..sim.collision import footprint_contact
+from ..sim.world import WorldConfig
+from ..track import Track
+from ..vehicle import VehicleParams
+from ..vehicle_state import EV, OV
+from .profiles import SimulationProfile, profile_named, profiles_from_dict
+
+MAX_START_DRAWS = 100
+@dataclass(frozen=True)
+class StartConfig:
+    """Ranges [low, high] of the uniformly drawn starting grid (config/sim.yaml `start`, every key required)."""
+
+    gap: Tuple[float, float]
+    lateral: Tuple[float, float]
+    speed: Tuple[float, float]
+
+    def check(self, where: str) -> None:
+        """Raise InputError (naming `where`) for a range whose low end is above its high end."""
+        for f in fields(self):
+            low, high = getattr(self, f.name)
+            if low > high:
+                raise InputError("%s: %s must be [low, high] with low <= high, got %r" % (where, f.name, [low, high]))
+
+
+@dataclass(frozen=True)
+class RaceSettings:
+    """config/sim.yaml `race` (every key required there; the module docstring explains them)."""
+
+    laps: int
+    stop_on_major: bool
+    time_limit_per_lap: float
+    control_rate: float
+    prediction_rate: float
+    overtake_hold: float
+    ego_mpcc: str
+    solver_time_limit: Optional[float]
+    profile: str
+
+
+@dataclass(frozen=True)
+class SimulatorFile:
+    """config/sim.yaml: the world's physics, the race settings, the starting grid and the
+    simulation profiles (`session.profiles.profiles_from_dict` reads them)."""
+
+    world: WorldConfig
+    race: RaceSettings
+    start: StartConfig
+    profiles: Dict[str, Any]
+
+
+@dataclass(frozen=True)
+class OODReaction:
+    """How the EV reacts while its prediction's out-of-distribution flag is up (a race choice,
+    `RaceConfig.ood_reaction`; `prediction.calibration`): its MPCC keeps `k_sigma` standard
+    deviations around the OV instead of its file's, and/or drives at most `speed_limit` m/s
+    while the OV is within `near` m of centreline ahead or behind. None: no change (the default:
+    no reaction, as config/experiment_ood.yaml chose). The MPCC file's numbers come back when the
+    flag drops."""
+
+    k_sigma: Optional[float] = None
+    speed_limit: Optional[float] = None
+    near: float = 3.0
+
+    @property
+    def active(self) -> bool:
+        return self.k_sigma is not None or self.speed_limit is not None
+
+    def check(self) -> None:
+        for name in ("k_sigma", "speed_limit"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0.0):
+                raise InputError("ood_reaction.%s must be a positive number or null, got %r" % (name, value))
+        if not self.near > 0.0:
+            raise InputError("ood_reaction.near must be positive, got %r" % self.near)
+
+    def applied(self, config, near: bool):
+        """The EV's MPCC config while reacting (`near`: the OV is within `near` m)."""
+        if self.k_sigma is not None:
+            config = replace(config, obstacle=replace(config.obstacle, k_sigma=float(self.k_sigma)))
+        if self.speed_limit is not None and near:
+            config = replace(config, speed_limit=min(float(self.speed_limit), config.speed_limit))
+        return config
+
+
+@dataclass(frozen=True)
+class RaceConfig(RaceSettings):
+    """Everything that defines one race; picklable, so a process pool can take it.
+
+    The settings of config/sim.yaml (`RaceSettings`, `world`, `start`, and `simulation`: the
+    profile that `profile` names) and the race's own choices, which no YAML sets, so they keep
+    defaults here (those of `kmdkl-racing race`): the OV's policy (a shipped name or a policy
+    file, see `control.policies`), the EV's predictor, the seed of the grid, max_duration (s, a
+    cap for short runs; None: no cap), track_path (None: the shipped track), predictor_options
+    (e.g. {"calibration": "none"}), ood_reaction (`OODReaction`; default: none), backend (both cars'
+    MPCC solver back end, `control.config.BACKENDS`; None: their MPCC files' own).
+    """
+
+    world: WorldConfig
+    start: StartConfig
+    simulation: SimulationProfile
+    policy: str = "aggressive"
+    predictor: str = "cav"
+    seed: int = 0
+    max_duration: Optional[float] = None
+    track_path: Optional[str] = None
+    predictor_options: Dict = field(default_factory=dict)
+    ood_reaction: OODReaction = field(default_factory=OODReaction)
+    backend: Optional[str] = None
+
+    @classmethod
+    def from_yaml(cls, path=None, **choices) -> "RaceConfig":
+        """The settings of config/sim.yaml (or `path`) with the race's `choices`, which may also
+        override the settings (e.g. laps, or `profile`: one of the file's `profiles`)."""
+        path = Path(path) if path else config_path("sim.yaml")
+        sim = dataclass_from_dict(SimulatorFile, load_yaml(path, "simulator config"), str(path), required=True)
+        sim.world.check("%s: world" % path)
+        sim.start.check("%s: start" % path)
+        profiles = profiles_from_dict(sim.profiles, "%s: profiles" % path)
+        values = dict({f.name: getattr(sim.race, f.name) for f in fields(RaceSettings)}, world=sim.world,
+                      start=sim.start)
+        values.update(choices)
+        config = cls(simulation=profile_named(profiles, values["profile"], path), **values)
+        config.validate()
+        return config
+
+    def validate(self) -> None:
+        """Raise InputError for settings no race can run with (a bad policy file included)."""
+        load_policy(self.policy)
+        if self.predictor not in predictor_names():
+            raise InputError("unknown predictor %r; choose one of %s" % (self.predictor, ", ".join(predictor_names())))
+        if self.laps < 1:
+            raise InputError("laps must be at least 1, got %r" % self.laps)
+        self.ood_reaction.check()
+        if self.backend is not None and self.backend not in BACKENDS:
+            raise InputError("unknown MPCC back end %r; choose one of %s" % (self.backend, ", ".join(BACKENDS)))
+        for name in ("max_duration", "solver_time_limit"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0.0):
+                raise InputError("%s must be a positive number of seconds or null, got %r" % (name, value))
+        physics_per_control = 1.0 / (self.control_rate * self.world.dt)
+        controls_per_prediction = self.control_rate / self.prediction_rate
+        for what, ratio in (("the control period / physics step", physics_per_control),
+                            ("the prediction period / control period", controls_per_prediction)):
+            if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+                raise InputError("%s must be a whole number, got %.4f (control_rate %g Hz, prediction_rate "
+                                 "%g Hz, physics dt %g s)" % (what, ratio, self.control_rate,
+                                                              self.prediction_rate, self.world.dt))
+
+    @property
+    def time_limit(self) -> float:
+        """Simulated seconds after which the race stops: laps x time_limit_per_lap, or max_duration if sooner."""
+        limit = self.laps * self.time_limit_per_lap
+        return limit if self.max_duration is None else min(limit, self.max_duration)
+
+    @property
+    def physics_per_control(self) -> int:
+        return int(round(1.0 / (self.control_rate * self.world.dt)))
+
+    @property
+    def controls_per_prediction(self) -> int:
+        return int(round(self.control_rate / self.prediction_rate))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def starting_states(track: Track, start: StartConfig, rng: np.random.Generator,
+                    params: VehicleParams) -> Tuple[Dict[str, np.ndarray], Dict[str, float]]:
+    """A random grid: car states and unwrapped progress (the EV's is behind the OV's)."""
+    for _ in range(MAX_START_DRAWS):
+        s_ov = rng.uniform(0.0, track.length)
+        gap = rng.uniform(*start.gap)
+        lateral = rng.uniform(*start.lateral, size=2)
+        speed = rng.uniform(*start.speed, size=2)
+        progress = {EV: s_ov - gap, OV: s_ov}
+        states = {}
+        for index, name in enumerate((EV, OV)):
+            s = track.wrap(progress[name])
+            x, y, psi = track.to_cartesian(s, lateral[index], 0.0)
+            curvature = float(track.curvature(s))
+            yaw_rate = speed[index] * curvature / (1.0 - curvature * lateral[index])
+            states[name] = np.array([float(x), float(y), float(psi), speed[index], 0.0, yaw_rate])
+        if footprint_contact(states[EV], states[OV], params.length, params.width) is None:
+            return states, progress
+    raise InputError("no starting grid without overlapping cars in %d draws; widen start.gap" % MAX_START_DRAWS)
+
+
