@@ -17,6 +17,7 @@
   <arg name="model_dir" default="" doc="model directory (default: config/predictor.yaml's)"/>
   <arg name="obstacle_k" default="" doc="obstacle ellipse k (standard deviations); default: config/mpcc_ego.yaml's"/>
   <arg name="max_wall_time" default="" doc="MPCC solver time cap in s (default: the MPCC YAML's)"/>
+  <arg name="backend" default="" doc="MPCC solver back end: sqp | ipopt | fatrop, each with its own iteration and time limits (default: the MPCC YAML's)"/>
   <arg name="track" default="$(find kmdkl_racing)/config/tracks/l_shape.yaml"/>
   <arg name="pose_topic" default="tracked_pose"/>
   <arg name="imu_topic" default="imu"/>
@@ -61,6 +62,7 @@
       <param name="track" value="$(arg track)"/>
       <param unless="$(arg realtime)" name="realtime_priority" value="0"/>
       <param if="$(eval max_wall_time != '')" name="max_wall_time" value="$(arg max_wall_time)"/>
+      <param if="$(eval backend != '')" name="backend" value="$(arg backend)"/>
     </node>
     <node if="$(arg ackermann)" pkg="kmdkl_racing" type="ackermann_adapter" name="ackermann_adapter" output="screen"
           respawn="true" respawn_delay="1">

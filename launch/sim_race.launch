@@ -21,6 +21,7 @@
   <arg name="ackermann" default="false"
        doc="drive the cars through the car's command path: mpcc_node -> ackermann_adapter -> AckermannDriveStamped -> sim_node's VESC-like speed loop"/>
   <arg name="max_wall_time" default="" doc="MPCC solver time cap in s (scale it with 1 / real_time_factor)"/>
+  <arg name="backend" default="" doc="both MPCCs' solver back end: sqp | ipopt | fatrop (default: their MPCC YAMLs')"/>
   <arg name="realtime" default="true" doc="false: the estimator, MPCC and predictor at normal priority instead of their SCHED_FIFO realtime_priority (config/nodes.yaml)"/>
   <arg name="monitor" default="true" doc="race_monitor ends the race (rostests watch it themselves)"/>
   <arg name="record" default="false" doc="also rosbag record (launch/record.launch)"/>
@@ -46,6 +47,7 @@
     <arg name="predictor" value="$(arg predictor)"/>
     <arg name="model_dir" value="$(arg model_dir)"/>
     <arg name="max_wall_time" value="$(arg max_wall_time)"/>
+    <arg name="backend" value="$(arg backend)"/>
     <arg name="other_state_topic" value="$(arg ego_opponent_state_topic)"/>
     <arg name="sim_profile" value="$(arg profile)"/>
     <arg name="seed" value="$(arg seed)"/>
@@ -59,6 +61,7 @@
     <arg name="ackermann" value="$(arg ackermann)"/>
     <arg name="policy" value="$(arg policy)"/>
     <arg name="max_wall_time" value="$(arg max_wall_time)"/>
+    <arg name="backend" value="$(arg backend)"/>
     <arg name="sim_profile" value="$(arg profile)"/>
     <arg name="driver_seed" value="$(arg seed)"/>
     <arg name="realtime" value="$(arg realtime)"/>

@@ -35,18 +35,29 @@ blocking:
   weight: 0.0           # the EV does not block
   range: 3.5
 solver:
-  backend: sqp          # real-time iteration over HPIPM (bench/mpcc.py); ipopt (the reference) or fatrop
+  backend: sqp          # real-time iteration over HPIPM (bench/mpcc.py); ipopt (the reference) or fatrop:
+                        # each with its own limits below (MPCCConfig.with_backend switches both)
+  limits:               # per back end, per solve: iterations and wall time (s)
+    sqp: {max_iter: 2, max_wall_time: 0.040}     # SQP iterations: 1 = real-time iteration; a solve without
+                        # multipliers (first of a race, after a fallback) takes 5; time checked between iterations
+    ipopt: {max_iter: 40, max_wall_time: 0.040}  # warm started, Ipopt meets its tolerances (tol, acceptable_*
+                        # below) in 4 iterations at the median, 9 at p90, 30 at p99 (the EV in 6 realistic races;
+                        # 0.8 % reach 40); at ~1 ms + 1 ms per iteration (README) 40 iterations and 40 ms bind
+                        # together, leaving 10 ms of the 20 Hz loop's 50 ms period to the rest of the tick
+    fatrop: {max_iter: 40, max_wall_time: null}  # CasADi's fatrop takes no time cap; with 40 iterations its
+                        # solves took 22.5 ms at most (README's candidates table)
   compile: true
   compiler: gcc
   compiler_flags: [-O1]
-  max_iter: 2           # SQP iterations per solve: 1 = real-time iteration (Ipopt: 40; a solve without
-                        # multipliers, first of a race or after a fallback, takes 5)
-  max_wall_time: 0.040  # s, time cap per solve (Ipopt; the SQP checks it between iterations)
   objective_scale: 0.01 # on every weight inside the NLP (keeps the objective O(10))
   tol: 1.0e-3           # Ipopt's tolerance; the SQP stops at a step this small
   acceptable_tol: 0.1   # acceptable_*, warm_start_*: Ipopt only
   acceptable_iter: 1
-  constraint_tolerance: 1.0e-3  # m, rad, m/s of dynamics violation a plan may have
+  constraint_tolerance: 1.0e-3  # m, rad, m/s: Ipopt's constraint violation tolerance, and how far a used answer
+                        # may violate its dynamics, initial state and input, progress-rate and slack bounds
+  acceptance:           # ... and these two, which the SQP's re-simulated states can (control/config.py):
+    speed_limit: 0.02   # m/s above the limit: the 1-sigma speed error of the estimate in realistic races
+    track: 0.005        # m beyond the hard track line: the estimate's 1-sigma lateral error
   warm_start_push: 1.0e-2
   warm_start_mu: null
   force_failure: false
