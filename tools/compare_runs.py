@@ -13,6 +13,10 @@ left out and counted. A run directory instead of a results.json reads the result
 race finished in it (a run still going, or one whose summary was not written; without races, its
 results.json), and
 --write-races FILE saves those as a results-like JSON (commit, races) to keep beside a comparison.
+A second table says, per predictor, how many races ended the same in both runs (overtakes, collisions,
+end, laps, duration to 0.01 s, EV off the track) and, for the others, what run A's cars' control loops
+did (schema 2 results): a solve rejected or failed, the supervisor on a degraded opponent input
+(stand-in, held obstacle, planned stop), or neither (only the periods before the first inputs).
 """
 import argparse
 import json
@@ -55,6 +59,37 @@ def _races(data: dict, study: str) -> dict:
             if race["study"] == study}
 
 
+def _outcome(result: dict) -> tuple:
+    return (result["overtakes"], result["collisions_minor"], result["collisions_major"], result["end_reason"],
+            result["laps_completed"], round(float(result["duration_s"]), 2), bool(result["ev_left_track"]))
+
+
+def _acted(result: dict) -> str:
+    """What a changed race's control loops did (schema 2): the judgement, the degraded modes, or neither."""
+    if "solver" not in result:
+        return "not recorded (schema 1)"
+    cars = ("ev", "ov")
+    if any(result["solver"][car][key] for car in cars for key in ("rejected", "qp_failed", "fallback")):
+        return "a solve rejected or failed"
+    if any(result["supervisor"][car][key] for car in cars for key in ("stand_in", "held", "stopped")):
+        return "a degraded opponent input"
+    return "neither (start only)"
+
+
+def changes_markdown(races_a: dict, races_b: dict, common) -> str:
+    """Per predictor: the races that ended the same, and what run A's loops did in the others."""
+    kinds = ("a solve rejected or failed", "a degraded opponent input", "neither (start only)", "not recorded (schema 1)")
+    lines = ["| predictor | races | same outcome | changed: %s |" % " | ".join(kinds), "|---|---|---|" + "---|" * len(kinds)]
+    for predictor in sorted({key[1] for key in common}):
+        keys = [key for key in common if key[1] == predictor]
+        changed = [races_a[key]["result"] for key in keys
+                   if _outcome(races_a[key]["result"]) != _outcome(races_b[key]["result"])]
+        counts = [sum(1 for result in changed if _acted(result) == kind) for kind in kinds]
+        lines.append("| %s | %d | %d | %s |" % (predictor, len(keys), len(keys) - len(changed),
+                                               " | ".join(str(count) for count in counts)))
+    return "\n".join(lines)
+
+
 def _cell(value: dict, digits: int) -> str:
     return "%.*f [%.*f, %.*f]" % (digits, value["value"], digits, value["low"], digits, value["high"])
 
@@ -95,6 +130,8 @@ def main(argv=None) -> int:
                 predictor, name, _cell(interval(a, strata=strata, bootstrap=bootstrap), digits),
                 _cell(interval(b, strata=strata, bootstrap=bootstrap), digits), digits, difference["difference"],
                 digits, difference["low"], digits, difference["high"], difference["p"]))
+    print()
+    print(changes_markdown(races_a, races_b, common))
     return 0
 
 
