@@ -43,6 +43,7 @@ import numpy as np
 from ..control import MPCCConfig, MPCCController
 from ..control.degraded import DegradedConfig
 from ..control.policies import policy_name
+from ..paths import config_path
 from ..prediction.base import InteractionHistory
 from ..prediction.online import GuardedPredictor
 from ..ros.params import node_settings
@@ -161,8 +162,6 @@ class RaceSession:
 
     def _world(self, config: RaceConfig):
         """The race's world (the drawn plant, process noise), the draw, and its RaceSenses."""
-        from ..paths import config_path
-
         profile = config.simulation
         world, drawn = drawn_world(self.track, self.params, config.world, profile, config.seed)
         world.reset(self.start_states, progress=self.start_progress)

@@ -7,7 +7,7 @@ Schema 2 (this engine): every car driven through its control loop; per car (`ev`
 predictor_node's lost_after). A result without `schema_version` is schema 1 (the race loop that
 called the MPCC directly).
 """
-from ..control.controller import SOLVER_OUTCOMES
+from ..control import SOLVER_OUTCOMES
 from .control_loop import MODES
 
 SCHEMA_VERSION = 2
