@@ -165,20 +165,24 @@ def test_a_plan_the_relaxed_qp_took_beyond_the_hard_line_is_rejected(controller,
     the QP is infeasible, the SQP's retry without the hard line answers, and its re-simulated plan
     is beyond the line that this solve was given."""
     shipped = controller("shipped")
-    bounds = shipped._bounds
-    slacks = shipped.problem.index["track_slack"][1:]
-
-    def no_way_back(*args):
-        lower, upper = bounds(*args)
-        upper = upper.copy()
-        upper[slacks] = 0.0
-        return lower, upper
-
-    monkeypatch.setattr(shipped, "_bounds", no_way_back)
+    _tighten_upper_bounds(shipped, monkeypatch, shipped.problem.index["track_slack"][1:], 0.0)
     result = shipped.solve(_state(track, e_lat=0.8, speed=1.8), stamp=0.0)
     _assert_fallback(shipped, result, "rejected")
     assert "hard track line relaxed" in result.message and "hard track line violated by" in result.message, \
         result.message
+
+
+def _tighten_upper_bounds(mpcc, monkeypatch, index, value) -> None:
+    """Every solve of `mpcc` gets its own bounds with the upper bounds at `index` set to `value`."""
+    bounds = mpcc._bounds
+
+    def tightened(*args):
+        lower, upper = bounds(*args)
+        upper = upper.copy()
+        upper[index] = value
+        return lower, upper
+
+    monkeypatch.setattr(mpcc, "_bounds", tightened)
 
 
 # ---------------------------------------------------------------------- failed QPs
@@ -217,16 +221,7 @@ def test_a_speed_bound_the_car_cannot_brake_to_makes_the_qp_fail_and_the_control
     """v_lon <= 0.2 m/s one step (0.1 s) after 1.4 m/s would take 12 m/s^2 of braking, the car has
     2.1: no step satisfies the linearised dynamics and the bound, with or without the hard line."""
     shipped = controller("shipped")
-    bounds = shipped._bounds
-    stage_1 = shipped.problem.index["v_lon"][1]
-
-    def unreachable(*args):
-        lower, upper = bounds(*args)
-        upper = upper.copy()
-        upper[stage_1] = 0.2
-        return lower, upper
-
-    monkeypatch.setattr(shipped, "_bounds", unreachable)
+    _tighten_upper_bounds(shipped, monkeypatch, shipped.problem.index["v_lon"][1], 0.2)
     result = shipped.solve(_state(track, speed=1.4), stamp=0.0)
     _assert_fallback(shipped, result, "qp_failed")
     assert "QP failed" in result.message and "at iteration 1 of" in result.message, result.message
