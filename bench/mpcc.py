@@ -165,7 +165,7 @@ def _race_figures(racer, args, seed, ego_file, opponent_file, figures) -> None:
         figures["%s_ok" % car].extend(log["%s_solve_ok" % car][solved])
     gap = np.hypot(*(log["ev_state"][:, :2] - log["ov_state"][:, :2]).T)
     figures["near"].extend(gap <= figures["activation"])
-    figures["races"].append({key: outcome.result[key] for key in ("seed", "end_reason", "overtakes",
+    figures["races"].append({key: getattr(outcome.result, key) for key in ("seed", "end_reason", "overtakes",
                                                                   "collisions_minor", "collisions_major",
                                                                   "ev_left_track")})
 

@@ -45,7 +45,7 @@ def main(argv=None) -> int:
                 config = RaceConfig.from_yaml(profile=profile, policy=policy, predictor="kmdkl", laps=args.laps,
                                               seed=100 + seed)
                 outcome = racer.run(config)
-                wall[profile].append(outcome.result["wall_time_s"] / max(outcome.result["duration_s"], 1e-9))
+                wall[profile].append(outcome.result.wall_time_s / max(outcome.result.duration_s, 1e-9))
                 if profile == "realistic":
                     realistic.append(outcome)
     track = racer.track(RaceConfig.from_yaml())
@@ -53,18 +53,18 @@ def main(argv=None) -> int:
     report = {
         "races": len(realistic),
         "wall_time_ratio_realistic_to_ideal": float(np.mean(wall["realistic"]) / np.mean(wall["ideal"])),
-        "estimation_error": {key: float(np.mean([o.result["estimation_error"][key] for o in realistic]))
+        "estimation_error": {key: float(np.mean([o.result.estimation_error[key] for o in realistic]))
                              for key in ("ev_own_pos_rmse_m", "ov_own_pos_rmse_m", "predictor_input_pos_rmse_m",
                                          "predictor_input_estimate_pos_rmse_m", "opponent_input_pos_rmse_m")},
         "exchange_latency_ms": summary_ms(np.concatenate([o.log["ov_recv_latency"] for o in realistic])),
-        "exchange_drop_rate": float(np.mean([o.result["exchange"]["to_ev"]["dropped"]
-                                             / max(o.result["exchange"]["to_ev"]["sent"], 1) for o in realistic])),
-        "outcomes": {"major_collisions": sum(o.result["collisions_major"] for o in realistic),
-                     "minor_collisions": sum(o.result["collisions_minor"] for o in realistic),
-                     "ev_left_track": sum(bool(o.result["ev_left_track"]) for o in realistic),
-                     "overtakes": sum(o.result["overtakes"] for o in realistic)},
-        "plant_drawn": {name: [min(o.result["plant"][name] for o in realistic),
-                               max(o.result["plant"][name] for o in realistic), list(ranges[name])]
+        "exchange_drop_rate": float(np.mean([o.result.exchange["to_ev"]["dropped"]
+                                             / max(o.result.exchange["to_ev"]["sent"], 1) for o in realistic])),
+        "outcomes": {"major_collisions": sum(o.result.collisions_major for o in realistic),
+                     "minor_collisions": sum(o.result.collisions_minor for o in realistic),
+                     "ev_left_track": sum(bool(o.result.ev_left_track) for o in realistic),
+                     "overtakes": sum(o.result.overtakes for o in realistic)},
+        "plant_drawn": {name: [min(o.result.plant[name] for o in realistic),
+                               max(o.result.plant[name] for o in realistic), list(ranges[name])]
                         for name in sorted(ranges)},
         "open_loop_step12": {},
         "paper_hardware_step12": PAPER_HARDWARE,

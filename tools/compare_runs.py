@@ -26,12 +26,13 @@ from pathlib import Path
 import numpy as np
 
 from kmdkl_racing.apps.stats import Bootstrap, interval, paired
+from kmdkl_racing.session.result import RaceResult
 
 METRICS = (
-    ("overtaking rate", lambda result: float(result["overtakes"] > 0)),
-    ("major collision rate", lambda result: float(result["collisions_major"] > 0)),
-    ("EV off the track", lambda result: float(bool(result["ev_left_track"]))),
-    ("EV solve p99 (ms, mean of races)", lambda result: float(result["solve_time_ms"]["p99"])),
+    ("overtaking rate", lambda result: float(result.overtakes > 0)),
+    ("major collision rate", lambda result: float(result.collisions_major > 0)),
+    ("EV off the track", lambda result: float(bool(result.ev_left_track))),
+    ("EV solve p99 (ms, mean of races)", lambda result: float(result.solve_time_ms["p99"])),
 )
 
 
@@ -45,33 +46,34 @@ def _run(path: Path) -> dict:
     races = []
     for result_path in result_paths:
         study, label = result_path.parts[-4], result_path.parts[-3]
-        result = json.loads(result_path.read_text())
-        races.append({"study": study, "label": label, "policy": result["policy"], "seed": result["seed"],
+        result = RaceResult.load(result_path)
+        races.append({"study": study, "label": label, "policy": result.policy, "seed": result.seed,
                       "directory": str(result_path.parent.relative_to(path)),
-                      "result": {key: value for key, value in result.items() if key != "collisions"}})
+                      "result": result.to_dict(collisions=False), "collisions": result.collisions})
     protocol = path / "protocol.json"
     commit = json.loads(protocol.read_text()).get("commit") if protocol.is_file() else None
     return {"commit": commit, "races": races}
 
 
 def _races(data: dict, study: str) -> dict:
-    return {(race["study"], race["label"], race["policy"], race["seed"]): race for race in data["races"]
-            if race["study"] == study}
+    """(study, label, policy, seed) -> RaceResult of every race of `study`."""
+    return {(race["study"], race["label"], race["policy"], race["seed"]): RaceResult.from_record(race)
+            for race in data["races"] if race["study"] == study}
 
 
-def _outcome(result: dict) -> tuple:
-    return (result["overtakes"], result["collisions_minor"], result["collisions_major"], result["end_reason"],
-            result["laps_completed"], round(float(result["duration_s"]), 2), bool(result["ev_left_track"]))
+def _outcome(result: RaceResult) -> tuple:
+    return (result.overtakes, result.collisions_minor, result.collisions_major, result.end_reason,
+            result.laps_completed, round(float(result.duration_s), 2), bool(result.ev_left_track))
 
 
-def _acted(result: dict) -> str:
+def _acted(result: RaceResult) -> str:
     """What a changed race's control loops did (schema 2): the judgement, the degraded modes, or neither."""
-    if "solver" not in result:
+    if not result.solver:
         return "not recorded (schema 1)"
     cars = ("ev", "ov")
-    if any(result["solver"][car][key] for car in cars for key in ("rejected", "qp_failed", "fallback")):
+    if any(result.solver[car][key] for car in cars for key in ("rejected", "qp_failed", "fallback")):
         return "a solve rejected or failed"
-    if any(result["supervisor"][car][key] for car in cars for key in ("stand_in", "held", "stopped")):
+    if any(result.supervisor[car][key] for car in cars for key in ("stand_in", "held", "stopped")):
         return "a degraded opponent input"
     return "neither (start only)"
 
@@ -82,8 +84,7 @@ def changes_markdown(races_a: dict, races_b: dict, common) -> str:
     lines = ["| predictor | races | same outcome | changed: %s |" % " | ".join(kinds), "|---|---|---|" + "---|" * len(kinds)]
     for predictor in sorted({key[1] for key in common}):
         keys = [key for key in common if key[1] == predictor]
-        changed = [races_a[key]["result"] for key in keys
-                   if _outcome(races_a[key]["result"]) != _outcome(races_b[key]["result"])]
+        changed = [races_a[key] for key in keys if _outcome(races_a[key]) != _outcome(races_b[key])]
         counts = [sum(1 for result in changed if _acted(result) == kind) for kind in kinds]
         lines.append("| %s | %d | %d | %s |" % (predictor, len(keys), len(keys) - len(changed),
                                                " | ".join(str(count) for count in counts)))
@@ -122,8 +123,8 @@ def main(argv=None) -> int:
         keys = [key for key in common if key[1] == predictor]
         strata = [key[2] for key in keys]
         for name, metric in METRICS:
-            a = np.array([metric(races_a[key]["result"]) for key in keys])
-            b = np.array([metric(races_b[key]["result"]) for key in keys])
+            a = np.array([metric(races_a[key]) for key in keys])
+            b = np.array([metric(races_b[key]) for key in keys])
             digits = 1 if "ms" in name else 2
             difference = paired(a, b, strata=strata, bootstrap=bootstrap)
             print("| %s | %s | %s | %s | %+.*f [%+.*f, %+.*f] | %.3f |" % (

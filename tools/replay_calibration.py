@@ -20,7 +20,6 @@ OV state it was given) and one for the others, every observation going to both.
 """
 import argparse
 import dataclasses
-import json
 import logging
 import sys
 from pathlib import Path
@@ -30,6 +29,7 @@ import numpy as np
 from kmdkl_racing.apps import scoring
 from kmdkl_racing.apps.experiment import ExperimentConfig
 from kmdkl_racing.errors import InputError
+from kmdkl_racing.session.result import RaceResult
 from kmdkl_racing.paths import default_track_path
 from kmdkl_racing.prediction.calibration import OnlineRecalibrator
 from kmdkl_racing.prediction.loading import offline_calibration
@@ -109,7 +109,7 @@ def line(label: str, counts: dict) -> str:
 
 def races_of(run: Path, study: str, label: str):
     paths = sorted((run / "races" / study / label).glob("*/log.npz"))
-    return [(dict(np.load(path)), json.loads((path.parent / "result.json").read_text())) for path in paths]
+    return [(dict(np.load(path)), RaceResult.load(path.parent / "result.json")) for path in paths]
 
 
 def main(argv=None) -> int:

@@ -15,6 +15,7 @@ from kmdkl_racing.apps import summary, tables
 from kmdkl_racing.apps.report import json_ready
 from kmdkl_racing.apps.scoring import UNSCORED, analyse_race, band_mask, race_scalars
 from kmdkl_racing.metrics import gaussian_nll
+from kmdkl_racing.session.result import RaceResult
 
 ENTRY = PredictorEntry("cav", "cav", {})
 
@@ -277,7 +278,7 @@ def test_a_job_writes_its_race_only_when_complete(tmp_path):
     directory = job.directory(tmp_path)
     assert finished_job == job and (directory / "result.json").is_file() and (directory / "log.npz").is_file()
     assert not directory.with_name(directory.name + ".partial").exists()
-    assert result["duration_s"] == pytest.approx(1.0, abs=0.06) and result["profile"] == "realistic"
+    assert result.duration_s == pytest.approx(1.0, abs=0.06) and result.profile == "realistic"
 
 
 @pytest.mark.slow
@@ -350,9 +351,15 @@ def test_a_horizon_ending_a_rounding_error_past_the_log_is_scored(track):
 
 
 def _record(analysis, policy="passive"):
-    return {"policy": policy, "scores": race_scalars(analysis),
-            "result": {"overtakes": 1, "collisions_minor": 0, "collisions_major": 0, "ev_left_track": False,
-                       "laps_completed": 1}}
+    """results.json's record of a race that overtook once, cleanly; its RaceResult joins `analysis`."""
+    timing = {"mean": None, "p50": None, "p99": None, "max": None}
+    analysis["race"] = RaceResult(
+        policy=policy, predictor="kmdkl", seed=0, laps=1, end_reason="laps", laps_completed=1, ov_laps_completed=1,
+        overtakes=1, overtake_times=[5.0], collisions_minor=0, collisions_major=0, ev_left_track=False,
+        ov_left_track=False, solve_time_ms=timing, ov_solve_time_ms=timing, ev_fallback_rate=0.0, ov_fallback_rate=0.0,
+        prediction_time_ms=timing, predictions=0, predictor_fallbacks=0, duration_s=10.0)
+    return {"policy": policy, "scores": race_scalars(analysis), "result": analysis["race"].to_dict(collisions=False),
+            "collisions": []}
 
 
 def test_a_band_race_without_a_score_is_counted_with_its_reason(track):

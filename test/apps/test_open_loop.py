@@ -52,3 +52,21 @@ def test_a_replayed_recalibrated_predictor_reproduces_the_races_own_predictions(
     # fed once per new OV state, in order, never one from after the prediction it preceded
     assert np.all(np.diff(predictor.observed) > 0)
     assert predictor.observed[-1] <= float(log["t"][rows[-1]]) + 1e-9
+
+
+def test_a_horizon_ending_a_rounding_error_past_the_log_is_still_scored(track):
+    """prediction_ticks admits a horizon up to 1e-9 s past the log's last row (times are sums of
+    floats); its truth look-up is clipped there, as in the closed-loop scoring, so its step-N
+    scores are finite, not NaN."""
+    config = RaceConfig.from_yaml(None, policy="passive", predictor="cav", laps=1, max_duration=3.0, seed=7)
+    log = Racer().run(config).log
+    predictor = create_predictor("cav", track, {})
+    stride, horizon_s = config.controls_per_prediction, predictor.horizon * predictor.dt
+    last = int(np.searchsorted(log["t"], log["t"][20] + horizon_s - 1e-6))  # the row the horizon of row 20 ends at
+    cut = {name: values[:last + 1] for name, values in log.items() if len(values) == len(log["t"])}
+    cut["t"] = cut["t"].copy()
+    cut["t"][-1] = cut["t"][20] + horizon_s - 1e-12  # the last row a rounding error short of the horizon's end
+    rows = prediction_ticks(cut, stride, 1, horizon_s)
+    assert rows[-1] == 20
+    scores = replay(track, cut, predictor, rows, stride, plan_dt=1.0 / config.control_rate)
+    assert np.isfinite(scores.lon_error[-1]).all() and np.isfinite(scores.nll[-1]).all()

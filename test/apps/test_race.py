@@ -15,6 +15,7 @@ from kmdkl_racing.prediction.cav import ConstantVelocityPredictor
 from kmdkl_racing.sim.collision import footprint_contact
 from kmdkl_racing.apps.race import Racer
 from kmdkl_racing.session.config import RaceConfig, StartConfig, starting_states
+from kmdkl_racing.session.result import RaceResult
 from kmdkl_racing.paths import config_path
 from kmdkl_racing.sim.world import WorldConfig
 
@@ -124,15 +125,15 @@ def test_short_race_log_is_consistent(racer):
     outcome = racer.run(short_race(policy="passive"))
     log, result = outcome.log, outcome.result
     ticks = len(log["t"])
-    assert ticks == 30 and result["end_reason"] == "time_limit"
+    assert ticks == 30 and result.end_reason == "time_limit"
     np.testing.assert_allclose(np.diff(log["t"]), 0.05)
     assert log["ev_plan_states"].shape == (ticks, 13, 6) and log["ov_plan_frenet"].shape == (ticks, 13, 4)
     assert len(log["pred_t"]) == 15 and log["pred_xy_cov"].shape == (15, 12, 2, 2)
     np.testing.assert_array_equal(log["prediction_index"], np.arange(ticks) // 2)
     assert np.all(np.diff(log["ev_progress"]) > 0.0)
-    assert result["solve_time_ms"]["p50"] > 0.0 and result["predictions"] == 15
-    assert result["duration_s"] == pytest.approx(1.5)
-    missed = result["missed_periods"]["ev_mpcc"]
+    assert result.solve_time_ms["p50"] > 0.0 and result.predictions == 15
+    assert result.duration_s == pytest.approx(1.5)
+    missed = result.missed_periods["ev_mpcc"]
     assert missed["count"] == int(np.sum(log["ev_solve_time"] > 0.05)) and 0.0 <= missed["fraction"] <= 1.0
 
 
@@ -167,8 +168,8 @@ def test_predictor_gets_spaced_history_and_plans_and_cav_stands_in_until_ready(m
     outcome = Racer().run(short_race(predictor="recording", max_duration=1.0))
     log = outcome.log
     np.testing.assert_array_equal(log["pred_fallback"], [True, True, True] + [False] * 7)
-    assert outcome.result["predictor_fallbacks"] == 3
-    assert outcome.result["predictor_fallback_reasons"] == {"history 1/4 steps": 1, "history 2/4 steps": 1,
+    assert outcome.result.predictor_fallbacks == 3
+    assert outcome.result.predictor_fallback_reasons == {"history 1/4 steps": 1, "history 2/4 steps": 1,
                                                             "history 3/4 steps": 1}
     history = made[0].histories[0]  # the first one the model itself saw, at t = 0.3 s
     assert history.stamp == pytest.approx(0.3)
@@ -189,14 +190,14 @@ def test_race_counts_collision_episodes_and_ends_at_a_major_one(racer, track, ve
         track, start, np.random.default_rng(seed), vehicle_params)[0].values()])[0] < -0.4)
     crash = dict(policy="passive", ego_mpcc="mpcc_opponent_passive.yaml", max_duration=2.0, seed=seed, start=start)
     lenient = racer.run(short_race(**crash))
-    assert lenient.result["end_reason"] == "time_limit"
-    assert lenient.result["collisions_minor"] >= 1 and lenient.result["collisions_major"] == 0
-    assert len(lenient.result["collisions"]) == len(lenient.log["collision_t"]) == lenient.result["collisions_minor"]
-    assert all(c["end_time"] > c["time"] for c in lenient.result["collisions"])  # an episode spans many steps
+    assert lenient.result.end_reason == "time_limit"
+    assert lenient.result.collisions_minor >= 1 and lenient.result.collisions_major == 0
+    assert len(lenient.result.collisions) == len(lenient.log["collision_t"]) == lenient.result.collisions_minor
+    assert all(c["end_time"] > c["time"] for c in lenient.result.collisions)  # an episode spans many steps
     strict = racer.run(short_race(world=dataclasses.replace(WorldConfig.from_yaml(), major_normal_speed=0.05),
                                   **crash))
-    assert strict.result["end_reason"] == "major_collision" and strict.result["collisions_major"] == 1
-    assert strict.result["duration_s"] < lenient.result["collisions"][0]["time"] + 0.1
+    assert strict.result.end_reason == "major_collision" and strict.result.collisions_major == 1
+    assert strict.result.duration_s < lenient.result.collisions[0]["time"] + 0.1
     np.testing.assert_array_equal(strict.log["collision_major"], [True])
 
 
@@ -210,6 +211,7 @@ def test_race_command_writes_result_log_and_plot(tmp_path):
                 "solve_time_ms", "duration_s"):
         assert key in result
     assert set(result["solve_time_ms"]) >= {"p50", "p99", "max"}
+    assert RaceResult.load(out / "result.json").to_dict() == result  # the file is the typed result, whole
     with np.load(out / "log.npz") as log:
         assert log["ev_state"].shape == (20, 6) and log["ov_state"].shape == (20, 6)
         assert log["ev_solve_time"].shape == (20,) and log["pred_xy_mean"].shape == (10, 12, 2)
@@ -291,10 +293,10 @@ def test_a_recalibrated_predictor_learns_from_the_race_and_restarts_for_the_next
     assert np.all(scale[-1, :3] < 0.8) and np.all(scale[-1, -3:] > 2.0)
     assert np.all(scale[-1, :3] * one_sigma[-1, :3] < 0.5)
     np.testing.assert_allclose(log["pred_xy_cov"], 0.01 * np.eye(2) * scale[:, :, None, None])
-    calibration = result["prediction_calibration"]
+    calibration = result.prediction_calibration
     assert calibration["mode"] == "online" and calibration["final_scale"][-1] > 2.0
     assert sum(calibration["calibrated"]["matured"]) > 0
-    assert calibration["restarts"] == 0 and 0.0 <= result["ood_flag_fraction"] <= 1.0
+    assert calibration["restarts"] == 0 and 0.0 <= result.ood_flag_fraction <= 1.0
     # the same race again on the same (cached) predictor: the same race, from scale 1
     again = racer.run(config)
     for key in ("pred_covariance_scale", "pred_xy_cov", "ev_state", "pred_ood_score"):
@@ -302,9 +304,9 @@ def test_a_recalibrated_predictor_learns_from_the_race_and_restarts_for_the_next
     # and uncalibrated, the EV is given CAV's own circle
     plain = racer.run(short_race(policy="passive", max_duration=4.0))
     np.testing.assert_array_equal(plain.log["pred_covariance_scale"], 1.0)
-    assert plain.result["prediction_calibration"] == {
-        "mode": "none", **{key: plain.result["prediction_calibration"][key] for key in ("calibrated", "uncalibrated")}}
-    assert plain.result["ood_flag_fraction"] is None
+    assert plain.result.prediction_calibration == {
+        "mode": "none", **{key: plain.result.prediction_calibration[key] for key in ("calibrated", "uncalibrated")}}
+    assert plain.result.ood_flag_fraction is None
 
 
 def test_prediction_scores_count_the_true_positions_inside_the_ellipses(track):
@@ -357,10 +359,10 @@ def test_the_ev_reacts_to_the_ood_flag_as_configured_and_only_then(monkeypatch, 
     monkeypatch.setitem(registry.FACTORIES, "always_ood", lambda track, options: AlwaysOutOfDistribution(track))
     reaction = OODReaction(k_sigma=3.5, speed_limit=1.2, near=2.0)
     outcome = racer.run(short_race(predictor="always_ood", ood_reaction=reaction))
-    assert outcome.log["ev_ood_reaction"].all() and outcome.result["ood_reaction"]["fraction"] == 1.0
-    assert outcome.result["ood_reaction"]["k_sigma"] == 3.5
+    assert outcome.log["ev_ood_reaction"].all() and outcome.result.ood_reaction["fraction"] == 1.0
+    assert outcome.result.ood_reaction["k_sigma"] == 3.5
     plain = racer.run(short_race(predictor="always_ood"))
-    assert not plain.log["ev_ood_reaction"].any() and plain.result["ood_reaction"]["fraction"] == 0.0
+    assert not plain.log["ev_ood_reaction"].any() and plain.result.ood_reaction["fraction"] == 0.0
     nominal = MPCCConfig.from_yaml(config_path("mpcc_ego.yaml"))
     near, far = reaction.applied(nominal, True), reaction.applied(nominal, False)
     assert near.obstacle.k_sigma == far.obstacle.k_sigma == 3.5

@@ -40,7 +40,7 @@ def test_each_car_drives_on_its_estimate_and_the_predictor_gets_the_exchanged_on
     assert 1e-4 < own_error < 0.05                   # the estimator's error: not zero, not meters
     first = int(np.argmax(own_rows))                 # no estimate before the first pose, one ever after
     assert 1 <= first <= 3 and own_rows[first:].all()
-    errors = result["estimation_error"]
+    errors = result.estimation_error
     assert errors["ev_own_pos_rmse_m"] == pytest.approx(own_error)
     assert 1e-4 < errors["predictor_input_estimate_pos_rmse_m"] < 0.05
     # received states are tens of ms old, so at the time of use they lag the truth by more
@@ -50,23 +50,23 @@ def test_each_car_drives_on_its_estimate_and_the_predictor_gets_the_exchanged_on
     # the predictor's history is the received states, not the truth
     seen = np.isfinite(log["ov_recv_frenet"][:, 0])
     assert not np.allclose(log["ov_recv_frenet"][seen], log["ov_frenet"][seen])
-    exchange = result["exchange"]["to_ev"]
+    exchange = result.exchange["to_ev"]
     assert exchange["dropped"] > 0 and exchange["accepted"] + exchange["dropped"] <= exchange["sent"]
     assert 10.0 <= exchange["latency_ms"]["mean"] <= 40.0
 
 
 def test_the_result_names_the_profile_and_the_drawn_plant(realistic_race):
     result = realistic_race.result
-    assert result["profile"] == "realistic"
+    assert result.profile == "realistic"
     nominal = RaceConfig.from_yaml(profile="realistic").simulation.plant.ranges
     for name, (low, high) in nominal.items():
-        assert low <= result["plant"][name] <= high
+        assert low <= result.plant[name] <= high
 
 
 def test_the_same_seed_draws_the_same_plant_and_another_seed_another(racer):
     def plant(seed):
         config = RaceConfig.from_yaml(profile="realistic", laps=1, max_duration=0.2, seed=seed)
-        return racer.run(config).result["plant"]
+        return racer.run(config).result.plant
     assert plant(1) == plant(1)
     assert plant(1) != plant(2)
 
@@ -122,7 +122,7 @@ def test_every_part_of_the_shipped_realistic_profile_is_on():
 def test_the_same_seed_draws_the_same_driver_and_another_seed_another(racer):
     def driver(seed, policy="aggressive"):
         config = RaceConfig.from_yaml(profile="realistic", policy=policy, laps=1, max_duration=0.2, seed=seed)
-        return racer.run(config).result["driver"]
+        return racer.run(config).result.driver
     first = driver(1)
     assert first == driver(1) and first != driver(2)
     ranges = load_policy("aggressive").driver

@@ -25,17 +25,17 @@ def short(profile="ideal", **choices):
 def test_every_control_period_of_each_car_is_counted_in_one_mode_and_every_solve_in_one_outcome(racer, profile):
     outcome = racer.run(short(profile, seed=3))
     result, log = outcome.result, outcome.log
-    assert result["schema_version"] == SCHEMA_VERSION
+    assert result.schema_version == SCHEMA_VERSION
     periods = len(log["t"])
     for car in ("ev", "ov"):
-        modes, solver = result["supervisor"][car], result["solver"][car]
+        modes, solver = result.supervisor[car], result.solver[car]
         assert sum(modes[mode] for mode in MODES) == periods
         assert sum(solver[outcome] for outcome in SOLVER_OUTCOMES) == solver["solves"]
         assert solver["backend"] == "sqp"
         assert solver["solves"] == int(np.sum(np.isfinite(log["%s_solve_time" % car])))
         assert [np.sum(log["%s_mode" % car] == mode) for mode in MODES] == [modes[mode] for mode in MODES]
     if profile == "realistic":  # no estimate in the first periods: the car's loop holds it, as on the car
-        assert result["supervisor"]["ev"]["safe_stop"] >= 1 and log["ev_mode"][0] == "safe_stop"
+        assert result.supervisor["ev"]["safe_stop"] >= 1 and log["ev_mode"][0] == "safe_stop"
 
 
 def test_stepping_a_session_is_the_race_the_racer_runs(racer):
@@ -50,7 +50,7 @@ def test_stepping_a_session_is_the_race_the_racer_runs(racer):
     assert steps == len(stepped.log["t"]) and not session.step()
     for key in ("ev_state", "ov_state", "ev_command", "pred_xy_mean"):
         np.testing.assert_array_equal(stepped.log[key], whole.log[key])
-    assert stepped.result["supervisor"] == whole.result["supervisor"]
+    assert stepped.result.supervisor == whole.result.supervisor
 
 
 def test_a_read_of_the_true_state_from_inside_a_cars_loop_fails_the_race(racer, monkeypatch):
@@ -76,7 +76,7 @@ def test_the_truth_stays_readable_outside_the_cars_software(racer):
 
 def test_a_race_on_the_ipopt_back_end_says_so_and_an_unknown_back_end_is_refused(racer):
     result = racer.run(short(seed=6, max_duration=0.5, backend="ipopt")).result
-    assert result["solver"]["ev"]["backend"] == result["solver"]["ov"]["backend"] == "ipopt"
-    assert result["solver"]["ev"]["converged"] + result["solver"]["ev"]["capped"] >= 1
+    assert result.solver["ev"]["backend"] == result.solver["ov"]["backend"] == "ipopt"
+    assert result.solver["ev"]["converged"] + result.solver["ev"]["capped"] >= 1
     with pytest.raises(InputError, match="unknown MPCC back end 'nonsense'; choose one of"):
         short(backend="nonsense")

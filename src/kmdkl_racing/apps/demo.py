@@ -6,7 +6,6 @@ policy given by name or file) with the shipped KM-DKL model, keeps roslaunch's o
 DIR/roslaunch.log, and prints the outcome that race_monitor wrote to DIR/result.json (its
 plot is DIR/race.png).
 """
-import json
 import os
 import shutil
 import subprocess
@@ -19,7 +18,7 @@ from ..control.policies import absolute_policy, load_policy, shipped_policies
 from ..errors import InputError
 from ..paths import config_path
 from ..ros.params import node_settings
-from ..session.result import loop_lines
+from ..session.result import RaceResult
 
 
 def add_arguments(parser) -> None:
@@ -37,24 +36,23 @@ def add_arguments(parser) -> None:
     parser.add_argument("--timeout", type=float, default=900.0, help="wall-clock seconds before giving up")
 
 
-def outcome_lines(result: dict) -> list:
+def outcome_lines(result: RaceResult) -> list:
     """The race's outcome as a few readable lines."""
-    solve, ov_solve, prediction = result["solve_time_ms"], result["ov_solve_time_ms"], result["prediction_time_ms"]
     fmt = lambda d: "/".join("%.1f" % (d[k] or 0.0) for k in ("p50", "p99", "max"))
-    rates = result.get("rates_hz", {})
+    rates = result.rates_hz or {}
     return [
         "%s EV vs %s OV: %d/%d lap(s) in %.1f s of simulated time (%s)" % (
-            result["predictor"], result["policy"], result["laps_completed"], result["laps"], result["duration_s"],
-            result["end_reason"]),
+            result.predictor, result.policy, result.laps_completed, result.laps, result.duration_s,
+            result.end_reason),
         "overtakes: %d   collisions: %d minor, %d major   EV left the track: %s" % (
-            result["overtakes"], result["collisions_minor"], result["collisions_major"], result["ev_left_track"]),
+            result.overtakes, result.collisions_minor, result.collisions_major, result.ev_left_track),
         "EV MPCC solve p50/p99/max: %s ms (fallback rate %.1f%%)   OV MPCC: %s ms" % (
-            fmt(solve), 100.0 * result["ev_fallback_rate"], fmt(ov_solve)),
+            fmt(result.solve_time_ms), 100.0 * result.ev_fallback_rate, fmt(result.ov_solve_time_ms)),
         "prediction p50/p99/max: %s ms over %d predictions (%d CAV fallbacks)" % (
-            fmt(prediction), result["predictions"], result["predictor_fallbacks"]),
+            fmt(result.prediction_time_ms), result.predictions, result.predictor_fallbacks),
         "rates (simulated time): EV plan %s Hz, OV plan %s Hz, prediction %s Hz" % tuple(
             "%.1f" % rates[k] if rates.get(k) else "n/a" for k in ("ev_plan", "ov_plan", "prediction")),
-    ] + loop_lines(result) + real_time_lines(result) + missed_periods_lines(result)
+    ] + result.loop_lines() + real_time_lines(result) + missed_periods_lines(result)
 
 
 def scheduling_line(normal_priority: bool) -> str:
@@ -75,15 +73,15 @@ def scheduling_line(normal_priority: bool) -> str:
             "periods (README: real-time scheduling)" % (listed, refused))
 
 
-def real_time_lines(result: dict) -> list:
+def real_time_lines(result: RaceResult) -> list:
     """The pace the simulation kept while racing (simulated s per wall s), if measured."""
-    factor = result.get("real_time_factor")
+    factor = result.real_time_factor
     return [] if factor is None else ["real-time factor achieved while racing: %.2f" % factor]
 
 
-def missed_periods_lines(result: dict) -> list:
+def missed_periods_lines(result: RaceResult) -> list:
     """How many computations overran their period (the count, share and worst excess), if measured."""
-    missed = result.get("missed_periods")
+    missed = result.missed_periods
     if not missed:
         return []
     parts = ["%s %d (%.1f%%, worst +%.0f ms)" % (name, row["count"], 100.0 * row["fraction"], row["max_excess_ms"] or 0.0)
@@ -122,8 +120,6 @@ def run(args) -> int:
         print("\n".join(tail))
         raise InputError("the race did not finish (roslaunch %s); see %s" % (
             "timed out" if code is None else "exited with %s" % code, out / "roslaunch.log"))
-    with open(out / "result.json") as handle:
-        result = json.load(handle)
-    print("\n".join(outcome_lines(result)))
+    print("\n".join(outcome_lines(RaceResult.load(out / "result.json"))))
     print("wall time %.0f s; plot: %s" % (time.perf_counter() - started, out / "race.png"))
     return 0

@@ -42,6 +42,7 @@ from ..control.policies import load_policy, policy_name
 from ..errors import InputError
 from ..paths import config_path
 from ..prediction.registry import predictor_names
+from ..session.result import RaceResult
 from .race_command import LOG_FILE, RESULT_FILE
 
 #: bump when what a race directory holds or how races are drawn changes: older directories are refused
@@ -455,12 +456,12 @@ def store_race(job: RaceJob, files: Dict[str, bytes], out) -> Path:
     return final
 
 
-def run_job(arguments) -> Tuple[RaceJob, dict]:
+def run_job(arguments) -> Tuple[RaceJob, RaceResult]:
     """Run one race here and store it under `out` (the single-process path, used by tests)."""
     job, out = arguments
     job, files = race_task(job)
     store_race(job, files, out)
-    return job, json.loads(files[RESULT_FILE].decode())
+    return job, RaceResult.from_dict(json.loads(files[RESULT_FILE].decode()), str(job.directory(out)))
 
 
 def run_races(config: ExperimentConfig, out, progress: bool = True) -> Tuple[List[RaceJob], int]:
@@ -478,10 +479,9 @@ def run_races(config: ExperimentConfig, out, progress: bool = True) -> Tuple[Lis
     return jobs, len(pending)
 
 
-def load_race(job: RaceJob, out) -> Tuple[dict, Dict[str, np.ndarray]]:
+def load_race(job: RaceJob, out) -> Tuple[RaceResult, Dict[str, np.ndarray]]:
     directory = job.directory(out)
-    with open(directory / RESULT_FILE) as handle:
-        result = json.load(handle)
+    result = RaceResult.load(directory / RESULT_FILE)
     with np.load(directory / LOG_FILE) as data:
         log = {key: data[key] for key in data.files}
     return result, log

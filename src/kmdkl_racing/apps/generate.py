@@ -99,7 +99,7 @@ def _race_record(config: RaceConfig) -> Tuple[int, RaceRecord]:
     summary_keys = ("seed", "policy", "predictor", "end_reason", "laps_completed", "overtakes", "collisions_minor",
                     "collisions_major", "ev_left_track", "ov_left_track", "ev_fallback_rate", "ov_fallback_rate",
                     "duration_s", "wall_time_s")
-    return config.seed, RaceRecord(dataset_arrays(outcome.log), {key: outcome.result[key] for key in summary_keys})
+    return config.seed, RaceRecord(dataset_arrays(outcome.log), {key: getattr(outcome.result, key) for key in summary_keys})
 
 
 def race_configs(base: RaceConfig, races: int, seed: int, predictors: Sequence[str]) -> List[RaceConfig]:

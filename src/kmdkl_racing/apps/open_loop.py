@@ -96,7 +96,8 @@ def replay(track: Track, log: Dict[str, np.ndarray], predictor, rows: np.ndarray
         empty = np.zeros((0, horizon))
         return OpenLoopScores(np.zeros(0), np.zeros(0), empty, empty, empty, empty.astype(bool), empty.astype(bool))
     means, xy_means, covs = np.array(means), np.array(xy_means), np.array(covs)
-    times = np.asarray(stamps, dtype=float)[:, None] + dt * np.arange(1, horizon + 1)[None, :]
+    # clipped to the log's end: prediction_ticks admits a horizon up to 1e-9 s past it, as scoring does
+    times = np.minimum(np.asarray(stamps, dtype=float)[:, None] + dt * np.arange(1, horizon + 1)[None, :], t[-1])
     actual = metrics.actual_frenet_at(track, times.ravel(), t, log["ov_frenet"]).reshape(len(rows), horizon, 4)
     actual_xy = np.stack([np.interp(times, t, log["ov_state"][:, i]) for i in range(2)], axis=-1)
     lon, lat = metrics.last_step_errors(track, means, actual)

@@ -1,5 +1,4 @@
 """`kmdkl-racing race`: one head-to-head race, written as DIR/result.json, DIR/log.npz and DIR/race.png."""
-import json
 from dataclasses import fields
 from pathlib import Path
 
@@ -11,7 +10,6 @@ from ..errors import InputError
 from ..track import Track
 from ..session.config import OODReaction, RaceConfig
 from ..session.race import RaceOutcome
-from ..session.result import summary_line
 from .race import Racer
 
 RESULT_FILE, LOG_FILE, PLOT_FILE = "result.json", "log.npz", "race.png"
@@ -92,8 +90,7 @@ def write_outputs(outcome: RaceOutcome, track: Track, directory) -> Path:
     from ..session.plot import plot_race
 
     directory = writable_directory(directory)
-    with open(directory / RESULT_FILE, "w") as handle:
-        json.dump(outcome.result, handle, indent=1, sort_keys=True)
+    outcome.result.write(directory / RESULT_FILE)
     np.savez_compressed(directory / LOG_FILE, **outcome.log)
     plot_race(track, outcome.log, outcome.result, directory / PLOT_FILE)
     return directory
@@ -111,6 +108,6 @@ def run(args) -> int:
     racer = Racer()
     outcome = racer.run(config)
     write_outputs(outcome, racer.track(config), out)
-    print(summary_line(outcome.result))
+    print(outcome.result.summary_line())
     print("wrote %s" % ", ".join(str(out / name) for name in (RESULT_FILE, LOG_FILE, PLOT_FILE)))
     return 0

@@ -27,6 +27,7 @@ import numpy as np
 
 from .. import metrics
 from ..control.policies import load_policy
+from ..session.result import RaceResult
 from ..session.scores import logged_one_sigma_scales
 from ..track import Track
 
@@ -40,9 +41,9 @@ def prediction_rows(log: Dict[str, np.ndarray]) -> np.ndarray:
     return np.clip(np.searchsorted(log["t"], log["pred_t"] - 1e-9), 0, len(log["t"]) - 1)
 
 
-def blocking_of(result: dict, policy: str) -> Tuple[float, float]:
+def blocking_of(result: RaceResult, policy: str) -> Tuple[float, float]:
     """(weight, range m) of the OV's blocking term in a race: the drawn driver's, or the policy file's."""
-    driver = result.get("driver") or {}
+    driver = result.driver or {}
     if "blocking_weight" in driver:
         return float(driver["blocking_weight"]), float(driver["blocking_range"])
     blocking = load_policy(policy).blocking

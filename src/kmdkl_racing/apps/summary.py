@@ -23,6 +23,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from ..control.policies import policy_name
+from ..session.result import RaceResult
 from ..track import Track
 from .experiment import OPEN_LOOP, PROTOCOL_VERSION, TABLE, UNSEEN, ExperimentConfig, RaceJob, config_summary, \
     load_race
@@ -68,27 +69,30 @@ def holm_family(comparisons: Dict[str, Dict[str, dict]], family: str, families: 
 
 # ---------------------------------------------------------------------- closed loop
 def analyse_jobs(config: ExperimentConfig, jobs: Sequence[RaceJob], out, track: Track, dt: float):
-    """Per race: (record for results.json, the analysis with its arrays)."""
+    """Per race: (record for results.json, the analysis with its arrays and `race`, its RaceResult)."""
     records = []
     for job in jobs:
         result, log = load_race(job, out)
         blocking = blocking_of(result, job.policy) if job.study == UNSEEN else None
         analysis = analyse_race(track, log, dt, config.scoring.start_s, config.scoring.proximity, blocking)
+        analysis["race"] = result
         record = {"study": job.study, "label": job.label, "predictor": job.predictor, "policy": policy_name(job.policy),
                   "index": job.index, "seed": job.seed, "directory": str(job.directory(out).relative_to(out)),
-                  "result": {k: v for k, v in result.items() if k != "collisions"},
-                  "collisions": result.get("collisions", []), "scores": race_scalars(analysis)}
+                  "result": result.to_dict(collisions=False),
+                  "collisions": result.collisions, "scores": race_scalars(analysis)}
         records.append((record, analysis))
     return records
 
 
-def _outcomes(records: Sequence[dict]) -> Dict[str, np.ndarray]:
+def _outcomes(pairs) -> Dict[str, np.ndarray]:
+    """Per race (record, analysis) of `pairs`: Table I's per-race values."""
+    races = [a["race"] for _, a in pairs]
     return {
-        "overtaking_rate": np.array([float(r["result"]["overtakes"] > 0) for r in records]),
-        "minor_collision_rate": np.array([float(r["result"]["collisions_minor"]) for r in records]),
-        "major_collision_rate": np.array([float(r["result"]["collisions_major"] > 0) for r in records]),
-        "mse_lon": np.array([_num(r["scores"]["mse_lon"]) for r in records]),
-        "mse_lat": np.array([_num(r["scores"]["mse_lat"]) for r in records]),
+        "overtaking_rate": np.array([float(race.overtakes > 0) for race in races]),
+        "minor_collision_rate": np.array([float(race.collisions_minor) for race in races]),
+        "major_collision_rate": np.array([float(race.collisions_major > 0) for race in races]),
+        "mse_lon": np.array([_num(r["scores"]["mse_lon"]) for r, _ in pairs]),
+        "mse_lat": np.array([_num(r["scores"]["mse_lat"]) for r, _ in pairs]),
     }
 
 
@@ -101,7 +105,7 @@ def table_cells(pairs, bootstrap: Bootstrap) -> dict:
     records = [r for r, _ in pairs]
     analyses = [a for _, a in pairs]
     strata = [r["policy"] for r in records]
-    values = _outcomes(records)
+    values = _outcomes(pairs)
     cells = {metric: interval(values[metric], strata=strata, bootstrap=bootstrap) for metric in TABLE_METRICS}
     scored = np.array([a["scored"] for a in analyses], dtype=float)
     nll_sum = np.array([float(np.sum(a["nll"])) for a in analyses])
@@ -120,7 +124,7 @@ def table_cells(pairs, bootstrap: Bootstrap) -> dict:
                                    for h in range(steps)] if valid else []) for k in (1, 2)}
     by_policy = {}
     for policy in sorted(set(strata)):
-        mine = [r for r in records if r["policy"] == policy]
+        mine = [(r, a) for r, a in pairs if r["policy"] == policy]
         outcome = _outcomes(mine)
         by_policy[policy] = {metric: interval(outcome[metric], bootstrap=bootstrap)
                              for metric in ("overtaking_rate", "minor_collision_rate", "major_collision_rate")}
@@ -136,8 +140,8 @@ def table_cells(pairs, bootstrap: Bootstrap) -> dict:
         races_with_band=int(sum(1 for a in analyses if a["band"] > 0)),
         prediction_time_p99_ms=float(np.percentile(times, 99)) if times.size else float("nan"),
         coverage=coverage, by_policy=by_policy,
-        ev_left_track_rate=float(np.mean([bool(r["result"]["ev_left_track"]) for r in records])),
-        laps_completed_mean=float(np.mean([r["result"]["laps_completed"] for r in records])),
+        ev_left_track_rate=float(np.mean([bool(a["race"].ev_left_track) for a in analyses])),
+        laps_completed_mean=float(np.mean([a["race"].laps_completed for a in analyses])),
     )
     return cells
 
@@ -186,8 +190,8 @@ def _paired_races(study_pairs: Dict[str, list], compare: str, metric_arrays, boo
 
 def _table_metric(metric):
     def arrays(mine, theirs):
-        a = _outcomes([r for r, _ in mine])[metric]
-        b = _outcomes([r for r, _ in theirs])[metric]
+        a = _outcomes(mine)[metric]
+        b = _outcomes(theirs)[metric]
         return a, b, None, None
     return arrays
 
@@ -208,7 +212,7 @@ def _unseen_metric(key):
 
 # ---------------------------------------------------------------------- open loop
 def open_loop_units(config: ExperimentConfig, sources: Sequence[RaceJob], replays: Dict[str, dict],
-                    results: Dict[str, dict]) -> List[dict]:
+                    results: Dict[str, RaceResult]) -> List[dict]:
     """Per common log: its policy, the scored windows' masks (band / all) and per label the scores
     (`replays` and `results` keyed by the race's directory relative to the output)."""
     unseen_name = policy_name(config.unseen.policy)
@@ -331,7 +335,7 @@ def summarise(config: ExperimentConfig, jobs: Sequence[RaceJob], out, track: Tra
         "open_loop": {},
     }
     if sources and replays:
-        results = {str(job.directory(".")): record["result"] for (record, _), job in zip(analysed, jobs)}
+        results = {str(job.directory(".")): analysis["race"] for (_, analysis), job in zip(analysed, jobs)}
         units = open_loop_units(config, sources, replays, results)
         summary["open_loop"] = open_loop_summary(config, units, bootstrap, sign_flip, families)
     extras = {"unseen_nll": {label: [a["nll"][a["in_band"]] for _, a in pairs]

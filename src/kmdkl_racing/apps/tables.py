@@ -16,6 +16,7 @@ where the file records one.
 import math
 from typing import Dict, List, Optional, Sequence
 
+from ..session.result import RaceResult
 from .scoring import UNSCORED
 
 #: Table I of the paper (hardware races), for the side-by-side.
@@ -275,15 +276,16 @@ def control_loops_markdown(results: dict, study: str = "table") -> str:
     from ..control import SOLVER_OUTCOMES
     from ..session.control_loop import MODES
 
-    races = [race for race in results["races"] if race["study"] == study and "solver" in race["result"]]
+    races = [(race["label"], RaceResult.from_record(race)) for race in results["races"] if race["study"] == study]
+    races = [(label, race) for label, race in races if race.solver]
     if not races:
         return ""
     rows = []
     for name in labels(results, study):
-        mine = [race["result"] for race in races if race["label"] == name]
+        mine = [race for label, race in races if label == name]
         for car in ("ev", "ov"):
-            solver = {key: sum(r["solver"][car][key] for r in mine) for key in SOLVER_OUTCOMES}
-            modes = {key: sum(r["supervisor"][car][key] for r in mine) for key in MODES}
+            solver = {key: sum(r.solver[car][key] for r in mine) for key in SOLVER_OUTCOMES}
+            modes = {key: sum(r.supervisor[car][key] for r in mine) for key in MODES}
             rows.append([display(name), car.upper(), str(sum(solver.values()))]
                         + [str(solver[key]) for key in SOLVER_OUTCOMES] + [str(modes[key]) for key in MODES])
     return _markdown(["entry", "car", "solves"] + list(SOLVER_OUTCOMES) + ["periods %s" % key for key in MODES], rows)

@@ -5,9 +5,10 @@ from typing import Dict
 import numpy as np
 
 from ..track import Track
+from .result import RaceResult
 
 
-def plot_race(track: Track, log: Dict[str, np.ndarray], result: dict, path) -> Path:
+def plot_race(track: Track, log: Dict[str, np.ndarray], result: RaceResult, path) -> Path:
     """Draw one race from its log (see `apps.race`) into a PNG at `path` (matplotlib, Agg)."""
     import matplotlib
 
@@ -19,7 +20,7 @@ def plot_race(track: Track, log: Dict[str, np.ndarray], result: dict, path) -> P
     axes.plot(*lines["left"].T, color="black", linewidth=1.2)
     axes.plot(*lines["right"].T, color="black", linewidth=1.2)
     axes.plot(*lines["center"].T, color="0.7", linewidth=0.8, linestyle="--")
-    for key, colour, label in (("ev_state", "tab:blue", "EV"), ("ov_state", "tab:red", "OV (%s)" % result["policy"])):
+    for key, colour, label in (("ev_state", "tab:blue", "EV"), ("ov_state", "tab:red", "OV (%s)" % result.policy)):
         states = log[key]
         if len(states):
             axes.plot(states[:, 0], states[:, 1], color=colour, linewidth=1.0, label=label)
@@ -37,9 +38,9 @@ def plot_race(track: Track, log: Dict[str, np.ndarray], result: dict, path) -> P
     axes.set_xlabel("x (m)")
     axes.set_ylabel("y (m)")
     axes.set_title("%s vs %s OV, seed %d: %d lap(s), %d overtake(s), %d minor / %d major collision(s), %s"
-                   % (result["predictor"], result["policy"], result["seed"], result["laps_completed"],
-                      result["overtakes"], result["collisions_minor"], result["collisions_major"],
-                      result["end_reason"]), fontsize=8)
+                   % (result.predictor, result.policy, result.seed, result.laps_completed,
+                      result.overtakes, result.collisions_minor, result.collisions_major,
+                      result.end_reason), fontsize=8)
     axes.legend(loc="best", fontsize=8)
     figure.tight_layout()
     path = Path(path)

@@ -57,7 +57,7 @@ from ..sim.world import World
 from .config import RaceConfig, starting_states
 from .control_loop import CarControlLoop, LoopStep
 from .profiles import drawn_driver, drawn_world
-from .result import SCHEMA_VERSION
+from .result import SCHEMA_VERSION, RaceResult
 from .scores import prediction_scores
 from .senses import RaceSenses, exchange_checks, observer_configs, realism_summary
 
@@ -99,9 +99,9 @@ class CarParts:
 
 @dataclass
 class RaceOutcome:
-    """What a race produced: `result` (the JSON summary) and `log` (name -> numpy array)."""
+    """What a race produced: `result` (result.json) and `log` (name -> numpy array)."""
 
-    result: dict
+    result: RaceResult
     log: Dict[str, np.ndarray]
 
 
@@ -324,7 +324,7 @@ class RaceSession:
             if self.senses.channels is not None:  # per accepted message, for latency distributions
                 log["ov_recv_latency"] = np.array(self.senses.channels[EV].latencies)
                 log["ev_recv_latency"] = np.array(self.senses.channels[OV].latencies)
-        return RaceOutcome(result, log)
+        return RaceOutcome(RaceResult.from_dict(result, "race %d" % config.seed), log)
 
     def _result(self, log, wall_time: float) -> dict:
         config, world, overtakes = self.config, self.world, self.overtakes

@@ -1,52 +1,166 @@
-"""result.json of a race: its schema version and the one-line summary every command prints.
+"""result.json of a race, typed: `RaceResult`, its schema version and the lines every command prints.
+
+Every reader (the race and demo commands, the plot, the experiment's summary and tables, generate,
+race_monitor, tools/compare_runs.py) goes through `RaceResult`: `RaceResult.from_dict` checks a
+result.json's keys against the schema (a missing or unknown key is an error naming it), and
+`to_dict` writes the same flat JSON every earlier run has, so committed results stay readable.
 
 Schema 2 (this engine): every car driven through its control loop; per car (`ev`, `ov`) the
 `supervisor` counts of control periods in each mode (`session.control_loop.MODES`) and the
 `solver` counts of every solve's outcome (`control.SOLVER_OUTCOMES`, summing to `solves`) with the
 `backend`; `predictions_lost`: prediction periods without a prediction (an input older than
 predictor_node's lost_after). A result without `schema_version` is schema 1 (the race loop that
-called the MPCC directly).
+called the MPCC directly): no `supervisor`, `solver` or `predictions_lost`.
+
+Which race wrote which keys: the headless race (`session.race`) all but `rates_hz` and
+`real_time_factor`, which only the ROS race (race_monitor) measures; the ROS race has no scores,
+`start`, `wall_time_s` or `predictions_lost`; the realism keys (`profile` ... `driver`) are those
+of a race that was not ideal.
 """
+import json
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, Dict, List, Optional
+
 from ..control import SOLVER_OUTCOMES
 from .control_loop import MODES
 
 SCHEMA_VERSION = 2
 
-
-def schema_version(result: dict) -> int:
-    return int(result.get("schema_version", 1))
+Timing = Dict[str, Optional[float]]  # timing.summary_ms: mean, p50, p99, max in ms (None without any)
 
 
-def loop_lines(result: dict) -> list:
-    """Per car, its control loop's periods in each mode and its solves by outcome (none for schema 1)."""
-    lines = []
-    for car, label in (("ev", "EV"), ("ov", "OV")):
-        modes, solver = result.get("supervisor", {}).get(car), result.get("solver", {}).get(car)
-        if not modes or not solver:
-            continue
-        lines.append("%s loop: %s periods; %s solves: %s" % (
-            label, ", ".join("%s %d" % (mode, modes[mode]) for mode in MODES if modes.get(mode)),
-            solver.get("backend"), ", ".join("%s %d" % (outcome, solver[outcome]) for outcome in SOLVER_OUTCOMES
-                                             if solver.get(outcome))))
-    return lines
+@dataclass
+class RaceResult:
+    """One race's outcome (result.json). The fields without a default every race writes."""
+
+    policy: str
+    predictor: str
+    seed: int
+    laps: int
+    end_reason: str                   # laps | major_collision | time_limit | no_start (ROS)
+    laps_completed: int               # the EV's
+    ov_laps_completed: int
+    overtakes: int                    # the EV's completed overtakes (OvertakeDetector)
+    overtake_times: List[float]       # s since the start, one per overtake
+    collisions_minor: int
+    collisions_major: int
+    ev_left_track: bool
+    ov_left_track: bool
+    solve_time_ms: Timing             # the EV's MPCC solves
+    ov_solve_time_ms: Timing
+    ev_fallback_rate: float           # share of control periods without an accepted solve
+    ov_fallback_rate: float
+    prediction_time_ms: Timing
+    predictions: int
+    predictor_fallbacks: int          # predictions made by the CAV stand-in
+    duration_s: float                 # simulated time
+    schema_version: int = SCHEMA_VERSION
+    collisions: List[dict] = field(default_factory=list)   # sim.collision episodes (to_dict)
+    supervisor: Dict[str, Dict[str, int]] = field(default_factory=dict)   # car -> mode -> periods
+    solver: Dict[str, Dict[str, Any]] = field(default_factory=dict)       # car -> backend and outcome counts
+    missed_periods: Optional[Dict[str, dict]] = None       # timing.overruns per computation
+    predictions_lost: Optional[int] = None
+    predictor_fallback_reasons: Dict[str, int] = field(default_factory=dict)
+    wall_time_s: Optional[float] = None
+    start: Optional[Dict[str, dict]] = None                # car -> progress and state at the start
+    # how well the predictions held the OV (session.scores.prediction_scores)
+    prediction_coverage_1sigma: Optional[float] = None
+    prediction_coverage_2sigma: Optional[float] = None
+    prediction_nll_median: Optional[float] = None
+    ood_flag_fraction: Optional[float] = None
+    prediction_calibration: Optional[dict] = None
+    ood_reaction: Optional[dict] = None                     # OODReaction's settings and the share reacting
+    # a race that was not ideal (session.senses.realism_summary)
+    profile: Optional[str] = None
+    plant: Optional[dict] = None
+    estimation_error: Optional[dict] = None
+    exchange: Optional[dict] = None
+    actuation: Optional[dict] = None
+    driver: Optional[dict] = None
+    # the ROS race (race_monitor)
+    runner: Optional[str] = None                            # "roslaunch"
+    rates_hz: Optional[Dict[str, Optional[float]]] = None
+    real_time_factor: Optional[float] = None
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "result") -> "RaceResult":
+        """A result.json's content; a key the schema does not know or a required one missing is a
+        ValueError naming `source`."""
+        if not isinstance(data, dict):
+            raise ValueError("%s: a race result is a mapping, not %s" % (source, type(data).__name__))
+        version = int(data.get("schema_version", 1))
+        if version > SCHEMA_VERSION:
+            raise ValueError("%s: schema %d is newer than this package's (%d): update kmdkl_racing"
+                             % (source, version, SCHEMA_VERSION))
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError("%s: unknown result key(s) %s" % (source, ", ".join(unknown)))
+        missing = sorted(name for name in REQUIRED if name not in data)
+        if missing:
+            raise ValueError("%s: result key(s) missing: %s" % (source, ", ".join(missing)))
+        return cls(**dict(data, schema_version=version))
+
+    @classmethod
+    def from_record(cls, record: dict) -> "RaceResult":
+        """A race of results.json's `races` (`apps.summary`): its result, with its collisions kept beside it."""
+        return cls.from_dict(dict(record["result"], collisions=record.get("collisions", [])),
+                             record.get("directory", "results.json race"))
+
+    @classmethod
+    def load(cls, path) -> "RaceResult":
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as error:
+            raise ValueError("%s: cannot read the race result: %s" % (path, error)) from error
+        return cls.from_dict(data, str(path))
+
+    def to_dict(self, collisions: bool = True) -> dict:
+        """The JSON content; `collisions=False` leaves the per-episode list out (results.json keeps
+        it beside the result)."""
+        data = asdict(self)
+        if not collisions:
+            del data["collisions"]
+        return data
+
+    def write(self, path) -> None:
+        with open(path, "w") as handle:
+            json.dump(self.to_dict(), handle, indent=1, sort_keys=True)
+
+    def loop_lines(self) -> List[str]:
+        """Per car, its control loop's periods in each mode and its solves by outcome (none for schema 1)."""
+        lines = []
+        for car, label in (("ev", "EV"), ("ov", "OV")):
+            modes, solver = self.supervisor.get(car), self.solver.get(car)
+            if not modes or not solver:
+                continue
+            lines.append("%s loop: %s periods; %s solves: %s" % (
+                label, ", ".join("%s %d" % (mode, modes[mode]) for mode in MODES if modes.get(mode)),
+                solver.get("backend"), ", ".join("%s %d" % (outcome, solver[outcome]) for outcome in SOLVER_OUTCOMES
+                                                 if solver.get(outcome))))
+        return lines
+
+    def summary_line(self) -> str:
+        """One line: who raced whom, laps, overtakes, collisions, the EV's solve times and solver
+        outcomes, and the step-12 coverage where predictions were scored."""
+        solve = self.solve_time_ms
+        line = ("%s vs %s OV (seed %d): %d/%d laps in %.1f s (%s), %d overtake(s), %d minor / %d major "
+                "collision(s), EV left track: %s, EV solve p50/p99/max %.1f/%.1f/%.1f ms"
+                % (self.predictor, self.policy, self.seed, self.laps_completed, self.laps, self.duration_s,
+                   self.end_reason, self.overtakes, self.collisions_minor, self.collisions_major, self.ev_left_track,
+                   solve["p50"] or 0.0, solve["p99"] or 0.0, solve["max"] or 0.0))
+        solver = self.solver.get("ev")
+        if solver:
+            line += " (%s: %s)" % (solver["backend"], ", ".join("%d %s" % (solver[key], key) for key in SOLVER_OUTCOMES
+                                                               if solver.get(key)))
+        if self.prediction_coverage_2sigma is not None:
+            line += ("; step-12 coverage 1/2-sigma %.2f/%.2f (nominal 0.39/0.86, calibration %s)"
+                     % (self.prediction_coverage_1sigma, self.prediction_coverage_2sigma,
+                        (self.prediction_calibration or {}).get("mode", "none")))
+        return line
 
 
-def summary_line(result: dict) -> str:
-    """One line: who raced whom, laps, overtakes, collisions, the EV's solve times and solver
-    outcomes, and the step-12 coverage where predictions were scored."""
-    solve = result["solve_time_ms"]
-    line = ("%s vs %s OV (seed %d): %d/%d laps in %.1f s (%s), %d overtake(s), %d minor / %d major collision(s), "
-            "EV left track: %s, EV solve p50/p99/max %.1f/%.1f/%.1f ms"
-            % (result["predictor"], result["policy"], result["seed"], result["laps_completed"], result["laps"],
-               result["duration_s"], result["end_reason"], result["overtakes"], result["collisions_minor"],
-               result["collisions_major"], result["ev_left_track"], solve["p50"] or 0.0, solve["p99"] or 0.0,
-               solve["max"] or 0.0))
-    solver = result.get("solver", {}).get("ev")
-    if solver:
-        line += " (%s: %s)" % (solver["backend"], ", ".join("%d %s" % (solver[key], key) for key in SOLVER_OUTCOMES
-                                                           if solver.get(key)))
-    if result.get("prediction_coverage_2sigma") is not None:
-        line += ("; step-12 coverage 1/2-sigma %.2f/%.2f (nominal 0.39/0.86, calibration %s)"
-                 % (result["prediction_coverage_1sigma"], result["prediction_coverage_2sigma"],
-                    result["prediction_calibration"]["mode"]))
-    return line
+#: the keys every result.json has (the fields without a default)
+REQUIRED = tuple(f.name for f in fields(RaceResult) if f.default is MISSING and f.default_factory is MISSING)
