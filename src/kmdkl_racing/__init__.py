@@ -1,12 +1,16 @@
 """kmdkl_racing: KM-DKL opponent prediction and MPCC overtaking for 1/10-scale racecars.
 
 The package is layered; each layer imports only from the layers below it (checked by
-test/base/test_layers.py, imports inside functions included):
+test/base/test_layers.py, imports inside functions included; the nodes in scripts/ sit beside
+ros/ and session/ and never import apps or cli):
 
     cli.py                          the `kmdkl-racing` command: dispatches to apps
-    apps/                           race, generate, train, make-models, evaluate, demo: the only
-                                    code that wires the rooms together
-    ros/                            message conversions, markers, topic names, node settings
+    apps/                           race, generate, train, make-models, evaluate, demo: the
+                                    commands, on the session and the rooms
+    session/                        a simulated race: the world, each car's senses and control
+                                    loop (the loop mpcc_node runs), its typed result
+    ros/                            message conversions, markers, topic names, node settings,
+                                    the node kit
     estimation/ prediction/ control/  the rooms: each uses the layers below, never another room
     data/                           datasets and bags as arrays (storage only)
     sim/                            physics, contacts, sensor models, drive profiles
