@@ -10,6 +10,7 @@ import sys
 from typing import List, Optional
 
 from .errors import InputError
+from .release import version_line
 
 COMMANDS = {
     # name: (module, one-line help)
@@ -20,16 +21,28 @@ COMMANDS = {
     "replay-estimator": ("kmdkl_racing.apps.replay_bag", "run a car's state estimator again on a bag's raw sensors "
                          "and compare it with what the car estimated"),
     "race": ("kmdkl_racing.apps.race_command", "run one simulated head-to-head race (result.json, log.npz, race.png)"),
+    "finetune": ("kmdkl_racing.apps.finetune", "continue training a model on new datasets (warm start, time cap)"),
+    "gate": ("kmdkl_racing.apps.gate", "replay a candidate and a baseline model on held-out logs: pass or fail"),
     "generate": ("kmdkl_racing.apps.generate", "generate a training dataset from simulated races"),
     "results-section": ("kmdkl_racing.apps.results_section",
                         "write (or --check) the README's results section from an evaluate results.json"),
     "make-models": ("kmdkl_racing.apps.models", "regenerate the default datasets and retrain every shipped model"),
+    "model-info": ("kmdkl_racing.apps.model_info", "print a model's card (data, parent, package, settings, metrics)"),
     "train": ("kmdkl_racing.apps.train", "train a predictor model (kmdkl, dkl, gpr, dnn) on datasets"),
 }
 
 
+class _Version(argparse.Action):
+    """--version: the release line, computed only when asked for (it runs git)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.exit(0, version_line() + "\n")
+
+
 def build_parser(argv: List[str]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="kmdkl-racing", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action=_Version, nargs=0,
+                        help="print the release (package.xml's version) and the git commit, then exit")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
     chosen = argv[0] if argv else None

@@ -1,6 +1,6 @@
 """The package's layers: each imports only from the layers below it, and no package imports
-another in a circle (imports inside functions included). The layout is ../../README.md's
-"Layout" section; a new top-level module or package has to be given a layer here. The ROS nodes
+another in a circle (imports inside functions included). The layout is the documentation's
+architecture page (docs/architecture.md); a new top-level module or package has to be given a layer here. The ROS nodes
 in scripts/ sit beside `ros` and `session`: they may import those and everything below, never
 the applications (`apps`, `cli`)."""
 import ast
@@ -17,7 +17,7 @@ SCRIPTS = REPOSITORY / "scripts"
 # Lowest first. A unit is a top-level module (base) or a subpackage of kmdkl_racing.
 LAYERS: List[Tuple[str, Set[str]]] = [
     ("base", {"errors", "paths", "timing", "config_files", "track", "vehicle", "vehicle_state",
-              "measurements", "trajectory", "metrics", "registry", "laps", "versions", "realtime"}),
+              "measurements", "trajectory", "metrics", "registry", "laps", "versions", "realtime", "release"}),
     ("generated", {"msg", "cfg"}),   # catkin's generated messages and dynamic_reconfigure types
     ("sim", {"sim"}),
     ("data", {"data"}),
