@@ -30,6 +30,12 @@ def test_a_result_round_trips_through_its_json(tmp_path):
     assert RaceResult.from_record({"result": result.to_dict(collisions=False), "collisions": result.collisions}) == result
 
 
+def test_the_release_that_raced_is_optional_and_kept():
+    assert RaceResult.from_dict(minimal()).package_version is None  # a result.json from before 0.3.0
+    result = RaceResult.from_dict(minimal(package_version="0.3.0"))
+    assert result.package_version == "0.3.0" and result.to_dict()["package_version"] == "0.3.0"
+
+
 def test_a_result_without_a_version_is_schema_1_and_has_no_loops():
     data = minimal()
     del data["schema_version"]

@@ -6,6 +6,7 @@ import pytest
 from kmdkl_racing.apps.race import Racer
 from kmdkl_racing.control import SOLVER_OUTCOMES
 from kmdkl_racing.errors import InputError, TruthLeak
+from kmdkl_racing.release import VERSION
 from kmdkl_racing.session import control_loop
 from kmdkl_racing.session.config import RaceConfig
 from kmdkl_racing.session.control_loop import MODES
@@ -25,7 +26,7 @@ def short(profile="ideal", **choices):
 def test_every_control_period_of_each_car_is_counted_in_one_mode_and_every_solve_in_one_outcome(racer, profile):
     outcome = racer.run(short(profile, seed=3))
     result, log = outcome.result, outcome.log
-    assert result.schema_version == SCHEMA_VERSION
+    assert result.schema_version == SCHEMA_VERSION and result.package_version == VERSION
     periods = len(log["t"])
     for car in ("ev", "ov"):
         modes, solver = result.supervisor[car], result.solver[car]

@@ -44,6 +44,7 @@ from ..control import MPCCConfig, MPCCController
 from ..control.degraded import DegradedConfig
 from ..control.policies import policy_name
 from ..paths import config_path
+from ..release import VERSION
 from ..prediction.base import InteractionHistory
 from ..prediction.online import GuardedPredictor
 from ..ros.params import node_settings
@@ -334,6 +335,7 @@ class RaceSession:
         loops = {name: loop.summary() for name, loop in self.loops.items()}
         return {
             "schema_version": SCHEMA_VERSION,
+            "package_version": VERSION,
             "policy": policy_name(config.policy),
             "predictor": config.predictor,
             "seed": config.seed,

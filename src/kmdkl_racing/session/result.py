@@ -15,7 +15,8 @@ called the MPCC directly): no `supervisor`, `solver` or `predictions_lost`.
 Which race wrote which keys: the headless race (`session.race`) all but `rates_hz` and
 `real_time_factor`, which only the ROS race (race_monitor) measures; the ROS race has no scores,
 `start`, `wall_time_s` or `predictions_lost`; the realism keys (`profile` ... `driver`) are those
-of a race that was not ideal.
+of a race that was not ideal; `package_version`, the release that raced, both races since 0.3.0
+(an older result.json has none).
 """
 import json
 from dataclasses import MISSING, asdict, dataclass, field, fields
@@ -78,6 +79,8 @@ class RaceResult:
     exchange: Optional[dict] = None
     actuation: Optional[dict] = None
     driver: Optional[dict] = None
+    # the release that raced (kmdkl_racing.release.VERSION; both races write it, results made before 0.3.0 lack it)
+    package_version: Optional[str] = None
     # the ROS race (race_monitor)
     runner: Optional[str] = None                            # "roslaunch"
     rates_hz: Optional[Dict[str, Optional[float]]] = None
