@@ -11,6 +11,7 @@ from kmdkl_racing.errors import InputError
 from kmdkl_racing.apps import experiment
 from kmdkl_racing.apps.experiment import ExperimentConfig, PredictorEntry, RaceJob, race_jobs
 from kmdkl_racing import metrics
+from kmdkl_racing.release import VERSION
 from kmdkl_racing.apps import summary, tables
 from kmdkl_racing.apps.report import json_ready
 from kmdkl_racing.apps.scoring import UNSCORED, analyse_race, band_mask, race_scalars
@@ -239,7 +240,11 @@ def test_a_results_directory_of_another_protocol_is_refused(tmp_path):
     experiment.check_protocol(config, tmp_path)
     recorded = json.loads((tmp_path / "protocol.json").read_text())
     assert recorded["protocol_version"] == experiment.PROTOCOL_VERSION and recorded["profile"] == "realistic"
+    assert recorded["package_version"] == VERSION  # the release (and commit) that started the run ...
     experiment.check_protocol(config, tmp_path)  # the same protocol: accepted
+    (tmp_path / "protocol.json").write_text(json.dumps(dict(recorded, package_version="0.2.0", commit="abc")))
+    experiment.check_protocol(config, tmp_path)  # ... is recorded, not compared: later code may resume it
+    (tmp_path / "protocol.json").write_text(json.dumps(recorded))
     more = ExperimentConfig.from_yaml(quick=True, races=3)
     experiment.check_protocol(more, tmp_path)  # more races of the same protocol: accepted
     with pytest.raises(InputError, match="another configuration \\(profile differs\\)"):

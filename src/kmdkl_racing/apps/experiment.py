@@ -23,7 +23,8 @@ race.png) through a `.partial` directory that is renamed when the race is comple
 run resumes where it stopped: finished races are kept, half-written ones are redone. The races
 are tasks (`parallel.run_tasks`): local worker processes, or a Dask cluster; the worker runs the
 race and sends its files back, the client writes them. `OUT/protocol.json` records the protocol
-version and everything that defines the races; a directory of another version or of other
+version and everything that defines the races (and, not compared, the release and commit that
+started the run); a directory of another version or of other
 races is refused rather than mixed in (more races per policy may be added to one).
 """
 import hashlib
@@ -42,12 +43,16 @@ from ..control.policies import load_policy, policy_name
 from ..errors import InputError
 from ..paths import config_path
 from ..prediction.registry import predictor_names
+from ..release import release_info
 from ..session.result import RaceResult
 from .race_command import LOG_FILE, RESULT_FILE
 
 #: bump when what a race directory holds or how races are drawn changes: older directories are refused
 PROTOCOL_VERSION = 2
 PROTOCOL_FILE = "protocol.json"
+#: written into protocol.json beside the identity when a run starts, never compared: the release and
+#: the commit that started it (a run resumed by later code keeps them; results made before 0.3.0 lack them)
+RECORDED_ONLY = ("package_version", "commit")
 TABLE, UNSEEN, OPEN_LOOP = "table", "unseen", "open_loop"
 LABEL_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
@@ -412,7 +417,8 @@ def check_protocol(config: ExperimentConfig, out) -> None:
         if recorded.get("protocol_version") != PROTOCOL_VERSION:
             raise InputError("%s holds races of protocol version %r, this is version %d: use another --out"
                              % (out, recorded.get("protocol_version"), PROTOCOL_VERSION))
-        differs = sorted(key for key in set(identity) | set(recorded) if identity.get(key) != recorded.get(key))
+        differs = sorted(key for key in (set(identity) | set(recorded)) - set(RECORDED_ONLY)
+                         if identity.get(key) != recorded.get(key))
         if differs:
             raise InputError("%s holds races of another configuration (%s differ%s): they would be mixed in; "
                              "use another --out" % (out, ", ".join(differs), "s" if len(differs) == 1 else ""))
@@ -421,6 +427,8 @@ def check_protocol(config: ExperimentConfig, out) -> None:
         raise InputError("%s holds races but no %s (an earlier protocol version): use another --out"
                          % (out, PROTOCOL_FILE))
     out.mkdir(parents=True, exist_ok=True)
+    started_by = release_info()
+    identity.update(package_version=started_by["version"], commit=started_by["commit"])
     path.write_text(json.dumps(identity, indent=1, sort_keys=True) + "\n")
 
 
