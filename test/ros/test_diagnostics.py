@@ -1,5 +1,37 @@
-"""The control loop's counts as mpcc_node writes them into its diagnostics, read back as race_monitor does."""
-from kmdkl_racing.ros.diagnostics import BACKEND_KEY, PERIODS_KEY, SOLVES_KEY, loop_counts
+"""The release in every node's statuses; the control loop's counts as mpcc_node writes them into its
+diagnostics, read back as race_monitor does."""
+from kmdkl_racing.release import VERSION
+from kmdkl_racing.ros.diagnostics import (BACKEND_KEY, PERIODS_KEY, RELEASE_KEY, SOLVES_KEY, loop_counts,
+                                          stamp_release)
+
+
+class _Status:
+    """diagnostic_updater's DiagnosticStatusWrapper as far as the stamp uses it."""
+
+    def __init__(self, name):
+        self.name, self.values = name, []
+
+    def add(self, key, value):
+        self.values.append((key, value))
+
+
+class _Updater:
+    def __init__(self):
+        self.published = []
+
+    def publish(self, message):
+        self.published.append(message)
+
+
+def test_every_status_a_stamped_updater_publishes_carries_the_release_once():
+    updater = _Updater()
+    assert stamp_release(updater) is updater
+    first, second = _Status("mpcc"), _Status("estimate")
+    updater.publish([first, second])  # what force_update publishes: every task's status
+    updater.publish(_Status("starting"))  # addedTaskCallback's single status
+    assert first.values == second.values == [(RELEASE_KEY, VERSION)]
+    assert updater.published[1].values == [(RELEASE_KEY, VERSION)] and len(updater.published) == 2
+    assert loop_counts(first.values) is None  # the release is no loop count
 
 
 def test_the_counts_of_an_mpcc_status_are_read_back():
