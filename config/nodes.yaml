@@ -14,6 +14,15 @@ predictor_node:
   realtime_priority: 10   # SCHED_FIFO priority of the node's threads, 0: normal scheduling. Rate-monotonic:
                           # estimator 30 (100 Hz) > MPCC 20 (20 Hz) > predictor 10 (10 Hz); the simulator and
                           # the tools stay at normal priority (kmdkl_racing.realtime; needs root or an rtprio limit)
+  inputs:                 # who may publish each input and how fast (docs/network-safety.md; kmdkl_racing.ros.input_guard):
+                          # publishers: node names, relative to the car's namespace (estimator: /ego/estimator),
+                          # absolute, /{other}/... for the other car, or "*" for anyone; a message from anyone
+                          # else is dropped and named in the diagnostics (ERROR). max_rate: Hz per publisher
+                          # (a token bucket of 0.25 s); faster messages are dropped (WARN naming the topic)
+    state: {publishers: [estimator], max_rate: 250.0}                # 100 Hz
+    opponent_state: {publishers: [state_exchange], max_rate: 250.0}  # the other car's 100 Hz state, checked
+    plan: {publishers: [mpcc], max_rate: 50.0}                       # 20 Hz
+    opponent_plan: {publishers: ["/{other}/mpcc"], max_rate: 50.0}   # the OV's own plan (nmpc only)
 mpcc_node:
   role: ego               # ego | opponent
   policy: aggressive      # the opponent's policy: a shipped name or a policy file (dynamic_reconfigure switches it)
@@ -50,6 +59,11 @@ mpcc_node:
     overrun_speed_factor: 0.4 # ... linearly to this factor when every cycle is late
     late_input: 0.1           # s: an own state older than this at the solve makes the cycle late
     crawl_speed: 0.4          # m/s: a planned stop brakes with the MPCC to this, then the safe stop holds
+  inputs:                 # see predictor_node
+    state: {publishers: [estimator], max_rate: 250.0}
+    opponent_prediction: {publishers: [predictor], max_rate: 25.0}   # the ego's: 10 Hz
+    opponent_plan: {publishers: ["/{other}/mpcc"], max_rate: 50.0}   # the opponent's: the EV's 20 Hz plan
+    opponent_state: {publishers: [state_exchange], max_rate: 250.0}
 state_exchange:
   max_age: 0.25           # s, oldest acceptable stamp on arrival
   max_future: 0.05        # s, clock skew tolerated
@@ -60,11 +74,19 @@ state_exchange:
   sim_profile: ""         # in simulation, config/sim.yaml's profile: with its `exchange` part each received state
                           # is delayed by a drawn latency or dropped, as in the headless race (from link_seed)
   link_seed: 0
+  inputs:                 # see predictor_node
+    state: {publishers: ["/{other}/estimator"], max_rate: 250.0}     # the other car's 100 Hz state
 estimator_node:
   rate: 100.0             # Hz of odom and state
   frame_id: map
   publish_tf: true        # <car>/odom -> <car>/base_link with each estimate, map -> <car>/odom fixed (identity)
   realtime_priority: 30   # SCHED_FIFO priority (0: normal scheduling; see predictor_node)
+  inputs:                 # the sensors (see predictor_node): no launch file names the car's drivers, so anyone
+                          # may publish them ("*": name the drivers in the car's nodes.yaml); in simulation
+                          # ego/opponent.launch admit /sim only. max_rate: 2.5 x config/sensors.yaml's rates
+    pose: {publishers: ["*"], max_rate: 100.0}
+    imu: {publishers: ["*"], max_rate: 250.0}
+    wheel: {publishers: ["*"], max_rate: 125.0}
 ackermann_adapter:
   rate: 50.0              # Hz of drive commands
   timeout: 0.2            # s without a VehicleCommand: speed 0

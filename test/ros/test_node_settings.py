@@ -36,7 +36,7 @@ def test_an_ill_typed_private_parameter_is_named():
 def test_the_yaml_must_give_every_setting_and_no_other(tmp_path, monkeypatch):
     (tmp_path / "nodes.yaml").write_text("estimator_node:\n  rate: 100.0\n")
     monkeypatch.setattr(params, "config_path", lambda name: tmp_path / name)
-    with pytest.raises(InputError, match=r"nodes.yaml: estimator_node: missing key\(s\) \['frame_id', 'publish_tf', 'realtime_priority'\]"):
+    with pytest.raises(InputError, match=r"nodes.yaml: estimator_node: missing key\(s\) \['frame_id', 'publish_tf', 'realtime_priority', 'inputs'\]"):
         node_settings("estimator_node", private({}))
     (tmp_path / "nodes.yaml").write_text("estimator_node:\n  rate: 100.0\n  frame_id: map\n  publish_tf: true\n  rte: 3\n")
     with pytest.raises(InputError, match=r"unknown key\(s\) \['rte'\]"):

@@ -33,6 +33,7 @@ class PredictorNodeSettings:
     frame_id: str
     threads: int            # torch's intra-op threads (0: torch's default, one per core)
     realtime_priority: int  # SCHED_FIFO priority of the node's threads (0: normal scheduling; kmdkl_racing.realtime)
+    inputs: dict            # input -> {publishers, max_rate}: who may publish it, how fast (ros.input_guard)
 
 
 @dataclass
@@ -50,6 +51,7 @@ class MPCCNodeSettings:
     sim_profile: str        # a simulation profile of config/sim.yaml ("" on a car: the policy's nominal driver)
     driver_seed: int        # the race seed the opponent's driver is drawn from when sim_profile has `driver`
     realtime_priority: int  # SCHED_FIFO priority of the node's threads (0: normal scheduling)
+    inputs: dict            # input -> {publishers, max_rate} (ros.input_guard)
 
 
 @dataclass
@@ -62,6 +64,7 @@ class StateExchangeSettings:
     check_rate: float       # Hz of the staleness check
     sim_profile: str        # a simulation profile of config/sim.yaml ("" on a car): its exchange part is emulated
     link_seed: int          # the race seed the emulated link's latencies and drops are drawn from
+    inputs: dict            # input -> {publishers, max_rate} (ros.input_guard)
 
 
 @dataclass
@@ -70,6 +73,7 @@ class EstimatorNodeSettings:
     frame_id: str
     publish_tf: bool        # broadcast <car>/odom -> <car>/base_link (and map -> <car>/odom, static)
     realtime_priority: int  # SCHED_FIFO priority of the node's threads (0: normal scheduling)
+    inputs: dict            # sensor -> {publishers, max_rate} (ros.input_guard)
 
 
 @dataclass
@@ -111,8 +115,8 @@ NODE_SETTINGS: Dict[str, Type] = {
 # Private parameters of each node besides its settings (read by the node itself, set by
 # dynamic_reconfigure from its cfg/*.cfg) and EXTRA_PRIVATE (diagnostic_updater's).
 OTHER_PRIVATE: Dict[str, Sequence[str]] = {
-    "predictor_node": ("track",),                                   # cfg: predictor (a setting)
-    "mpcc_node": ("track", "vehicle", "obstacle_k", "force_failure"),  # cfg: policy (a setting), obstacle_k, force_failure
+    "predictor_node": ("track", "other"),                           # cfg: predictor (a setting)
+    "mpcc_node": ("track", "vehicle", "obstacle_k", "force_failure", "other"),  # cfg: policy (a setting), obstacle_k, force_failure
     "state_exchange": ("car_id", "other"),
     "estimator_node": ("car_id", "config", "track", "child_frame_id", "tracked_frame"),
     "ackermann_adapter": ("vehicle",),
@@ -121,7 +125,25 @@ OTHER_PRIVATE: Dict[str, Sequence[str]] = {
     "lap_timer": ("track",),
 }
 
+# The inputs each node checks (its `inputs` section: who may publish each, how fast; ros.input_guard)
+NODE_INPUTS: Dict[str, Sequence[str]] = {
+    "predictor_node": ("state", "opponent_state", "plan", "opponent_plan"),
+    "mpcc_node": ("state", "opponent_prediction", "opponent_plan", "opponent_state"),
+    "state_exchange": ("state",),                 # the other car's state
+    "estimator_node": ("pose", "imu", "wheel"),   # the sensors (ros.sensors)
+}
+
 _UNSET = object()
+
+
+def merged(default, value):
+    """`value` over `default`, mapping by mapping: a private ~inputs/state/publishers replaces that list only."""
+    if not (isinstance(default, dict) and isinstance(value, dict)):
+        return value
+    result = dict(default)
+    for key, item in value.items():
+        result[key] = merged(default.get(key), item)
+    return result
 
 
 # The node names the launch files give each node type in a car's namespace: the sections of a car's
@@ -168,10 +190,8 @@ def node_settings(node: str, get_param: Callable, set_param: Optional[Callable] 
         value = get_param("~" + field.name, _UNSET)
         if value is not _UNSET:
             value = check_value(value, field.type, "private parameter ~%s of %s" % (field.name, node))
-            default = getattr(settings, field.name)
-            if isinstance(value, dict) and isinstance(default, dict):  # ~degraded/stop_after overrides one key
-                value = dict(default, **value)
-            overrides[field.name] = value
+            # ~degraded/stop_after overrides one key, ~inputs/state/publishers one list
+            overrides[field.name] = merged(getattr(settings, field.name), value)
     if private_names is not None:
         known = {field.name for field in dataclasses.fields(settings)}
         known.update(OTHER_PRIVATE.get(node, ()), EXTRA_PRIVATE)
