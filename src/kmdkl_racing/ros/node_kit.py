@@ -18,8 +18,9 @@ import rospy
 
 from .. import realtime
 from ..errors import InputError
-from . import master_watch
+from . import master_watch, topics
 from .input_guard import OK, Drop, InputGuard, describe, input_rules
+from .params import namespace_car_id
 
 
 def run_node(name: str, make, label: str = None) -> None:
@@ -176,6 +177,18 @@ def master_status():
 
 # --- the inputs -----------------------------------------------------------------------------------
 
+def other_car() -> Optional[str]:
+    """The other car's name for the allow-lists' {other}: ~other, else the other of ego/opp of this node's
+    namespace, else None (an allow-list naming {other} is then refused, asking for ~other)."""
+    other = rospy.get_param("~other", None)
+    if other:
+        return str(other).strip("/")
+    try:
+        return topics.other_car(namespace_car_id(rospy.get_namespace()))
+    except ValueError:
+        return None
+
+
 class CheckedInputs:
     """A node's subscriptions behind its allow-lists and rate limits (config/nodes.yaml: the node's
     `inputs`, decided by input_guard.InputGuard), and their diagnostics task (`status`, with the
@@ -195,6 +208,9 @@ class CheckedInputs:
                   callback_args=None) -> rospy.Subscriber:
         """rospy.Subscriber(topic, ...) for input `key` whose messages reach `callback` (with
         `callback_args` when given) only from an allowed publisher within the input's rate."""
+        if key not in self.guard.rules:
+            raise InputError("%s: no rule for input %r in its inputs setting (it has %s)"
+                             % (self.label, key, sorted(self.guard.rules)))
         resolved = rospy.resolve_name(topic)
         with self.guard.lock:
             self.guard.topics[key] = resolved
