@@ -22,6 +22,8 @@ def load_yaml(path, what: str, error: Type[InputError] = InputError) -> Any:
             return yaml.safe_load(handle)
     except OSError as failure:
         raise error("cannot read %s %s: %s" % (what, path, failure)) from failure
+    except UnicodeDecodeError as failure:
+        raise error("%s %s is not UTF-8 text: %s" % (what, path, failure)) from failure
     except yaml.YAMLError as failure:
         raise error("%s %s is not valid YAML: %s" % (what, path, failure)) from failure
 
@@ -87,7 +89,7 @@ def dataclass_from_dict(cls, data: Optional[dict], where: str, required: bool = 
     known = [field.name for field in fields]
     if not isinstance(data, dict):
         raise InputError("%s must be a mapping with keys %s, got %r" % (where, known, data))
-    unknown = sorted(set(data) - set(known))
+    unknown = sorted(set(data) - set(known), key=str)  # YAML keys may be of any type: no mixed-type comparison
     if unknown:
         raise InputError("%s: unknown key(s) %s; known: %s" % (where, unknown, known))
     hints = typing.get_type_hints(cls)

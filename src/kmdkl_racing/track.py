@@ -120,7 +120,7 @@ class Track:
             raise TrackError("%s: a track must be a mapping with name, width and segments" % source)
         unknown = set(data) - {"name", "width", "segments", "start"}
         if unknown:
-            raise TrackError("%s: unknown track field(s) %s" % (source, sorted(unknown)))
+            raise TrackError("%s: unknown track field(s) %s" % (source, sorted(unknown, key=str)))
         name = str(data.get("name", "track"))
         width = _positive_number(data.get("width"), "%s: width" % source)
         raw_segments = data.get("segments")
@@ -134,7 +134,7 @@ class Track:
                                  % where)
             unknown = set(raw) - {"length", "radius"}
             if unknown:
-                raise TrackError("%s has unknown field(s) %s" % (where, sorted(unknown)))
+                raise TrackError("%s has unknown field(s) %s" % (where, sorted(unknown, key=str)))
             length = _positive_number(raw.get("length"), "%s length" % where)
             radius = raw.get("radius")
             if radius is not None:
@@ -150,7 +150,10 @@ class Track:
             raise TrackError("%s: start must be a mapping with x, y, heading" % source)
         start_pose = tuple(_number(start.get(key, 0.0), "%s: start %s" % (source, key))
                            for key in ("x", "y", "heading"))
-        return cls(name, width, segments, start_pose)
+        try:
+            return cls(name, width, segments, start_pose)
+        except TrackError as error:  # the segments do not close into a loop: name the file too
+            raise TrackError("%s: %s" % (source, error)) from None
 
     # ------------------------------------------------------------------ progress helpers
     def wrap(self, s):

@@ -88,8 +88,11 @@ class PredictorEntry:
         if not LABEL_PATTERN.match(self.label):
             raise InputError("%s: label %r must be letters, digits and _ . + - (it names directories)"
                              % (where, self.label))
-        predictor_options(self.name, overrides=self.options)  # unknown or mistyped options are refused here
-        self.reaction()
+        try:
+            predictor_options(self.name, overrides=self.options)  # unknown or mistyped options are refused here
+            self.reaction()
+        except InputError as error:  # name the entry of the file, not only the predictor
+            raise InputError("%s: %s" % (where, error)) from None
 
     def reaction(self):
         """The entry's `RaceConfig.ood_reaction` (an InputError for unknown or bad fields)."""

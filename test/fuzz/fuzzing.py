@@ -1,0 +1,62 @@
+"""The fuzz suite's settings and shared strategies (docs/fuzzing.md).
+
+Profiles (HYPOTHESIS_PROFILE picks one; without it `ci` where CI=true, else `dev`):
+- `dev`: random examples, the failing ones kept in .hypothesis/ and replayed first next time;
+- `ci`: the same number of examples, derandomized (the same examples on every run) and no
+  example database, so that CI is deterministic;
+- `thorough`: THOROUGH_FACTOR times the examples of every property, random (a long local run).
+
+Every property states its number of examples with `examples(n)`; the profile scales it.
+"""
+import math
+import os
+
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
+
+THOROUGH_FACTOR = 20
+#: ms one example of a cheap property may take (a loaded 2-core machine); slow ones set deadline=None
+DEADLINE_MS = 1000
+
+settings.register_profile("dev", deadline=DEADLINE_MS)
+settings.register_profile("ci", deadline=DEADLINE_MS, derandomize=True, database=None, print_blob=True)
+settings.register_profile("thorough", deadline=DEADLINE_MS)
+PROFILE = os.environ.get("HYPOTHESIS_PROFILE") or ("ci" if os.environ.get("CI", "").lower() in ("1", "true", "yes")
+                                                  else "dev")
+settings.load_profile(PROFILE)
+FACTOR = THOROUGH_FACTOR if PROFILE == "thorough" else 1
+
+
+def examples(n: int, slow: bool = False, **kwargs) -> settings:
+    """The settings of a property with `n` examples (times the profile's factor); `slow`: no deadline
+    and no too-slow health check (properties that solve, estimate or read files)."""
+    if slow:
+        kwargs.setdefault("deadline", None)
+        kwargs.setdefault("suppress_health_check", [HealthCheck.too_slow])
+    return settings(max_examples=n * FACTOR, **kwargs)
+
+
+# ---------------------------------------------------------------------- values
+#: floats a hostile or broken publisher may send: anything, NaN, infinities and huge values included
+any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+#: finite values of any size (what survives a NaN check)
+finite_float = st.floats(allow_nan=False, allow_infinity=False, width=64)
+#: values near the physical range, plus the extremes, so that both the checks and the maths are reached
+hostile_float = st.one_of(st.floats(-50.0, 50.0), any_float,
+                          st.sampled_from([0.0, -0.0, 1e-300, 1e300, -1e300, 1.7976931348623157e308, math.pi]))
+#: epoch-like and small stamps, and broken ones
+stamp_float = st.one_of(st.floats(0.0, 2e9), st.floats(990.0, 1010.0), any_float)
+
+
+def yaml_scalars():
+    """What a YAML scalar becomes under yaml.safe_load."""
+    return st.one_of(st.none(), st.booleans(), st.integers(-10 ** 20, 10 ** 20), any_float,
+                     st.text(max_size=12))
+
+
+def yaml_values(max_leaves: int = 12):
+    """A YAML document's values: scalars, lists and mappings (keys of any scalar type), nested."""
+    return st.recursive(yaml_scalars(),
+                        lambda children: st.one_of(st.lists(children, max_size=4),
+                                                   st.dictionaries(yaml_scalars(), children, max_size=4)),
+                        max_leaves=max_leaves)
