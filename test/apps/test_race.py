@@ -339,6 +339,87 @@ def test_prediction_scores_count_the_true_positions_inside_the_ellipses(track):
     assert raw["coverage_1sigma"][-1] == pytest.approx(expected_1, abs=1e-4) and raw["coverage_2sigma"][-1] == 1.0
     assert scores["ood_flag_fraction"] == pytest.approx(np.mean(scored < 10))
     assert np.isfinite(scores["prediction_nll_median"])
+    assert scores["prediction_coverage_band_2sigma"] is None  # no EV in this log: no band
+
+
+def test_band_coverage_counts_only_the_predictions_made_with_the_ev_close_behind(track):
+    """The same OV, now with an EV 1 m behind it for the first 2 s and 5 m behind after; the
+    predictions made in the band miss by 3 sigma, the others by 0.5 sigma."""
+    from kmdkl_racing.session.scores import prediction_scores
+
+    t = np.arange(0.0, 5.0, 0.05)
+    ov_frenet = np.zeros((len(t), 4))
+    ov_frenet[:, 0] = 10.0 + 1.5 * t
+    ov_state = np.zeros((len(t), 6))
+    ov_state[:, 0] = 1.5 * t
+    ev_frenet = ov_frenet.copy()
+    ev_frenet[:, 0] -= np.where(t < 2.0, 1.0, 5.0)
+    pred_t = t[::2]
+    horizon = 12
+    truth_x = 1.5 * (pred_t[:, None] + 0.1 * np.arange(1, horizon + 1))
+    in_band = pred_t < 2.0 - 1e-9
+    offsets = np.where(in_band, 3.0, 0.5)   # in sigma (0.1 m)
+    mean = np.stack([truth_x + 0.1 * offsets[:, None], np.zeros_like(truth_x)], axis=-1)
+    log = {"t": t, "ov_state": ov_state, "ov_frenet": ov_frenet, "ev_frenet": ev_frenet, "pred_t": pred_t,
+           "pred_xy_mean": mean, "pred_xy_cov": np.tile(0.01 * np.eye(2), (len(pred_t), horizon, 1, 1)),
+           "pred_covariance_scale": np.ones((len(pred_t), horizon)), "pred_fallback": np.zeros(len(pred_t), bool),
+           "pred_ood_flag": np.zeros(len(pred_t), bool), "pred_ood_score": np.zeros(len(pred_t))}
+    scores = prediction_scores(track, log, 0.1)
+    assert scores["prediction_coverage_band_1sigma"] == 0.0 and scores["prediction_coverage_band_2sigma"] == 0.0
+    matured = pred_t + 1.2 <= t[-1] + 1e-9
+    assert scores["prediction_coverage_2sigma"] == pytest.approx(np.mean(~in_band[matured]), abs=1e-4)
+
+
+def test_the_ov_switches_policy_mid_race_and_the_result_says_when_the_flag_rose(track):
+    from kmdkl_racing.session.config import PolicySwitch
+
+    racer = Racer()
+    switch = PolicySwitch.parse("cooperative@1.5")
+    config = short_race(policy="aggressive", predictor="cav", max_duration=3.0, switches=(switch,),
+                        predictor_options={"calibration": "online"})
+    session = racer.session(config)
+    session.reset()
+    blocking = []
+    while session.step():
+        blocking.append(session.cars["ov"].controller.config.blocking.weight)
+    ticks = int(round(1.5 * config.control_rate))
+    assert all(weight > 0 for weight in blocking[:ticks]) and all(weight < 0 for weight in blocking[ticks + 1:])
+    (entry,) = session.outcome().result.policy_switches
+    assert entry["to"] == "cooperative" and entry["t"] == pytest.approx(1.5)
+    delay = entry["ood_flag_after_s"]
+    flagged = session.outcome().log["pred_t"][session.outcome().log["pred_ood_flag"]]
+    assert (delay is None) == (not np.any(flagged >= 1.5 - 1e-9))
+    # the next race starts on its own policy again
+    session.reset()
+    session.step()
+    assert session.cars["ov"].controller.config.blocking.weight > 0
+    # uncalibrated, the predictor has no flag: never raised
+    plain = racer.run(short_race(policy="aggressive", predictor="cav", max_duration=2.0, switches=(switch,)))
+    assert plain.result.policy_switches[0]["ood_flag_after_s"] is None
+
+
+def test_bad_policy_switches_are_clear_errors(tmp_path, capsys):
+    from kmdkl_racing.session.config import PolicySwitch
+
+    for text, message in (("cooperative", "POLICY@SECONDS"), ("cooperative@soon", "not a number"),
+                          ("@3", "POLICY@SECONDS")):
+        with pytest.raises(InputError, match=message):
+            PolicySwitch.parse(text)
+    with pytest.raises(InputError, match="positive number of seconds"):
+        short_race(switches=(PolicySwitch(-1.0, "passive"),))
+    with pytest.raises(InputError, match="time order"):
+        short_race(switches=(PolicySwitch(3.0, "passive"), PolicySwitch(2.0, "cooperative")))
+    with pytest.raises(InputError, match="unknown OV policy"):
+        short_race(switches=(PolicySwitch(3.0, "nobody"),))
+    longer = yaml.safe_load(config_path("mpcc_opponent_passive.yaml").read_text())
+    longer["horizon"] = 15
+    path = tmp_path / "longer.yaml"
+    path.write_text(yaml.safe_dump(longer))
+    with pytest.raises(InputError, match="structure or solver settings differ"):
+        Racer().session(short_race(switches=(PolicySwitch(3.0, str(path)),)))
+    with pytest.raises(SystemExit):
+        cli.main(["race", "--switch", "passive", "--out", str(tmp_path / "x")])
+    assert "error: a policy switch is POLICY@SECONDS" in capsys.readouterr().err
 
 
 class AlwaysOutOfDistribution(ConstantVelocityPredictor):

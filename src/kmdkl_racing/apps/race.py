@@ -11,6 +11,7 @@ from typing import Dict
 
 from ..control import MPCCConfig, MPCCController
 from ..control.policies import load_policy, policy_file
+from ..errors import InputError
 from ..paths import config_path, default_track_path
 from ..prediction.online import GuardedPredictor
 from ..prediction.registry import create_predictor
@@ -43,11 +44,9 @@ class Racer:
     def _params(self) -> VehicleParams:
         return self._get(("vehicle",), VehicleParams.from_yaml)
 
-    def _car(self, config: RaceConfig, name: str, role: str, path: Path, read) -> CarParts:
-        """The parts of car `name` from the MPCC file at `path`, which `read()` checks and reads, on the
-        race's back end and solver time limit."""
-        track = self.track(config)
-
+    def _nominal(self, config: RaceConfig, path: Path, read) -> MPCCConfig:
+        """The MPCC config of the file at `path` (`read()` checks and reads it) on the race's back end
+        and solver time limit."""
         def nominal():
             mpcc = read()
             if config.backend is not None:
@@ -56,10 +55,28 @@ class Racer:
                 mpcc = replace(mpcc, solver=replace(mpcc.solver, max_wall_time=float(config.solver_time_limit)))
             return mpcc
 
+        return self._get(("nominal", str(path.resolve()), config.backend, config.solver_time_limit), nominal)
+
+    def _car(self, config: RaceConfig, name: str, role: str, path: Path, read) -> CarParts:
+        """The parts of car `name` from the MPCC file at `path`, which `read()` checks and reads."""
+        track = self.track(config)
         key = ("mpcc", name, self._track_path(config), str(path.resolve()), config.backend, config.solver_time_limit)
-        config_of_file = self._get(("nominal",) + key, nominal)
+        config_of_file = self._nominal(config, path, read)
         controller = self._get(key, lambda: MPCCController(track, self._params(), config_of_file))
         return CarParts(name, role, controller, config_of_file)
+
+    def _switch_configs(self, config: RaceConfig, ov: CarParts) -> Dict[str, MPCCConfig]:
+        """The MPCC config of every policy the OV switches to; InputError for one whose structure the
+        running controller cannot take."""
+        configs = {}
+        for switch in config.switches:
+            mpcc = self._nominal(config, policy_file(switch.policy), lambda p=switch.policy: load_policy(p))
+            if (mpcc.structure_key() != ov.nominal.structure_key()
+                    or mpcc.solver.solver_settings() != ov.nominal.solver.solver_settings()):
+                raise InputError("policy switch %s: its MPCC's structure or solver settings differ from %s's; a "
+                                 "switch changes numbers only (weights, limits, blocking)" % (switch, config.policy))
+            configs[switch.policy] = mpcc
+        return configs
 
     def _predictor(self, config: RaceConfig) -> GuardedPredictor:
         track = self.track(config)
@@ -74,6 +91,7 @@ class Racer:
         ego_path = config_path(config.ego_mpcc)
         cars = [self._car(config, EV, "ego", ego_path, lambda: MPCCConfig.from_yaml(ego_path)),
                 self._car(config, OV, "opponent", policy_file(config.policy), lambda: load_policy(config.policy))]
+        cars[1].switches = self._switch_configs(config, cars[1])
         cav = self._get(("ov_view", self._track_path(config)), lambda: create_predictor("cav", track, {}))
         return RaceSession(config, track, self._params(), cars, self._predictor(config), cav,
                            self._get(("loop settings",), LoopSettings.from_nodes_yaml))

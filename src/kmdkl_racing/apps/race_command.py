@@ -8,7 +8,7 @@ from ..control.config import BACKENDS
 from ..control.policies import absolute_policy, shipped_policies
 from ..errors import InputError
 from ..track import Track
-from ..session.config import OODReaction, RaceConfig
+from ..session.config import OODReaction, PolicySwitch, RaceConfig
 from ..session.race import RaceOutcome
 from .race import Racer
 
@@ -31,6 +31,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--backend", choices=BACKENDS,
                         help="both cars' MPCC solver back end, each with its own iteration and time limits "
                              "(default: the MPCC files')")
+    parser.add_argument("--switch", action="append", default=[], metavar="POLICY@SECONDS",
+                        help="the OV drives POLICY (a shipped name or a policy file) from SECONDS after the start, "
+                             "e.g. cooperative@20; repeat for more switches")
     parser.add_argument("--laps", type=int, help="EV laps to race (default: config/sim.yaml)")
     parser.add_argument("--seed", type=int, default=CHOICES["seed"],
                         help="seed of the starting grid (default: %(default)s)")
@@ -58,6 +61,9 @@ def config_from_args(args, predictor: str) -> RaceConfig:
         overrides["ood_reaction"] = OODReaction(k_sigma=args.ood_k_sigma, speed_limit=args.ood_speed_limit)
     if getattr(args, "backend", None):
         overrides["backend"] = args.backend
+    if getattr(args, "switch", None):
+        parsed = sorted((PolicySwitch.parse(text) for text in args.switch), key=lambda switch: switch.at)
+        overrides["switches"] = tuple(PolicySwitch(switch.at, absolute_policy(switch.policy)) for switch in parsed)
     if args.laps is not None:
         overrides["laps"] = args.laps
     if args.track:

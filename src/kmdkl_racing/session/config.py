@@ -107,6 +107,37 @@ class OODReaction:
 
 
 @dataclass(frozen=True)
+class PolicySwitch:
+    """The OV changes policy mid-race: from `at` simulated seconds after the start it drives
+    `policy` (a shipped name or a policy file), with that policy's driver drawn for the race's seed
+    as at the start. Its MPCC must have the first policy's structure (horizon, dt, substeps, disks,
+    back end): the running controller takes the new numbers (`MPCCController.config`)."""
+
+    at: float
+    policy: str
+
+    @classmethod
+    def parse(cls, text: str) -> "PolicySwitch":
+        """`POLICY@SECONDS`, e.g. `cooperative@20` (the form of `race --switch`)."""
+        policy, separator, at = str(text).rpartition("@")
+        if not separator or not policy:
+            raise InputError("a policy switch is POLICY@SECONDS (e.g. cooperative@20), got %r" % (text,))
+        try:
+            seconds = float(at)
+        except ValueError:
+            raise InputError("a policy switch is POLICY@SECONDS: %r is not a number of seconds" % (at,)) from None
+        return cls(seconds, policy)
+
+    def __str__(self) -> str:
+        return "%s@%g" % (self.policy, self.at)
+
+    def check(self) -> None:
+        if isinstance(self.at, bool) or not isinstance(self.at, (int, float)) or not 0.0 < self.at < float("inf"):
+            raise InputError("policy switch %s: the time must be a positive number of seconds" % (self,))
+        load_policy(self.policy)
+
+
+@dataclass(frozen=True)
 class RaceConfig(RaceSettings):
     """Everything that defines one race; picklable, so a process pool can take it.
 
@@ -116,7 +147,8 @@ class RaceConfig(RaceSettings):
     file, see `control.policies`), the EV's predictor, the seed of the grid, max_duration (s, a
     cap for short runs; None: no cap), track_path (None: the shipped track), predictor_options
     (e.g. {"calibration": "none"}), ood_reaction (`OODReaction`; default: none), backend (both cars'
-    MPCC solver back end, `control.config.BACKENDS`; None: their MPCC files' own).
+    MPCC solver back end, `control.config.BACKENDS`; None: their MPCC files' own), switches (the
+    OV's policy switches, `PolicySwitch`, in time order; none by default).
     """
 
     world: WorldConfig
@@ -130,6 +162,7 @@ class RaceConfig(RaceSettings):
     predictor_options: Dict = field(default_factory=dict)
     ood_reaction: OODReaction = field(default_factory=OODReaction)
     backend: Optional[str] = None
+    switches: Tuple[PolicySwitch, ...] = ()
 
     @classmethod
     def from_yaml(cls, path=None, **choices) -> "RaceConfig":
@@ -155,6 +188,12 @@ class RaceConfig(RaceSettings):
         if self.laps < 1:
             raise InputError("laps must be at least 1, got %r" % self.laps)
         self.ood_reaction.check()
+        for switch in self.switches:
+            switch.check()
+        times = [switch.at for switch in self.switches]
+        if times != sorted(times) or len(set(times)) != len(times):
+            raise InputError("policy switches must be in time order, one per time, got %s"
+                             % ", ".join(str(switch) for switch in self.switches))
         if self.backend is not None and self.backend not in BACKENDS:
             raise InputError("unknown MPCC back end %r; choose one of %s" % (self.backend, ", ".join(BACKENDS)))
         for name in ("max_duration", "solver_time_limit"):

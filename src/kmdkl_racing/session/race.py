@@ -35,8 +35,8 @@ predictions against the OV's true position (`prediction_scores`).
 """
 import math
 import time
-from dataclasses import asdict, dataclass, replace
-from typing import Dict, List, Optional
+from dataclasses import asdict, dataclass, field, replace
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -59,7 +59,7 @@ from .config import RaceConfig, starting_states
 from .control_loop import CarControlLoop, LoopStep
 from .profiles import drawn_driver, drawn_world
 from .result import SCHEMA_VERSION, RaceResult
-from .scores import prediction_scores
+from .scores import ood_flag_delays, prediction_scores
 from .senses import RaceSenses, exchange_checks, observer_configs, realism_summary
 
 NOT_SCORED = -1.0  # log pred_ood_score of a prediction no recalibrator scored (as in TrajectoryPrediction)
@@ -96,6 +96,7 @@ class CarParts:
     role: str
     controller: MPCCController
     nominal: MPCCConfig
+    switches: Dict[str, MPCCConfig] = field(default_factory=dict)  # policy -> its config, for `RaceConfig.switches`
 
 
 @dataclass
@@ -159,6 +160,8 @@ class RaceSession:
         actuation = config.simulation.actuation
         self.waits_for_solve = bool(config.simulation.uses("actuation") and actuation.add_solve_time)
         self.end_reason: Optional[str] = None
+        self.pending_switches = list(config.switches)
+        self.switched: List[Tuple[float, str]] = []  # (time, policy name) of every switch made
         self.done = False
 
     def _world(self, config: RaceConfig):
@@ -189,6 +192,8 @@ class RaceSession:
         if self.tick_index >= self.max_ticks:
             return self._finish("time_limit")
         now = world.time
+        while self.pending_switches and now >= self.pending_switches[0].at - 1e-9:
+            self._switch(self.pending_switches.pop(0).policy, now)
         senses = self.senses
         self.recorder.add_state(world, now)
         ev_own, ov_own = senses.own_state(EV, now), senses.own_state(OV, now)
@@ -303,6 +308,12 @@ class RaceSession:
             ov_frenet=np.array([recorder.view_ov_frenet[i] for i in rows]),
             ov_state=ov_seen.state, ev_plan=plan(self.results[EV]), ov_plan=plan(self.results[OV]))
 
+    def _switch(self, policy: str, now: float) -> None:
+        """The OV drives `policy` from now: its numbers, with its driver drawn for this race's seed."""
+        ov = self.cars[OV]
+        ov.controller.config, self.driver = drawn_driver(self.config.simulation, ov.switches[policy], self.config.seed)
+        self.switched.append((now, policy_name(policy)))
+
     def _finish(self, reason: str) -> bool:
         self.end_reason = reason
         self.done = True
@@ -317,6 +328,8 @@ class RaceSession:
         result = self._result(log, time.perf_counter() - self.wall_start)
         result.update(prediction_scores(self.track, log, self.predictor.predictor.dt,
                                         self.predictor.calibration_status()))
+        result["policy_switches"] = ood_flag_delays(log, self.switched,
+                                                    self.predictor.calibration_status() is not None)
         result["ood_reaction"] = dict(asdict(config.ood_reaction),
                                       fraction=float(np.mean(log["ev_ood_reaction"])) if len(log["t"]) else 0.0)
         if not config.simulation.ideal:

@@ -68,9 +68,12 @@ class RaceResult:
     # how well the predictions held the OV (session.scores.prediction_scores)
     prediction_coverage_1sigma: Optional[float] = None
     prediction_coverage_2sigma: Optional[float] = None
+    prediction_coverage_band_1sigma: Optional[float] = None   # the same over the predictions made in the band
+    prediction_coverage_band_2sigma: Optional[float] = None
     prediction_nll_median: Optional[float] = None
     ood_flag_fraction: Optional[float] = None
     prediction_calibration: Optional[dict] = None
+    policy_switches: List[dict] = field(default_factory=list)   # per OV policy switch: t, to, ood_flag_after_s
     ood_reaction: Optional[dict] = None                     # OODReaction's settings and the share reacting
     # a race that was not ideal (session.senses.realism_summary)
     profile: Optional[str] = None
@@ -162,6 +165,13 @@ class RaceResult:
             line += ("; step-12 coverage 1/2-sigma %.2f/%.2f (nominal 0.39/0.86, calibration %s)"
                      % (self.prediction_coverage_1sigma, self.prediction_coverage_2sigma,
                         (self.prediction_calibration or {}).get("mode", "none")))
+            if self.prediction_coverage_band_2sigma is not None:
+                line += ", in the band %.2f/%.2f" % (self.prediction_coverage_band_1sigma,
+                                                     self.prediction_coverage_band_2sigma)
+        for switch in self.policy_switches:
+            delay = switch["ood_flag_after_s"]
+            line += "; OV switched to %s at %.1f s (OOD flag %s)" % (
+                switch["to"], switch["t"], "never raised" if delay is None else "after %.1f s" % delay)
         return line
 
 

@@ -16,6 +16,31 @@ def logged_one_sigma_scales(log: Dict[str, np.ndarray], rows):
     return np.asarray(log["pred_one_sigma_scale"], dtype=float)[rows]
 
 
+BAND = (0.0, 2.0)  # m, s_ov - s_ev: the EV close behind the OV, where it decides to pass (the experiment's proximity)
+
+
+def band_of(track: Track, log: Dict[str, np.ndarray], pred_t: np.ndarray, band=BAND) -> np.ndarray:
+    """Per prediction made at `pred_t`: whether the true gap s_ov - s_ev then was inside `band`."""
+    rows = np.clip(np.searchsorted(log["t"], pred_t - 1e-9), 0, len(log["t"]) - 1)
+    gap = track.gap(log["ov_frenet"][rows, 0], log["ev_frenet"][rows, 0])
+    return (gap >= band[0]) & (gap <= band[1])
+
+
+def ood_flag_delays(log: Dict[str, np.ndarray], switches, recalibrated: bool) -> list:
+    """Per policy switch (time, policy name): `{t, to, ood_flag_after_s}`, the seconds from the switch
+    to the first prediction at or after it made with the OOD flag up (None if none was, or the
+    predictor has no flag: not recalibrated)."""
+    scored = ~np.asarray(log["pred_fallback"], dtype=bool)
+    t = np.asarray(log["pred_t"], dtype=float)[scored]
+    flags = np.asarray(log["pred_ood_flag"], dtype=bool)[scored]
+    entries = []
+    for at, policy in switches:
+        raised = t[(t >= at - 1e-9) & flags] if recalibrated else t[:0]
+        entries.append({"t": round(float(at), 6), "to": policy,
+                        "ood_flag_after_s": round(float(raised[0] - at), 6) if raised.size else None})
+    return entries
+
+
 def prediction_scores(track: Track, log: Dict[str, np.ndarray], dt: float, status: Optional[dict] = None) -> dict:
     """The calibration of the race's predictions against the OV's true position (result.json).
 
@@ -24,6 +49,9 @@ def prediction_scores(track: Track, log: Dict[str, np.ndarray], dt: float, statu
     prediction_coverage_1sigma / _2sigma: the share of step-N true positions inside the
     predicted 1- and 2-sigma sets (`metrics.inside_sets`; nominal 0.393 / 0.865; None without a
     scored one);
+    prediction_coverage_band_1sigma / _2sigma: the same at step N over the predictions made with
+    the EV close behind (`BAND`: 0 <= s_ov - s_ev <= 2 m, the true gap; None without one, or
+    without both cars' Frenet states in the log, as from a bag with the OV only);
     prediction_nll_median: the median NLL of the step-N true position under the predicted 2-D
     Gaussian; ood_flag_fraction: the share of those predictions made with the OOD flag up
     (None when the predictor is not recalibrated). `prediction_calibration` adds every step's
@@ -35,6 +63,7 @@ def prediction_scores(track: Track, log: Dict[str, np.ndarray], dt: float, statu
     t = np.asarray(log["pred_t"], dtype=float)[scored]
     calibration = {"mode": status["mode"] if status else "none"}
     empty = {"prediction_coverage_1sigma": None, "prediction_coverage_2sigma": None, "prediction_nll_median": None,
+             "prediction_coverage_band_1sigma": None, "prediction_coverage_band_2sigma": None,
              "ood_flag_fraction": None, "prediction_calibration": calibration}
     if t.size == 0 or len(log["t"]) < 2:
         return empty
@@ -69,7 +98,16 @@ def prediction_scores(track: Track, log: Dict[str, np.ndarray], dt: float, statu
                            ood_score_max=float(np.max(log["pred_ood_score"][scored]))
                            if np.any(log["pred_ood_score"][scored] >= 0.0) else None,
                            restarts=status["restarts"])
-    return {"prediction_coverage_1sigma": per_step["calibrated"]["coverage_1sigma"][-1],
+    band = band_of(track, log, t) & last if "ev_frenet" in log and "ov_frenet" in log else last[:0]
+    band_coverage = {}
+    if band.any():
+        distance = metrics.mahalanobis_squared(mean[band, -1], cov[band, -1], actual[band, -1])
+        band_scales = one_sigma if np.ndim(one_sigma) == 0 else one_sigma[band][:, -1:]
+        inside = metrics.inside_sets(distance[:, None], band_scales)
+        band_coverage = {k: float(np.mean(inside[k][:, 0])) for k in (1, 2)}
+    return {"prediction_coverage_band_1sigma": band_coverage.get(1),
+            "prediction_coverage_band_2sigma": band_coverage.get(2),
+            "prediction_coverage_1sigma": per_step["calibrated"]["coverage_1sigma"][-1],
             "prediction_coverage_2sigma": per_step["calibrated"]["coverage_2sigma"][-1],
             "prediction_nll_median": float(np.median(nll)),
             "ood_flag_fraction": float(flags.mean()) if status else None,
