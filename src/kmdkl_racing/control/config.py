@@ -81,8 +81,8 @@ class ObstacleConfig:
     disks: int
     extra_margin: float
     activation_distance: float
-    slack_linear: float
-    slack_quadratic: float
+    slack_linear: float        # cost per m of collision slack (an exact L1 penalty) ...
+    slack_quadratic: float     # ... plus this per m^2 (keeps it smooth)
 
 
 @dataclass(frozen=True)
@@ -305,8 +305,8 @@ WEIGHT_NAMES = tuple(f.name for f in fields(CostWeights)) + tuple(name for name,
 class MPCCConfig:
     """One car's MPCC: its role (ego or opponent), horizon, limits, weights and solver settings."""
 
-    name: str
-    role: str
+    name: str                           # a label: the EV's file says ego, a policy file its policy
+    role: str                           # ego | opponent
     horizon: int
     dt: float
     substeps: int

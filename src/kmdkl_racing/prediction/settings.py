@@ -39,16 +39,16 @@ class LearnedOptions(PredictorOptions):
 class TrainingSettings:
     """`training.common` merged with `training.<kind>`: what every kind's training reads."""
 
-    seed: int
+    seed: int                           # seed of the split, the initialisation and the mini-batches
     split_by: str                       # "race" or "window" (`training_data.split_indices`)
     split: Tuple[float, float, float]   # train, validation, test fractions
-    max_epochs: int
+    max_epochs: int                     # epochs at most
     patience: int                       # epochs without a better validation NLL before stopping
     max_minutes: float                  # wall-clock cap of the epoch loop
     evaluation_windows: int             # test windows rolled out over the full horizon
     calibration_windows: int            # validation windows of the offline calibration
     threads: int                        # torch threads while training
-    batch_size: int
+    batch_size: int                     # D, windows per mini-batch
 
 
 @dataclass(frozen=True)
@@ -58,8 +58,8 @@ class GPArchitecture:
     history: int                  # M, steps of the input window
     channels: int                 # width of the encoder's per-step block
     latent_dim: int               # L
-    kernel_sizes: Tuple[int, ...]
-    inducing_points: int
+    kernel_sizes: Tuple[int, ...]  # of the causal convolutions, whose outputs are averaged
+    inducing_points: int          # learned inducing points of the variational GP, per output
     nu: float                     # Matern smoothness of the GP and of k_phi, k_y
     jitter: float                 # added to K_ZZ
     output_lengthscale_bounds: Optional[Tuple[float, float]]   # k_y's lengthscale interval; null: unbounded
@@ -69,42 +69,42 @@ class GPArchitecture:
 class LearningRates:
     """Adam's learning rate per parameter group of a GP model."""
 
-    encoder: float
-    gp: float
-    variational: float
-    likelihood: float
-    metric: float
+    encoder: float                # the encoder's weights (with encoder_weight_decay)
+    gp: float                     # the GP's mean and kernel hyperparameters
+    variational: float            # the variational distribution and the inducing points
+    likelihood: float             # the Gaussian likelihood's noise
+    metric: float                 # KM-DKL's metric kernels k_phi and k_y of L_dist
 
 
 @dataclass(frozen=True)
 class MetricLossWeights:
     """Weights of KM-DKL's L_dist and L_sense (paper eqs. 3 and 4)."""
 
-    w1: float
-    alpha: float
-    w2: float
-    w3: float
+    w1: float       # weight of the latent spread's excess in L_sense: max(0, w1 (sigma - alpha))
+    alpha: float    # the latent standard deviation above which L_sense penalises it
+    w2: float       # weight of L_dist in the training loss L_mll + w2 L_dist + w3 L_sense
+    w3: float       # weight of L_sense
 
 
 @dataclass(frozen=True)
 class GPTrainingSettings(TrainingSettings):
     architecture: GPArchitecture
     learning_rates: LearningRates
-    encoder_weight_decay: float
-    losses: MetricLossWeights
+    encoder_weight_decay: float   # Adam's weight decay on the encoder's weights
+    losses: MetricLossWeights     # KM-DKL's metric losses (DKL and GPR train without them)
 
 
 @dataclass(frozen=True)
 class DNNArchitecture:
     """The MultiPath++-style DNN baseline."""
 
-    history: int
-    hidden: int
+    history: int    # M, steps of the input window
+    hidden: int     # width of the LSTM history encoder, the current-step encoder and the head
     horizon: int    # steps it predicts (at least the prediction horizon)
 
 
 @dataclass(frozen=True)
 class DNNTrainingSettings(TrainingSettings):
     architecture: DNNArchitecture
-    learning_rate: float
-    weight_decay: float
+    learning_rate: float   # Adam's
+    weight_decay: float    # Adam's weight decay
