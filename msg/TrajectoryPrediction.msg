@@ -35,3 +35,8 @@ float64[] one_sigma_scale    # per step: the calibrated 39 % set is the 1-sigma 
 float64 ood_score            # [0, 1]: how far the OV's recent positions lie from what the model's
                              # validation data would have them; -1: not scored
 bool out_of_distribution     # the OOD flag (raised and cleared with hysteresis)
+
+# The trained model that made it (kmdkl_racing.prediction.cards.model_id: "<kind>-<12 hex digits of
+# its weights' SHA-256>"), so a hot swap (predictor_node's model_dir) shows in every message.
+# Empty: a predictor without a model file, a CAV stand-in, or recorded before this field existed.
+string model_id

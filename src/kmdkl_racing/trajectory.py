@@ -26,7 +26,8 @@ class TrajectoryDistribution:
     1-sigma ellipses with the variance multiplied by one_sigma_scale (N,) (None: 1; see
     `one_sigma_scales`); ood_score in [0, 1] and ood_flag say how far the recent outcomes are from the validation
     data (None / False when not scored); calibration names the mode ("online", "offline",
-    "none"). The samples stay the predictor's own.
+    "none"). The samples stay the predictor's own. model_id names the trained model that made it
+    (`prediction.cards.model_id`; empty for a predictor without a model file and for a stand-in).
     """
 
     predictor: str
@@ -44,6 +45,7 @@ class TrajectoryDistribution:
     ood_score: Optional[float] = None
     ood_flag: bool = False
     calibration: str = "none"
+    model_id: str = ""
 
     @property
     def horizon(self) -> int:

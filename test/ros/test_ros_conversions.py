@@ -155,7 +155,18 @@ def test_predictions_recorded_before_the_calibration_fields_still_read(track, tm
     assert message._md5sum == old_class._md5sum  # rosbag hands back the recorded definition
     distribution = prediction_from_msg(message)
     assert distribution.covariance_scale is None and distribution.ood_score is None and not distribution.ood_flag
+    assert distribution.model_id == ""
     np.testing.assert_allclose(distribution.xy_mean, prediction_from_msg(new).xy_mean)
+
+
+def test_the_model_id_travels_with_a_prediction(track):
+    mean = np.column_stack([np.linspace(1.0, 2.5, 12), np.full(12, 0.2), np.zeros(12), np.full(12, 1.5)])
+    distribution = distribution_with_fixed_circle(track, "kmdkl", 3.0, 0.1, mean, 0.05)
+    assert prediction_to_msg(distribution, "map").model_id == ""
+    distribution.model_id = "kmdkl-0123456789ab"
+    message = prediction_to_msg(distribution, "map")
+    assert message.model_id == "kmdkl-0123456789ab"
+    assert prediction_from_msg(message).model_id == "kmdkl-0123456789ab"
 
 
 def test_commands_from_an_mpcc_result_and_back():

@@ -431,8 +431,9 @@ class PredictionStream:
     """The `kmdkl_racing/TrajectoryPrediction` messages of one topic (a predictor's output), as
     arrays named like the race log's `pred_*`. Messages recorded before the calibration fields
     existed read as not recalibrated (scale 1, OOD score -1), those before the one-sigma scale
-    with one-sigma scale 1; messages whose per-step fields disagree in length, or with a horizon
-    other than the first message's, are counted, not used."""
+    with one-sigma scale 1, those before the model id with an empty `pred_model_id`; messages
+    whose per-step fields disagree in length, or with a horizon other than the first message's,
+    are counted, not used."""
 
     stamps: List[float] = field(default_factory=list)
     rows: Dict[str, list] = field(default_factory=dict)
@@ -457,7 +458,8 @@ class PredictionStream:
                       pred_ood_flag=bool(getattr(message, "out_of_distribution", False)),
                       pred_fallback="->" in message.predictor, pred_time=float(message.computation_time),
                       pred_dt=float(message.dt),
-                      pred_calibration=(getattr(message, "calibration", "") or "none") if calibrated else "none")
+                      pred_calibration=(getattr(message, "calibration", "") or "none") if calibrated else "none",
+                      pred_model_id=str(getattr(message, "model_id", "") or ""))
         self.stamps.append(stamp_seconds(message.header.stamp))
         for key, value in values.items():
             self.rows.setdefault(key, []).append(value)

@@ -43,6 +43,8 @@ class Predictor(abc.ABC):
     #: `calibration.OfflineCalibration` of a trained model's covariances (from its model.json),
     #: where a recalibrator starts; None: none (scale 1)
     offline_calibration = None
+    #: the id of a trained model's files (`cards.model_id`), None for a predictor without one
+    model_id = None
 
     def __init__(self, track: Track, horizon: int = 12, dt: float = 0.1):
         self.track = track

@@ -34,6 +34,10 @@ class CalibratedPredictor(Predictor):
     def history_length(self) -> int:
         return self.inner.history_length
 
+    @property
+    def model_id(self):
+        return self.inner.model_id
+
     def ready(self, history: InteractionHistory) -> bool:
         return self.inner.ready(history)
 

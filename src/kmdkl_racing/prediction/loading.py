@@ -11,6 +11,7 @@ from ..errors import InputError
 from ..track import Track
 from .base import Predictor
 from .calibration import OfflineCalibration
+from .cards import model_id
 from .features import NUM_FEATURES, FeatureSpec
 from .kinds import learned_kind
 from .normalization import Normalization
@@ -59,7 +60,7 @@ def offline_calibration(directory, metadata: dict, horizon: int) -> Optional[Off
 
 def learned_predictor(kind: str, track: Track, options: LearnedOptions) -> Predictor:
     """The predictor of the trained model in options.model_dir, with its model.json's offline
-    calibration (`Predictor.offline_calibration`, None without one)."""
+    calibration (`Predictor.offline_calibration`, None without one) and its id (`model_id`)."""
     predictor_kind = learned_kind(kind)
     family = predictor_kind.family()
     model, metadata = family.load(predictor_kind, options.model_dir)
@@ -68,4 +69,5 @@ def learned_predictor(kind: str, track: Track, options: LearnedOptions) -> Predi
     except ValueError as error:  # the model's step or horizon does not fit the options
         raise ModelFileError("the model in %s cannot serve this predictor: %s" % (options.model_dir, error)) from error
     predictor.offline_calibration = offline_calibration(options.model_dir, metadata, predictor.horizon)
+    predictor.model_id = model_id(metadata)
     return predictor

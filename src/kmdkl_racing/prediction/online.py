@@ -71,6 +71,16 @@ class HistoryBuffer:
         self.stamp = stamp
         return True
 
+    def resized(self, length: int) -> "HistoryBuffer":
+        """A buffer of `length` steps holding the newest of these entries (a model swapped in that
+        needs another history length goes on from what was seen)."""
+        other = HistoryBuffer(length, self.restart_after)
+        other._ev.extend(self._ev)
+        other._ov.extend(self._ov)
+        other.ov_state, other.stamp = self.ov_state, self.stamp
+        other.repeats, other.restarts = self.repeats, self.restarts
+        return other
+
     def history(self, ev_plan=None, ov_plan=None) -> InteractionHistory:
         if not self._ov:
             raise ValueError("the history buffer is empty")
@@ -89,6 +99,8 @@ class GuardedPredictor:
         self.fallback = create_predictor("cav", track, {"horizon": predictor.horizon, "dt": predictor.dt})
         self.requested = requested or predictor.name
         self.load_error = load_error
+        #: the model's id on its own predictions (`cards.model_id`; "" without a model file)
+        self.model_id = (getattr(predictor, "model_id", None) or "") if load_error is None else ""
 
     @property
     def name(self) -> str:
@@ -114,6 +126,7 @@ class GuardedPredictor:
                   ) -> Tuple[TrajectoryDistribution, Optional[str]]:
         prediction = self.fallback.predict(history)
         prediction.predictor = self.fallback_label
+        prediction.model_id = ""
         prediction.computation_time = time.perf_counter() - started
         return prediction, reason
 
@@ -137,6 +150,7 @@ class GuardedPredictor:
             LOG.warning("predictor %s returned non-finite numbers; using CAV", self.predictor.name)
             return self._fallback(history, "%s returned NaN" % self.predictor.name, started)
         prediction.computation_time = time.perf_counter() - started
+        prediction.model_id = self.model_id
         return prediction, None
 
 

@@ -4,7 +4,9 @@
     DIR/model.json   {"format": 1, "kind": "kmdkl" | "dkl" | "gpr" | "dnn",
                       "architecture": {...}, "normalization": {...}, "feature_spec": {...},
                       "weights_sha256": "...", "training": {...}, "data": {...},
-                      "test_metrics": {...}, "calibration": {...}}
+                      "test_metrics": {...}, "calibration": {...},
+                      "id": "...", "parent": {...}, "package": {...}, "validation_metrics": {...},
+                      "probe": {...}}
 
 The JSON holds everything needed to rebuild the network before the weights are loaded
 (architecture, normalisation constants, FeatureSpec) and what it was trained on (the
@@ -12,7 +14,8 @@ datasets' `dataset_hash`, the training settings and the test metrics) and, optio
 offline calibration of its covariances on the validation split (`calibration.py`; models
 without one load with scale 1 and a warning). The SHA-256 of
 model.pt ties the two files together, so a weights file from another training run is
-refused instead of silently mispredicting.
+refused instead of silently mispredicting. The model card (`id`, `parent`, `package`, the data's
+`sources`, `validation_metrics`, `probe`) is `cards.py`'s; `save_model` writes the `id`.
 """
 import hashlib
 import io
@@ -24,6 +27,7 @@ import torch
 
 from .. import versions
 from ..errors import InputError
+from .cards import model_id
 from .kinds import MODEL_KINDS
 
 versions.require(torch)  # refuse a torch that cannot load the weights as below (weights_only)
@@ -48,6 +52,7 @@ def save_model(directory, state_dict: Dict[str, torch.Tensor], metadata: dict) -
     weights = buffer.getvalue()
     (out / WEIGHTS_FILE).write_bytes(weights)
     document = dict(metadata, format=FORMAT_VERSION, weights_sha256=hashlib.sha256(weights).hexdigest())
+    document["id"] = model_id(document)
     _write_metadata(out / METADATA_FILE, document)
     return out
 

@@ -52,10 +52,15 @@ def finite(what: str, *values: float) -> None:
 def yaw_from_quaternion(q: Quaternion) -> float:
     """Heading (rotation about z) of a quaternion of any length > 0, in [-pi, pi)."""
     finite("orientation", q.x, q.y, q.z, q.w)
-    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
-    if norm < 1e-6:
+    # scaled by its largest component first: the squares of a huge quaternion would overflow
+    largest = max(abs(q.x), abs(q.y), abs(q.z), abs(q.w))
+    if largest < 1e-6:
         raise InvalidMessage("orientation is a zero quaternion")
-    x, y, z, w = q.x / norm, q.y / norm, q.z / norm, q.w / norm
+    x, y, z, w = q.x / largest, q.y / largest, q.z / largest, q.w / largest
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if largest * norm < 1e-6:
+        raise InvalidMessage("orientation is a zero quaternion")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
     return float(wrap_angle(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))))
 
 
@@ -139,6 +144,7 @@ def prediction_to_msg(distribution: TrajectoryDistribution, frame_id: str) -> Tr
         msg.one_sigma_scale = [float(v) for v in distribution.one_sigma_scales()]
     msg.ood_score = NOT_SCORED if distribution.ood_score is None else float(distribution.ood_score)
     msg.out_of_distribution = bool(distribution.ood_flag)
+    msg.model_id = distribution.model_id or ""
     return msg
 
 
@@ -155,6 +161,8 @@ def prediction_from_msg(msg: TrajectoryPrediction) -> TrajectoryDistribution:
                              % (len(msg.xy_covariance), n))
     if n == 0:
         raise InvalidMessage("TrajectoryPrediction has no steps")
+    if not msg.dt > 0.0:  # NaN included; every consumer divides by it
+        raise InvalidMessage("TrajectoryPrediction dt must be positive, got %r" % msg.dt)
     mean = np.column_stack([msg.s, msg.e_lat, msg.e_psi, msg.v_lon]).astype(float)
     frenet_cov = np.zeros((n, 4, 4))
     frenet_cov[:, 0, 0] = msg.s_variance
@@ -182,7 +190,8 @@ def prediction_from_msg(msg: TrajectoryPrediction) -> TrajectoryDistribution:
                                   one_sigma_scale=one_sigma if one_sigma.size else None,
                                   ood_score=None if ood_score == NOT_SCORED else ood_score,
                                   ood_flag=bool(getattr(msg, "out_of_distribution", False)),
-                                  calibration=(getattr(msg, "calibration", "") or "none") if scale.size else "none")
+                                  calibration=(getattr(msg, "calibration", "") or "none") if scale.size else "none",
+                                  model_id=str(getattr(msg, "model_id", "") or ""))
 
 
 def path_msg(distribution: TrajectoryDistribution, frame_id: str) -> Path:
