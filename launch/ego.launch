@@ -27,6 +27,9 @@
   <arg name="drive_topic" default="vesc/high_level/ackermann_cmd_mux/input/nav_0"
        doc="AckermannDriveStamped topic of the VESC stack; relative: in the car's namespace (start the VESC stack in it)"/>
   <arg name="other_state_topic" default="/$(arg other)/state" doc="where the opponent's state arrives"/>
+  <arg name="other_state_publishers" default="" doc="node(s) whose opponent state the state exchange takes (default: /OTHER/estimator)"/>
+  <arg name="sensor_publishers" default="$(eval '/sim' if sim else '')"
+       doc="node(s) allowed to publish the sensors (simulation: /sim; on the car: config/nodes.yaml's, or the drivers' names)"/>
   <arg name="sim_profile" default="" doc="in simulation, config/sim.yaml's profile: its exchange part is emulated on the received states (from seed)"/>
   <arg name="seed" default="0" doc="the race seed of the emulated link"/>
   <arg name="realtime" default="true" doc="false: the estimator, MPCC and predictor at normal priority instead of their SCHED_FIFO realtime_priority (config/nodes.yaml)"/>
@@ -40,6 +43,8 @@
     <arg name="imu_topic" value="$(arg imu_topic)"/>
     <arg name="wheel_topic" value="$(arg wheel_topic)"/>
     <arg name="other_state_topic" value="$(arg other_state_topic)"/>
+    <arg name="other_state_publishers" value="$(arg other_state_publishers)"/>
+    <arg name="sensor_publishers" value="$(arg sensor_publishers)"/>
     <arg name="sim_profile" value="$(arg sim_profile)"/>
     <arg name="link_seed" value="$(arg seed)"/>
     <arg name="realtime" value="$(arg realtime)"/>
@@ -50,12 +55,14 @@
       <param name="predictor" value="$(arg predictor)"/>
       <param name="model_dir" value="$(arg model_dir)"/>
       <param name="track" value="$(arg track)"/>
+      <param name="other" value="$(arg other)"/>
       <param unless="$(arg realtime)" name="realtime_priority" value="0"/>
       <!-- the OV's own plan, only for the privileged nmpc predictor -->
       <remap from="opponent/plan" to="/$(arg other)/plan"/>
     </node>
     <node pkg="kmdkl_racing" type="mpcc_node" name="mpcc" output="screen" respawn="true" respawn_delay="1">
       <param name="role" value="ego"/>
+      <param name="other" value="$(arg other)"/>
       <param name="config" value="$(arg car_config)/mpcc.yaml"/>
       <param name="vehicle" value="$(arg car_config)/vehicle.yaml"/>
       <param if="$(eval obstacle_k != '')" name="obstacle_k" value="$(arg obstacle_k)"/>

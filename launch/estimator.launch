@@ -31,6 +31,10 @@
   <arg name="tracked_frame" default="" doc="frame whose pose the localisation reports (default: base_link)"/>
   <arg name="lap_timer" default="true" doc="time the car's laps from its estimated state (laps, lap_marker)"/>
   <arg name="other_state_topic" default="/$(arg other)/state" doc="where the other car's state arrives"/>
+  <arg name="other_state_publishers" default=""
+       doc="node(s), comma separated, whose state the state exchange takes (default: nodes.yaml's, the other car's estimator; a relay in between must be named)"/>
+  <arg name="sensor_publishers" default=""
+       doc="node(s), comma separated, allowed to publish the sensors (default: nodes.yaml's, anyone; in simulation /sim)"/>
   <arg name="sim_profile" default="" doc="in simulation, config/sim.yaml's profile: with its exchange part the received states are delayed and dropped as over Wi-Fi (from link_seed)"/>
   <arg name="link_seed" default="0"/>
   <arg name="realtime" default="true" doc="false: the estimator, MPCC and predictor at normal priority instead of their SCHED_FIFO realtime_priority (config/nodes.yaml)"/>
@@ -52,6 +56,11 @@
       <remap from="tracked_pose" to="$(arg pose_topic)"/>
       <remap from="imu" to="$(arg imu_topic)"/>
       <remap from="wheel_odom" to="$(arg wheel_topic)"/>
+      <rosparam if="$(eval sensor_publishers != '')" param="inputs" subst_value="true">
+        pose: {publishers: [$(arg sensor_publishers)]}
+        imu: {publishers: [$(arg sensor_publishers)]}
+        wheel: {publishers: [$(arg sensor_publishers)]}
+      </rosparam>
     </node>
     <node if="$(arg lap_timer)" pkg="kmdkl_racing" type="lap_timer" name="lap_timer" output="screen" respawn="true"
           respawn_delay="1">
@@ -66,6 +75,9 @@
       <param if="$(eval sim_profile != '')" name="link_seed" value="$(arg link_seed)"/>
       <param if="$(eval diagnostic_period != '')" name="diagnostic_period" value="$(arg diagnostic_period)"/>
       <remap from="/$(arg other)/state" to="$(arg other_state_topic)"/>
+      <rosparam if="$(eval other_state_publishers != '')" param="inputs" subst_value="true">
+        state: {publishers: [$(arg other_state_publishers)]}
+      </rosparam>
     </node>
   </group>
 </launch>

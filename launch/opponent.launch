@@ -26,6 +26,8 @@
   <arg name="drive_topic" default="vesc/high_level/ackermann_cmd_mux/input/nav_0"
        doc="AckermannDriveStamped topic of the VESC stack; relative: in the car's namespace (start the VESC stack in it)"/>
   <arg name="realtime" default="true" doc="false: the estimator, MPCC and predictor at normal priority instead of their SCHED_FIFO realtime_priority (config/nodes.yaml)"/>
+  <arg name="sensor_publishers" default="$(eval '/sim' if sim else '')"
+       doc="node(s) allowed to publish the sensors (simulation: /sim; on the car: config/nodes.yaml's, or the drivers' names)"/>
 
   <include file="$(find kmdkl_racing)/launch/estimator.launch">
     <arg name="car" value="$(arg car)"/>
@@ -37,12 +39,14 @@
     <arg name="wheel_topic" value="$(arg wheel_topic)"/>
     <arg name="sim_profile" value="$(arg sim_profile)"/>
     <arg name="link_seed" value="$(arg driver_seed)"/>
+    <arg name="sensor_publishers" value="$(arg sensor_publishers)"/>
     <arg name="realtime" value="$(arg realtime)"/>
   </include>
 
   <group ns="$(arg car)">
     <node pkg="kmdkl_racing" type="mpcc_node" name="mpcc" output="screen" respawn="true" respawn_delay="1">
       <param name="role" value="opponent"/>
+      <param name="other" value="$(arg other)"/>
       <param name="vehicle" value="$(arg car_config)/vehicle.yaml"/>
       <param name="policy" value="$(arg policy)"/>
       <param name="track" value="$(arg track)"/>

@@ -30,6 +30,8 @@
   <arg name="model_dir" default="" doc="the EV predictor's model directory (default: config/predictor.yaml's)"/>
   <arg name="ego_opponent_state_topic" default="/$(arg opp)/state"
        doc="where the EV's state exchange takes the OV's state from (a fault injector can sit between)"/>
+  <arg name="ego_opponent_state_publishers" default=""
+       doc="the node(s) publishing ego_opponent_state_topic, when not the OV's estimator (a fault injector's name)"/>
 
   <include file="$(find kmdkl_racing)/launch/sim.launch">
     <arg name="seed" value="$(arg seed)"/>
@@ -49,6 +51,7 @@
     <arg name="max_wall_time" value="$(arg max_wall_time)"/>
     <arg name="backend" value="$(arg backend)"/>
     <arg name="other_state_topic" value="$(arg ego_opponent_state_topic)"/>
+    <arg name="other_state_publishers" value="$(arg ego_opponent_state_publishers)"/>
     <arg name="sim_profile" value="$(arg profile)"/>
     <arg name="seed" value="$(arg seed)"/>
     <arg name="realtime" value="$(arg realtime)"/>
