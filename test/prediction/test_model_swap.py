@@ -89,7 +89,8 @@ def test_a_stored_probe_is_used_and_its_recorded_mean_checked(track, tmp_path):
                            "ov_state": history.ov_state.tolist(), "ev_plan": history.ev_plan.tolist(), "dt": 0.1,
                            "expected_last_xy": expected.tolist()}
     (directory / METADATA_FILE).write_text(json.dumps(metadata))
-    assert stored_probe(metadata, 10, 12) is not None and stored_probe(metadata, 5, 12) is None
+    assert stored_probe(metadata, 10, 12) is not None and stored_probe(metadata, 11, 12) is None
+    assert stored_probe(metadata, 10, 8) is None
     assert load_candidate(directory, track, "kmdkl").probe == "stored"
     metadata[PROBE_KEY]["expected_last_xy"] = (expected + [0.5, 0.0]).tolist()
     (directory / METADATA_FILE).write_text(json.dumps(metadata))

@@ -7,8 +7,8 @@ hash (`storage.py`):
                 written before cards has the same id, computed from its weights' hash)
     parent      a fine-tune's parent model: its id, directory, kind and weights_sha256 (null
                 for a model trained from scratch)
-    package     the package version (package.xml) and git commit (with `dirty`: uncommitted
-                changes) of the code that trained it (`package_info`)
+    package     the release (`release.VERSION`, package.xml's) and git commit (with `dirty`:
+                uncommitted changes) of the code that trained it (`package_info`)
     data        the pooled datasets' names and hash, track, window counts per split, races,
                 and `sources`: per dataset its name, content hash (`data.dataset.dataset_hash`),
                 races, windows, policy, simulation profile, collecting predictors, seed and the
@@ -22,14 +22,13 @@ hash (`storage.py`):
 `card_lines` is what `kmdkl-racing model-info` prints. Kept free of torch.
 """
 import json
-import subprocess
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
 from ..data.dataset import dataset_hash, read_metadata as read_dataset_metadata
-from ..paths import package_root
+from ..release import release_info
 
 #: hex digits of the weights' SHA-256 in a model id
 ID_DIGITS = 12
@@ -44,29 +43,9 @@ def model_id(metadata: dict) -> str:
     return "%s-%s" % (metadata.get("kind", "model"), digest[:ID_DIGITS] if digest else "unhashed")
 
 
-def package_info(root: Optional[Path] = None) -> Dict[str, Optional[object]]:
-    """{"version": package.xml's, "commit": the git HEAD or None, "dirty": uncommitted changes
-    (None without git)} of the code running now."""
-    root = Path(root) if root is not None else package_root()
-    version = None
-    try:
-        import xml.etree.ElementTree as ElementTree
-
-        version = ElementTree.parse(str(root / "package.xml")).getroot().findtext("version")
-    except (OSError, ElementTree.ParseError):
-        pass
-    commit, dirty = None, None
-    try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], stdout=subprocess.PIPE,
-                              stderr=subprocess.DEVNULL, timeout=10)
-        if head.returncode == 0:
-            commit = head.stdout.decode().strip()
-            status = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                                    stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, timeout=30)
-            dirty = bool(status.stdout.strip()) if status.returncode == 0 else None
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return {"version": version, "commit": commit, "dirty": dirty}
+def package_info() -> Dict[str, Optional[object]]:
+    """{"version", "commit", "dirty"} of the code running now (`release.release_info`)."""
+    return release_info()
 
 
 def dataset_sources(directories: Sequence, race_ids: np.ndarray) -> List[dict]:

@@ -2,7 +2,8 @@
 
 Trained on the windows with a full future, against the OV's displacement c(k+n) - c(k) over
 the network's horizon, with the Gaussian NLL of its N-step predictions as the loss and as the
-validation NLL; its first step is the one-step delta y that the one-step metrics score.
+validation NLL; its first step is the one-step delta y that the one-step metrics score. A
+fine-tune (`start`) continues from the parent's network and keeps its normalisation.
 """
 import numpy as np
 import torch
@@ -23,7 +24,7 @@ class DNNFamily(ModelFamily):
     def data_horizon(self, settings, horizon: int) -> int:
         return max(horizon, settings.architecture.horizon)
 
-    def train(self, kind, data, split, settings, track, horizon, rng, progress) -> Fit:
+    def train(self, kind, data, split, settings, track, horizon, rng, progress, start=None) -> Fit:
         architecture = settings.architecture
         if architecture.horizon < horizon:
             raise InputError("the DNN's horizon (%d) is shorter than the prediction horizon %d"
@@ -32,11 +33,16 @@ class DNNFamily(ModelFamily):
         train, validation, test = (part[usable[part]] for part in split)
         if len(train) < 2 or len(validation) == 0 or len(test) == 0:
             raise InputError("too few windows with a full %d-step future for the DNN" % horizon)
+        if start is not None:
+            architecture = start.network.architecture
         displacement = data.future_displacement(track)[:, :architecture.horizon]
-        normalization = Normalization.fit(data.z[train], displacement[train])
+        if start is None:
+            normalization = Normalization.fit(data.z[train], displacement[train])
+        else:  # a fine-tune keeps its parent's normalisation, the units its weights were fitted in
+            normalization = start.normalization
         z = torch.as_tensor(normalization.windows(data.z), dtype=torch.float32)
         targets = torch.as_tensor(np.nan_to_num(normalization.targets(displacement)), dtype=torch.float32)
-        model = MultiPathDNN(architecture)
+        model = MultiPathDNN(architecture) if start is None else start.network
         optimizer = torch.optim.Adam(model.parameters(), lr=settings.learning_rate, weight_decay=settings.weight_decay)
 
         def batch_loss(batch: np.ndarray) -> torch.Tensor:
@@ -47,8 +53,9 @@ class DNNFamily(ModelFamily):
             with torch.no_grad():
                 return float(gaussian_nll_loss(*model(z[validation]), targets[validation]))
 
-        summary = fit(model, optimizer, train, settings, rng, batch_loss, validation_nll, "train %s" % kind.name,
-                      progress)
+        summary = fit(model, optimizer, train, settings, rng, batch_loss, validation_nll,
+                      "%s %s" % ("train" if start is None else "fine-tune", kind.name), progress,
+                      score_start=start is not None)
         with torch.no_grad():
             mean, log_variance = model(z[test])
         # the first step of the displacement is the one-step delta y

@@ -4,7 +4,8 @@ Training (paper eq. 4) minimises the negative ELBO (`num_data` = training window
 mini-batches; a kind with metric losses (KM-DKL) adds w2 * L_dist + w3 * L_sense, computed
 on the latent and the normalised targets. Adam has one learning-rate group per part
 (encoder, GP hyperparameters, variational parameters, likelihood, metric kernels). The
-validation NLL is the one-step predictive's. The trained model is tested over the full
+validation NLL is the one-step predictive's. A fine-tune (`start`) continues from the parent's
+network and keeps its normalisation. The trained model is tested over the full
 horizon twice, sampling y = f + noise and sampling f only.
 """
 from dataclasses import replace
@@ -41,14 +42,20 @@ def _gp_predictive(model: GPDynamicsModel, windows: torch.Tensor):
 
 class GPFamily(ModelFamily):
 
-    def train(self, kind, data, split, settings, track, horizon, rng, progress) -> Fit:
+    def train(self, kind, data, split, settings, track, horizon, rng, progress, start=None) -> Fit:
         train, validation, test = split
-        normalization = Normalization.fit(data.z[train], data.y[train])
+        if start is None:
+            normalization = Normalization.fit(data.z[train], data.y[train])
+        else:  # a fine-tune keeps its parent's normalisation, the units its weights were fitted in
+            normalization = start.normalization
         z = torch.as_tensor(normalization.windows(data.z), dtype=torch.float32)
         y = torch.as_tensor(normalization.targets(data.y), dtype=torch.float32)
-        model = GPDynamicsModel(kind.name, settings.architecture)
-        count = model.architecture.inducing_points
-        model.initialise_inducing(z[rng.choice(train, count, replace=len(train) < count)])
+        if start is None:
+            model = GPDynamicsModel(kind.name, settings.architecture)
+            count = model.architecture.inducing_points
+            model.initialise_inducing(z[rng.choice(train, count, replace=len(train) < count)])
+        else:  # the parent's encoder, inducing points, variational distribution and likelihood
+            model = start.network
         rates = settings.learning_rates
         groups = [
             {"params": list(model.encoder.parameters()), "lr": rates.encoder,
@@ -79,8 +86,9 @@ class GPFamily(ModelFamily):
             mean, variance = _gp_predictive(model, z[validation])
             return float(independent_nll(mean, variance, y[validation].numpy()).mean())
 
-        summary = fit(model, optimizer, train, settings, rng, batch_loss, validation_nll, "train %s" % kind.name,
-                      progress)
+        summary = fit(model, optimizer, train, settings, rng, batch_loss, validation_nll,
+                      "%s %s" % ("train" if start is None else "fine-tune", kind.name), progress,
+                      score_start=start is not None)
         mean, variance = _gp_predictive(model, z[test])
         one_step = physical_metrics(mean, variance, data.y[test], normalization.y_mean, normalization.y_std)
         return Fit(model, normalization, summary, one_step)

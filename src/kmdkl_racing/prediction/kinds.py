@@ -34,9 +34,11 @@ class ModelFamily(abc.ABC):
         return horizon
 
     @abc.abstractmethod
-    def train(self, kind: "PredictorKind", data, split, settings, track, horizon: int, rng, progress: bool):
-        """Fit a new network on `data` (`training_data.TrainingData`) with the epoch loop of
-        `training.fit`; returns a `training.Fit`."""
+    def train(self, kind: "PredictorKind", data, split, settings, track, horizon: int, rng, progress: bool,
+              start: Optional[TrainedModel] = None):
+        """Fit a network on `data` (`training_data.TrainingData`) with the epoch loop of
+        `training.fit`; returns a `training.Fit`. A new network, or with `start` (a fine-tune)
+        that model's network, trained further in its normalisation."""
 
     @abc.abstractmethod
     def load(self, kind: "PredictorKind", directory):

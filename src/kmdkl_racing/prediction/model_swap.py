@@ -61,7 +61,7 @@ def default_probe(track: Track, history: int, horizon: int, dt: float) -> Intera
 
 def stored_probe(metadata: dict, history: int, horizon: int):
     """(InteractionHistory, expected step-N mean (x, y)) of model.json's probe, None when it has
-    none or one that does not fit the predictor (another history length or horizon)."""
+    none or one that does not fit the predictor (a shorter history than it needs, another horizon)."""
     probe = metadata.get(PROBE_KEY)
     if not isinstance(probe, dict):
         return None
@@ -71,8 +71,8 @@ def stored_probe(metadata: dict, history: int, horizon: int):
         expected = np.asarray(probe["expected_last_xy"], float)
     except (KeyError, TypeError, ValueError):
         return None
-    if ev.shape != (history, 4) or ov.shape != (history, 4) or state.shape != (6,) or plan.shape != (horizon, 4) \
-            or expected.shape != (2,):
+    if ev.ndim != 2 or ev.shape[1:] != (4,) or ov.shape != ev.shape or len(ov) < history or state.shape != (6,) \
+            or plan.shape != (horizon, 4) or expected.shape != (2,):
         return None
     return InteractionHistory(0.0, ev, ov, state, ev_plan=plan), expected
 

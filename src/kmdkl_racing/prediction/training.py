@@ -14,6 +14,12 @@ future standing in for its plan), both scored by `kmdkl_racing.metrics`. Then th
 calibration of the model's covariances on `calibration_windows` validation windows
 (`offline_calibration_of`, `calibration.fit_offline`): the per-step covariance scales that the
 online recalibrator starts from and the validation scores its OOD score is judged against.
+Last the model card (`cards.py`: the data's sources, the package, the validation metrics, a
+probe window) goes into model.json beside them (`save_trained`).
+
+A fine-tune (`finetune.py`) runs the same epoch loop from an existing model: its family's
+`train` is given the parent (`start`), and `fit` scores the parent first (epoch 0), so the
+saved state is never worse on the validation split than the one it started from.
 """
 import copy
 import math
@@ -31,12 +37,13 @@ from ..data.dataset import dataset_hash
 from ..track import Track
 from .base import InteractionHistory, Predictor
 from .calibration import OfflineCalibration, fit_offline, raw_scores
+from .cards import PROBE_KEY, dataset_sources, package_info, probe_window
 from .features import FeatureSpec, TARGET_NAMES
 from .kinds import PredictorKind, TrainedModel, learned_kind
 from .normalization import Normalization
 from .predictor_config import PredictorConfig, load_predictor_config, predictor_options, training_settings
 from .settings import TrainingSettings
-from .storage import CALIBRATION_KEY, save_model
+from .storage import CALIBRATION_KEY, read_metadata, save_model
 from .training_data import TrainingData, load_training_data, split_indices
 
 # m^2 added to the step-N covariance of (s, e_lat) before its NLL: the floor these metrics have
@@ -82,30 +89,60 @@ def _train_and_save(kind: PredictorKind, data_dirs: Sequence, out_dir, track: Tr
     started = time.monotonic()
     fit = family.train(kind, data, split, settings, track, options.horizon, rng, progress)
     summary = dict(fit.summary, seconds=round(time.monotonic() - started, 1))
+    data_card = {"datasets": [Path(d).name for d in data_dirs], "hash": dataset_hash(data_dirs), "track": track.name,
+                 "windows": {"total": len(data), "train": len(split[0]), "validation": len(split[1]),
+                             "test": len(split[2])},
+                 "races": int(len(np.unique(data.race_ids))),
+                 "sources": dataset_sources(data_dirs, data.race_ids)}
+    return save_trained(kind, fit, spec, data, split, settings, options, track, rng, out_dir,
+                        dict(summary, settings=asdict(settings)), data_card, parent=None)
+
+
+def save_trained(kind: PredictorKind, fit: Fit, spec: FeatureSpec, data: TrainingData, split, settings: TrainingSettings,
+                 options, track: Track, rng, out_dir, training: dict, data_card: dict, parent: Optional[dict]) -> dict:
+    """Score a fitted network (test metrics, validation metrics, the offline calibration on
+    validation windows, the probe window), write its model directory with the model card
+    (`cards.py`) and return the metadata."""
+    family = kind.family()
+    model = TrainedModel(fit.network, fit.normalization, spec)
+    seeded = replace(options, seed=settings.seed)
     evaluation = _evaluation_indices(data, split[2], settings.evaluation_windows, rng)
     test_metrics = {"one_step": fit.one_step}
-    test_metrics.update(family.rollout_metrics(kind, track, TrainedModel(fit.network, fit.normalization, spec),
-                                               replace(options, seed=settings.seed),
+    test_metrics.update(family.rollout_metrics(kind, track, model, seeded,
                                                lambda predictor: horizon_metrics(predictor, data, evaluation, track)))
     validation = _evaluation_indices(data, split[1], settings.calibration_windows, rng)
-    calibration = offline_calibration_of(
-        family.predictor(kind, track, TrainedModel(fit.network, fit.normalization, spec),
-                         replace(options, seed=settings.seed)), data, validation, track)
+    calibration = offline_calibration_of(family.predictor(kind, track, model, seeded), data, validation, track)
+    # drawn after the calibration's windows, so that `kmdkl-racing calibrate` still redraws those
+    checked = _evaluation_indices(data, split[1], settings.evaluation_windows, rng)
+    validation_metrics = {"one_step_nll": fit.summary.get("best_validation_nll"),
+                          "horizon": horizon_metrics(family.predictor(kind, track, model, seeded), data, checked,
+                                                     track)}
     metadata = {
         "kind": kind.name,
         "architecture": asdict(fit.network.architecture),
         "normalization": fit.normalization.to_dict(),
         "feature_spec": spec.to_dict(),
-        "training": dict(summary, settings=asdict(settings)),
-        "data": {"datasets": [Path(d).name for d in data_dirs], "hash": dataset_hash(data_dirs), "track": track.name,
-                 "windows": {"total": len(data), "train": len(split[0]), "validation": len(split[1]),
-                             "test": len(split[2])},
-                 "races": int(len(np.unique(data.race_ids)))},
+        "training": training,
+        "data": data_card,
+        "parent": parent,
+        "package": package_info(),
         "test_metrics": test_metrics,
+        "validation_metrics": validation_metrics,
         CALIBRATION_KEY: calibration.to_dict(),
+        PROBE_KEY: _probe(family.predictor(kind, track, model, seeded), data, checked if len(checked) else validation),
     }
-    save_model(out_dir, fit.network.state_dict(), metadata)
-    return metadata
+    return read_metadata(save_model(out_dir, fit.network.state_dict(), metadata))
+
+
+def _probe(predictor: Predictor, data: TrainingData, candidates: np.ndarray) -> Optional[dict]:
+    """The probe of the model card: the first candidate window and the model's step-N mean on it."""
+    if len(candidates) == 0:
+        return None
+    index = int(candidates[0])
+    history = InteractionHistory(0.0, data.ev_history[index], data.ov_history[index], data.ov_state[index],
+                                 ev_plan=data.ev_future[index, :predictor.horizon])
+    predictor.reset()
+    return probe_window(history, predictor.dt, predictor.predict(history).xy_mean[-1])
 
 
 class _EarlyStopping:
@@ -120,6 +157,15 @@ class _EarlyStopping:
         self.epochs = 0
         self.stopped_by = "max_epochs"
         self.history = []
+        self.start_validation = None
+
+    def start(self, module: torch.nn.Module, validation: float) -> None:
+        """Record the state training starts from (a fine-tune's parent) as epoch 0: it is kept
+        unless an epoch does better."""
+        if math.isfinite(validation):
+            self.best, self.best_epoch = validation, 0
+            self.best_state = copy.deepcopy(module.state_dict())
+        self.start_validation = validation
 
     def update(self, module: torch.nn.Module, train_loss: float, validation: float) -> bool:
         """Record an epoch; True when training should stop."""
@@ -140,8 +186,11 @@ class _EarlyStopping:
         if self.best_state is None:
             raise RuntimeError("training diverged: no epoch gave a finite validation NLL")
         module.load_state_dict(self.best_state)
-        return {"epochs_run": self.epochs, "best_epoch": self.best_epoch, "best_validation_nll": round(self.best, 5),
-                "stopped_by": self.stopped_by, "history": self.history}
+        summary = {"epochs_run": self.epochs, "best_epoch": self.best_epoch, "best_validation_nll": round(self.best, 5),
+                   "stopped_by": self.stopped_by, "history": self.history}
+        if self.start_validation is not None:
+            summary["start_validation_nll"] = round(float(self.start_validation), 5)
+        return summary
 
 
 def _batches(indices: np.ndarray, size: int, rng) -> list:
@@ -151,10 +200,13 @@ def _batches(indices: np.ndarray, size: int, rng) -> list:
 
 def fit(model: torch.nn.Module, optimizer, train: np.ndarray, settings: TrainingSettings, rng,
         batch_loss: Callable[[np.ndarray], torch.Tensor], validation_nll: Callable[[], float],
-        desc: str, progress: bool) -> dict:
+        desc: str, progress: bool, score_start: bool = False) -> dict:
     """The epoch loop every trainer shares: shuffled mini-batches, validation NLL after each epoch,
-    early stopping; leaves the best state loaded and the model in eval mode; returns the summary."""
+    early stopping; leaves the best state loaded and the model in eval mode; returns the summary.
+    `score_start` (a fine-tune): the validation NLL of the state it starts from is epoch 0."""
     stopping = _EarlyStopping(settings.patience, time.monotonic() + 60.0 * settings.max_minutes)
+    if score_start:
+        stopping.start(model, validation_nll())
     epochs = tqdm(range(settings.max_epochs), desc=desc, unit="epoch", disable=not progress)
     for _ in epochs:
         model.train()

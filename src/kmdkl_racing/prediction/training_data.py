@@ -98,6 +98,21 @@ def load_training_data(directories: Sequence, track: Track, spec: FeatureSpec, h
     return TrainingData(z, y, race_ids, *states)
 
 
+def concatenate(first: TrainingData, second: TrainingData) -> TrainingData:
+    """The windows of both, `second`'s after `first`'s, its races numbered after `first`'s."""
+    offset = int(first.race_ids.max()) + 1 if len(first) else 0
+    parts = {}
+    for name in ("z", "y", "race_ids", "ov_history", "ev_history", "ov_state", "ov_future", "ev_future",
+                 "has_future"):
+        a, b = getattr(first, name), getattr(second, name)
+        if name == "race_ids":
+            b = b + offset
+        if a.shape[1:] != b.shape[1:]:
+            raise ValueError("cannot join windows with %s of shape %s and %s" % (name, a.shape[1:], b.shape[1:]))
+        parts[name] = np.concatenate([a, b])
+    return TrainingData(**parts)
+
+
 def split_indices(race_ids: np.ndarray, fractions: Sequence[float], seed: int,
                   by: str = "race") -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Random train/validation/test index arrays, pooled over all datasets (no policy labels).
