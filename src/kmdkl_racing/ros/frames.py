@@ -88,6 +88,8 @@ class SensorFrames:
         accel = rotation @ np.array(values[:3])
         gyro = rotation @ np.array(values[3:])
         accel[:2] += gyro[2] ** 2 * translation[:2]
+        if not np.all(np.isfinite(accel[:2])) or not math.isfinite(gyro[2]):  # huge values times the transform
+            raise InvalidMessage("IMU reading is out of range in frame %r" % self.base_frame)
         return ImuMeasurement(reading.stamp, float(accel[0]), float(accel[1]), float(gyro[2]))
 
     def pose(self, msg) -> PoseMeasurement:
@@ -110,5 +112,7 @@ class SensorFrames:
             x += c * offset[0] - s * offset[1]
             y += s * offset[0] + c * offset[1]
             psi += math.atan2(rotation[1, 0], rotation[0, 0])
+        if not all(math.isfinite(v) for v in (x, y, psi)):  # huge values times the transform
+            raise InvalidMessage("pose is out of range in frame %r" % self.map_frame)
         return PoseMeasurement(reading.stamp, float(x), float(y), float(wrap_angle(psi)))
 
