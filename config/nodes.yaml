@@ -95,6 +95,7 @@ race_monitor:
   time_limit: 60.0        # s of simulated racing
   startup_timeout: 600.0  # s of wall time for both MPCCs to start
   stop_on_major: true
+  until_overtakes: 0      # end the race once the EV has completed this many overtakes (0: race the laps; make demo: 1)
 track_publisher:
   frame_id: map
 lap_timer:

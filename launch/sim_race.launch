@@ -11,6 +11,7 @@
   <arg name="predictor" default="kmdkl" doc="the EV's predictor"/>
   <arg name="policy" default="aggressive" doc="the OV's driving policy: a shipped name or a policy YAML file"/>
   <arg name="laps" default="1" doc="the race ends after the EV's laps"/>
+  <arg name="until_overtakes" default="0" doc="the race ends once the EV has completed this many overtakes (0: race the laps)"/>
   <arg name="time_limit" default="90" doc="s of simulated time after which the race ends anyway"/>
   <arg name="out" default="" doc="directory for result.json and race.png (empty: only print)"/>
   <arg name="seed" default="0" doc="sensor noise seed, and the race seed of the profile's draws"/>
@@ -74,6 +75,7 @@
     <param name="ego" value="$(arg ego)"/>
     <param name="opp" value="$(arg opp)"/>
     <param name="laps" value="$(arg laps)"/>
+    <param name="until_overtakes" value="$(arg until_overtakes)"/>
     <param name="time_limit" value="$(arg time_limit)"/>
     <param name="out" value="$(arg out)"/>
     <param name="policy" value="$(arg policy)"/>

@@ -83,3 +83,23 @@ def test_the_result_counts_the_computations_that_overran_their_period(track):
     missed = monitor.result("laps", periods={"mpcc": 0.05, "prediction": 0.1})["missed_periods"]
     assert missed["ev_mpcc"]["count"] == 2 and missed["ov_mpcc"]["count"] == 0
     assert missed["prediction"]["count"] == 1 and missed["prediction"]["max_excess_ms"] == pytest.approx(20.0)
+
+
+def test_the_race_can_end_at_the_first_pass_and_keeps_what_the_ev_was_given(track):
+    monitor = RaceMonitor(track, laps=3, until_overtakes=1)
+    monitor.add_plan(EV, 10.0, 0.01)
+    monitor.add_plan(OV, 10.0, 0.01)
+    drive(monitor, track, 10.0, 13.0, 1.8, 1.2, 0.0, 2.0)
+    assert monitor.finished() is None  # the EV is still behind
+    mean, cov = np.zeros((12, 2)), np.tile(np.eye(2) * 0.01, (12, 1, 1))
+    monitor.add_prediction(13.0, 0.004, False, xy_mean=mean, xy_cov=cov, one_sigma_scale=np.full(12, 0.8))
+    monitor.add_plan(EV, 13.0, 0.01, xy=np.ones((13, 6)))
+    drive(monitor, track, 13.0, 15.0, 1.8, 1.2, 3.0 * 1.8, 2.0 + 3.0 * 1.2)  # passes at 13.33, held 1 s
+    assert monitor.finished() == "overtake" and monitor.laps_done[EV] == 0
+    log = monitor.log()
+    assert log["overtake_t"][0] == pytest.approx(13.35, abs=0.06)
+    assert log["pred_xy_mean"].shape == (1, 12, 2) and log["pred_xy_cov"].shape == (1, 12, 2, 2)
+    assert log["pred_one_sigma_scale"][0, 0] == 0.8 and log["pred_t"].tolist() == [13.0]
+    assert log["ev_plan_t"].tolist() == [13.0] and log["ev_plan_xy"][0].shape == (13, 2)
+    assert len(log["ev_t"]) == len(log["ev_state"]) and len(log["ov_t"]) == len(log["ov_state"])
+    assert RaceMonitor(track, laps=3).finished() is None  # until_overtakes 0: the laps decide

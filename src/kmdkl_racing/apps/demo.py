@@ -1,10 +1,15 @@
-"""`kmdkl-racing demo`: one simulated race through roslaunch, then its outcome.
+"""`kmdkl-racing demo`: one simulated race through roslaunch until the EV has passed the OV, then its outcome.
 
 Runs launch/sim_race.launch headless (sim_node, both cars' estimators, state exchange, the
-ego's predictor, both MPCCs, race_monitor) for one lap against an aggressive OV (or the
-policy given by name or file) with the shipped KM-DKL model, keeps roslaunch's output in
-DIR/roslaunch.log, and prints the outcome that race_monitor wrote to DIR/result.json (its
-plot is DIR/race.png).
+ego's predictor, both MPCCs, race_monitor) with the shipped KM-DKL model against an aggressive
+OV (or the policy given by name or file), in the realistic world of race seed 0 (the plant, the
+actuation, the Wi-Fi between the cars and the OV's driver drawn from the seed, as `kmdkl-racing
+race --profile realistic --seed 0` draws them): the aggressive OV blocks, and in the ideal world
+(`--profile ideal`) it drives its own plan so exactly that the EV rarely gets past it. The race
+ends once the EV has passed (`--until-overtakes`, the pass held for 1 s) or after `--laps` laps.
+Keeps roslaunch's output in DIR/roslaunch.log, prints the outcome that race_monitor wrote to
+DIR/result.json and whether and when the EV passed; DIR/race.png is the whole race and, beside
+it, the moment of the pass with the OV's predicted 1- and 2-sigma ellipses and the EV's plan.
 """
 import os
 import shutil
@@ -18,6 +23,8 @@ from ..control.policies import absolute_policy, load_policy, shipped_policies
 from ..errors import InputError
 from ..paths import config_path
 from ..ros.params import node_settings
+from ..session.plot import MOMENT_LEAD
+from ..session.profiles import load_profile
 from ..session.result import RaceResult
 
 
@@ -26,7 +33,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--predictor", default="kmdkl", help="the EV's predictor (default: kmdkl)")
     parser.add_argument("--policy", default="aggressive", help="the OV's policy: %s or a policy YAML file "
                         "(default: aggressive)" % ", ".join(shipped_policies()))
-    parser.add_argument("--laps", type=int, default=1, help="EV laps (default: 1)")
+    parser.add_argument("--laps", type=int, default=3, help="EV laps at most (default: 3, the protocol's race)")
+    parser.add_argument("--until-overtakes", type=int, default=1,
+                        help="end the race once the EV has passed this many times (default: 1; 0: race every lap)")
+    parser.add_argument("--profile", default="realistic", help="simulation profile of config/sim.yaml (default: "
+                        "realistic, the world of race seed --seed)")
+    parser.add_argument("--seed", type=int, default=0, help="the race seed the realistic world is drawn from "
+                        "(default: 0)")
     parser.add_argument("--real-time-factor", type=float, default=1.0,
                         help="simulated seconds per wall second (default 1.0, real time, as on the cars; 0.5 gives "
                         "a loaded machine room)")
@@ -55,6 +68,19 @@ def outcome_lines(result: RaceResult) -> list:
     ] + result.loop_lines() + real_time_lines(result) + missed_periods_lines(result)
 
 
+def pass_lines(result: RaceResult, picture) -> list:
+    """Whether and when the EV passed the OV, and where the picture of the moment is."""
+    if not result.overtakes:
+        return ["no pass: the EV stayed behind the %s OV for %d lap(s) (%s); race.png: %s" % (
+            result.policy, result.laps_completed, result.end_reason, picture)]
+    first = result.overtake_times[0]
+    return ["the EV passed the %s OV %d time(s), first at t = %.1f s of racing (held for 1 s), with %d minor and "
+            "%d major collision(s)" % (result.policy, result.overtakes, first, result.collisions_minor,
+                                      result.collisions_major),
+            "race.png: the whole race, and the moment %.1f s before the pass with the predicted 1/2-sigma ellipses "
+            "and the EV's plan: %s" % (MOMENT_LEAD, picture)]
+
+
 def scheduling_line(normal_priority: bool) -> str:
     """The real-time priorities config/nodes.yaml gives the car's nodes, and whether this machine grants them."""
     if normal_priority:
@@ -70,7 +96,7 @@ def scheduling_line(normal_priority: bool) -> str:
     if refused is None:
         return "scheduling: SCHED_FIFO %s; the simulator and the tools at normal priority" % listed
     return ("scheduling: SCHED_FIFO (%s) refused here (%s): the nodes run at normal priority and may miss "
-            "periods (README: real-time scheduling)" % (listed, refused))
+            "periods (docs/design/realtime.md: real-time scheduling)" % (listed, refused))
 
 
 def real_time_lines(result: RaceResult) -> list:
@@ -93,15 +119,18 @@ def missed_periods_lines(result: RaceResult) -> list:
 def run(args) -> int:
     if shutil.which("roslaunch") is None or "ROS_PACKAGE_PATH" not in os.environ:
         raise InputError("roslaunch is not available: run `make demo`, or `source env.sh` first")
-    if args.laps < 1 or args.real_time_factor <= 0:
-        raise InputError("--laps and --real-time-factor must be positive")
+    if args.laps < 1 or args.real_time_factor <= 0 or args.until_overtakes < 0:
+        raise InputError("--laps and --real-time-factor must be positive, --until-overtakes at least 0")
+    load_profile(args.profile, config_path("sim.yaml"))  # an unknown profile is refused here
     load_policy(args.policy)
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if (out / "result.json").exists():
         (out / "result.json").unlink()
     command = ["roslaunch", "kmdkl_racing", "sim_race.launch", "predictor:=%s" % args.predictor,
-               "policy:=%s" % absolute_policy(args.policy), "laps:=%d" % args.laps, "out:=%s" % out,
+               "policy:=%s" % absolute_policy(args.policy), "laps:=%d" % args.laps,
+               "until_overtakes:=%d" % args.until_overtakes, "profile:=%s" % args.profile, "seed:=%d" % args.seed,
+               "out:=%s" % out,
                "real_time_factor:=%g" % args.real_time_factor, "realtime:=%s" % str(not args.normal_priority).lower(),
                # the control period lasts 1 / real_time_factor as long in wall time: so may a solve
                "max_wall_time:=%g" % (MPCCConfig.from_yaml(config_path("mpcc_ego.yaml")).solver.max_wall_time
@@ -120,6 +149,8 @@ def run(args) -> int:
         print("\n".join(tail))
         raise InputError("the race did not finish (roslaunch %s); see %s" % (
             "timed out" if code is None else "exited with %s" % code, out / "roslaunch.log"))
-    print("\n".join(outcome_lines(RaceResult.load(out / "result.json"))))
-    print("wall time %.0f s; plot: %s" % (time.perf_counter() - started, out / "race.png"))
+    result = RaceResult.load(out / "result.json")
+    print("\n".join(outcome_lines(result)))
+    print("\n".join(pass_lines(result, out / "race.png")))
+    print("wall time %.0f s (release %s)" % (time.perf_counter() - started, result.package_version or "?"))
     return 0

@@ -88,6 +88,7 @@ class RaceMonitorSettings:
     time_limit: float       # s of simulated racing
     startup_timeout: float  # s of wall time for both MPCCs to start
     stop_on_major: bool
+    until_overtakes: int    # end the race once the EV has completed this many overtakes (0: race the laps)
 
 
 @dataclass

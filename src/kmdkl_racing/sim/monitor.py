@@ -6,7 +6,9 @@ episodes and the nodes' plans and predictions, and asks it when the race is over
 (and its clock) starts when both cars' MPCCs have published a plan: nodes that are still
 loading solvers or models do not eat into the race. The
 result has the keys of the headless race's result.json, and `log()` the arrays
-`session.plot.plot_race` draws.
+`session.plot.plot_race` draws: both paths, the collisions and overtakes, and the EV's plans and the
+predictions it was given (for the picture of the moment it passed). With `until_overtakes` the race
+ends ("overtake") once the EV has completed that many overtakes (`make demo`: the first pass).
 """
 from typing import Dict, List, Optional, Sequence
 
@@ -23,9 +25,10 @@ class RaceMonitor:
     """Accumulates one race's observations; `finished()` says when and why it ended."""
 
     def __init__(self, track: Track, laps: int, overtake_hold: float = 1.0, stop_on_major: bool = True,
-                 labels: Optional[dict] = None):
+                 labels: Optional[dict] = None, until_overtakes: int = 0):
         self.track = track
         self.laps = int(laps)
+        self.until_overtakes = int(until_overtakes)
         self.stop_on_major = stop_on_major
         self.labels = dict(labels or {})
         self.overtakes = OvertakeDetector(overtake_hold)
@@ -42,6 +45,10 @@ class RaceMonitor:
         self.prediction_times: List[float] = []
         self.prediction_stamps: List[float] = []
         self.prediction_fallbacks = 0
+        # what the EV was given and planned: (stamp, xy mean (N, 2), xy covariance (N, 2, 2), 1-sigma scale (N,))
+        # per prediction, (stamp, planned xy (N + 1, 2)) per EV plan
+        self.predicted: List[tuple] = []
+        self.ev_plans: List[tuple] = []
         self.start: Optional[float] = None
         self.now: Optional[float] = None
 
@@ -77,21 +84,30 @@ class RaceMonitor:
         self.collisions[int(episode_id)] = {"time": float(stamp), "cars": list(cars), "severity": severity,
                                             "reasons": list(reasons), "x": float(x), "y": float(y)}
 
-    def add_plan(self, car: str, stamp: float, solve_time: float) -> None:
-        """One MPCC solve of `car` (its published plan)."""
+    def add_plan(self, car: str, stamp: float, solve_time: float, xy: Optional[np.ndarray] = None) -> None:
+        """One MPCC solve of `car` (its published plan; the EV's planned positions `xy` kept for the plot)."""
         if car in self.plan_times:
             self.plan_times[car].append(float(solve_time))
             self.plan_stamps[car].append(float(stamp))
+            if car == EV and xy is not None:
+                self.ev_plans.append((float(stamp), np.asarray(xy, dtype=float)[:, :2]))
 
     def add_command(self, car: str, fallback: bool) -> None:
         """One command of `car` during the race; fallbacks (solver failure or safe stop) are counted."""
         if car in self.plan_fallbacks and self.racing:
             self.plan_fallbacks[car] += bool(fallback)
 
-    def add_prediction(self, stamp: float, computation_time: float, fallback: bool) -> None:
+    def add_prediction(self, stamp: float, computation_time: float, fallback: bool, xy_mean=None, xy_cov=None,
+                       one_sigma_scale=None) -> None:
+        """One prediction of the OV; with its mean and covariance of (x, y) per step (and the 1-sigma
+        scale of a calibrated one) kept for the plot."""
         self.prediction_times.append(float(computation_time))
         self.prediction_stamps.append(float(stamp))
         self.prediction_fallbacks += bool(fallback)
+        if xy_mean is not None and xy_cov is not None:
+            mean = np.asarray(xy_mean, dtype=float)
+            scale = np.ones(len(mean)) if one_sigma_scale is None else np.asarray(one_sigma_scale, dtype=float)
+            self.predicted.append((float(stamp), mean, np.asarray(xy_cov, dtype=float), scale))
 
     @property
     def duration(self) -> float:
@@ -101,11 +117,14 @@ class RaceMonitor:
         return sum(1 for c in self.collisions.values() if c["severity"] == severity)
 
     def finished(self) -> Optional[str]:
-        """"laps" once the EV completed its laps, "major_collision" at a major one, else None."""
+        """"laps" once the EV completed its laps, "major_collision" at a major one, "overtake" once it
+        completed `until_overtakes` overtakes (when asked to), else None."""
         if self.laps_done[EV] >= self.laps:
             return "laps"
         if self.stop_on_major and self.count("major"):
             return "major_collision"
+        if self.until_overtakes > 0 and len(self.overtakes.overtakes) >= self.until_overtakes:
+            return "overtake"
         return None
 
     @staticmethod
@@ -149,4 +168,17 @@ class RaceMonitor:
         return {"ev_state": ev, "ov_state": np.array(self.states[OV]).reshape(-1, 6),
                 "collision_xy": np.array([[c["x"], c["y"]] for c in collisions]).reshape(-1, 2),
                 "collision_major": np.array([c["severity"] == "major" for c in collisions], dtype=bool),
-                "overtake_xy": np.array(overtake_xy).reshape(-1, 2)}
+                "overtake_xy": np.array(overtake_xy).reshape(-1, 2),
+                "overtake_t": np.array(self.overtakes.overtakes, dtype=float),
+                "ev_t": np.array(self.stamps[EV], dtype=float), "ov_t": np.array(self.stamps[OV], dtype=float),
+                "pred_t": np.array([p[0] for p in self.predicted], dtype=float),
+                "pred_xy_mean": _stacked([p[1] for p in self.predicted], (0, 2)),
+                "pred_xy_cov": _stacked([p[2] for p in self.predicted], (0, 2, 2)),
+                "pred_one_sigma_scale": _stacked([p[3] for p in self.predicted], (0,)),
+                "ev_plan_t": np.array([p[0] for p in self.ev_plans], dtype=float),
+                "ev_plan_xy": [p[1] for p in self.ev_plans]}
+
+
+def _stacked(arrays: List[np.ndarray], empty_shape: tuple) -> np.ndarray:
+    """The arrays stacked (predictions of one horizon), or an empty array of the stack's rank."""
+    return np.stack(arrays) if arrays else np.zeros((0,) + empty_shape)
