@@ -23,21 +23,41 @@ from .input_guard import OK, Drop, InputGuard, describe, input_rules
 from .params import namespace_car_id
 
 
+START_WAIT = 5.0  # s a starting node waits for the master before it gives up (then roslaunch respawns it)
+
+
 def run_node(name: str, make, label: str = None) -> None:
     """init_node(`name`), build the node with `make()` (an InputError: logfatal with the reason, exit
     1), then hand it the main thread: its `run()` where it has one (a node pacing itself), else spin."""
     label = label or name
+    uri = rosgraph.get_master_uri()
+    # without a master rospy.init_node retries for two minutes and then fails: a node respawned after the
+    # master died says so at once and exits (roslaunch respawns it again; docs/network-safety.md)
+    deadline = time.monotonic() + START_WAIT
+    while master_pid(uri, "/" + name) is None:
+        if time.monotonic() >= deadline:
+            sys.stderr.write("%s: cannot reach the ROS master at %s; not starting. Restart the master, then the "
+                             "launch files (docs/network-safety.md)\n" % (label, uri))
+            raise SystemExit(1)
+        time.sleep(0.5)
     try:
         rospy.init_node(name)
-    except rospy.ROSInitException as error:  # no master (it died; roslaunch respawned this node): say so, exit
+    except rospy.ROSInitException as error:  # the master died meanwhile
         sys.stderr.write("%s: cannot reach the ROS master at %s (%s); not starting. Restart the master, then the "
-                         "launch files (docs/network-safety.md)\n" % (label, rosgraph.get_master_uri(), error))
+                         "launch files (docs/network-safety.md)\n" % (label, uri, error))
         raise SystemExit(1)
+    pin_diagnostic_period()
     watch_master(label)
     try:
         node = make()
     except InputError as error:
         rospy.logfatal("%s: %s; not starting", label, error)
+        raise SystemExit(1)
+    except OSError as error:  # the master died while the node was reading its parameters
+        if master_pid(rosgraph.get_master_uri(), rospy.get_caller_id()) is not None:
+            raise
+        rospy.logfatal("%s: lost the ROS master at %s while starting (%s); not starting. Restart the master, then "
+                       "the launch files (docs/network-safety.md)", label, rosgraph.get_master_uri(), error)
         raise SystemExit(1)
     run = getattr(node, "run", None)
     if callable(run):
@@ -76,6 +96,15 @@ def request_priority(label: str, priority: int) -> str:
 
 
 # --- the master -----------------------------------------------------------------------------------
+
+def pin_diagnostic_period(default: float = 1.0) -> None:
+    """diagnostic_updater reads ~diagnostic_period four times a second with rospy.get_param_cached, which
+    caches a parameter that is set but asks the master again and again for one that is not: with the
+    master gone, every update would raise (and a node whose loop calls it would die). Set it, to
+    diagnostic_updater's default, where nothing set it; call after init_node, while the master answers."""
+    if not rospy.has_param("~diagnostic_period"):
+        rospy.set_param("~diagnostic_period", default)
+
 
 _WATCH: Optional[master_watch.MasterWatch] = None
 
