@@ -26,7 +26,8 @@ COMMANDS = {
     "gate": ("kmdkl_racing.apps.gate", "replay a candidate and a baseline model on held-out logs: pass or fail"),
     "generate": ("kmdkl_racing.apps.generate", "generate a training dataset from simulated races"),
     "results-section": ("kmdkl_racing.apps.results_section",
-                        "write (or --check) the README's results section from an evaluate results.json"),
+                        "write (or --check) the documentation's results page and the README's headline from an "
+                        "evaluate results.json"),
     "make-models": ("kmdkl_racing.apps.models", "regenerate the default datasets and retrain every shipped model"),
     "model-info": ("kmdkl_racing.apps.model_info", "print a model's card (data, parent, package, settings, metrics)"),
     "train": ("kmdkl_racing.apps.train", "train a predictor model (kmdkl, dkl, gpr, dnn) on datasets"),

@@ -1,9 +1,10 @@
-"""The README's results section is generated from a results.json (`kmdkl-racing results-section`).
+"""The results page (docs/experiment/results.md) and the README's headline are generated from a
+results.json (`kmdkl-racing results-section`).
 
 data/quick_results.json is a trimmed `kmdkl-racing evaluate --quick` results file (races reduced to
 their keys, the open-loop groups to `trained`): the generator must put exactly its numbers into
-the section. When the repository holds the cited full run (results/results.json), the README's
-section must be the one generated from it."""
+the section. When the repository holds the cited full run (results/results.json), the page's
+section and the README's headline must be the ones generated from it."""
 import json
 from pathlib import Path
 
@@ -127,21 +128,45 @@ def test_a_new_results_file_shows_raw_and_holm_adjusted_p(results):
         assert ", p %s" % tables.p_value(row["p_holm"]) in matrix
 
 
-def test_the_command_writes_and_checks_the_readme(tmp_path, capsys):
+def test_the_headline_is_rows_of_the_pages_tables(results):
+    text = results_section.headline(results, "results/results.json")
+    names = [tables.display(n) for n in tables.labels(results)]
+    assert text.splitlines()[2] == "| | %s |" % " | ".join(names)
+    section = results_section.section(results, "results/results.json")
+    for title, shown in (("Overtaking rate", "Overtaking rate"), ("Major collision rate", "Major collision rate"),
+                         ("Lateral MSE at step 12 (m²)", "Open-loop lateral MSE at step 12 (m²)")):
+        assert _row(text, shown) == [cell for name, cell in zip(_row(section, "")[: len(_row(section, title))],
+                                                               _row(section, title)) if name in names]
+    assert "%d races" % len(results["races"]) in text and "results/results.json" in text
+
+
+def test_the_command_writes_and_checks_the_page_and_the_readme(tmp_path, capsys):
+    page = tmp_path / "results.md"
+    page.write_text("# x\n\nbefore\n%s\nold numbers\n%s\nafter\n" % (results_section.BEGIN, results_section.END))
     readme = tmp_path / "README.md"
-    readme.write_text("# x\n\nbefore\n%s\nold numbers\n%s\nafter\n" % (results_section.BEGIN, results_section.END))
-    arguments = ["results-section", "--results", str(EXAMPLE), "--readme", str(readme)]
+    readme.write_text("# r\n%s\nold headline\n%s\nend\n" % (results_section.HEADLINE_BEGIN, results_section.HEADLINE_END))
+    arguments = ["results-section", "--results", str(EXAMPLE), "--page", str(page), "--readme", str(readme)]
     assert main(arguments + ["--check"]) == 1
     assert main(arguments) == 0
-    text = readme.read_text()
+    text = page.read_text()
     assert "old numbers" not in text and text.startswith("# x\n\nbefore\n") and text.endswith("after\n")
+    assert "old headline" not in readme.read_text() and readme.read_text().endswith("end\n")
     assert main(arguments + ["--check"]) == 0
-    assert results_section.current_section(text) == results_section.section(
-        json.loads(EXAMPLE.read_text()), str(EXAMPLE))
+    source = "test/apps/data/quick_results.json"  # named relative to the package root
+    assert results_section.current_section(text) == results_section.section(json.loads(EXAMPLE.read_text()), source)
+    assert results_section.current_section(readme.read_text(), results_section.HEADLINE_BEGIN,
+                                           results_section.HEADLINE_END) == results_section.headline(
+        json.loads(EXAMPLE.read_text()), source)
+    readme.write_text(readme.read_text().replace("| Overtaking rate |", "| Overtaking rate | 1.00 |"))
+    assert main(arguments + ["--check"]) == 1  # a hand-edited headline is stale
+    plain_readme = tmp_path / "PLAIN.md"  # a README without the headline markers is left alone
+    plain_readme.write_text("# plain\n")
+    assert main(["results-section", "--results", str(EXAMPLE), "--page", str(page), "--readme", str(plain_readme)]) == 0
+    assert plain_readme.read_text() == "# plain\n"
     no_markers = tmp_path / "plain.md"
     no_markers.write_text("# nothing\n")
     with pytest.raises(SystemExit):
-        main(["results-section", "--results", str(EXAMPLE), "--readme", str(no_markers)])
+        main(["results-section", "--results", str(EXAMPLE), "--page", str(no_markers), "--readme", str(plain_readme)])
     assert "markers" in capsys.readouterr().err
     with pytest.raises(InputError, match="not a results.json"):
         bad = tmp_path / "bad.json"
@@ -149,13 +174,14 @@ def test_the_command_writes_and_checks_the_readme(tmp_path, capsys):
         results_section.load_results(bad)
 
 
-def test_the_readme_section_is_generated_from_the_committed_results():
+def test_the_results_page_is_generated_from_the_committed_results():
     committed = package_root() / "results" / "results.json"
     if not committed.is_file():
-        pytest.skip("no committed full run yet (results/results.json): the README's section is written from it")
-    readme = (package_root() / "README.md").read_text()
+        pytest.skip("no committed full run yet (results/results.json): the results page is written from it")
+    page = (package_root() / results_section.PAGE).read_text()
     ideal = package_root() / "results" / "ideal" / "results.json"
-    expected = results_section.section(results_section.load_results(committed), "results/results.json",
+    results = results_section.load_results(committed)
+    expected = results_section.section(results, "results/results.json",
                                        results_section.load_results(ideal) if ideal.is_file() else None,
                                        "results/ideal/results.json" if ideal.is_file() else None)
-    assert results_section.current_section(readme) == expected
+    assert results_section.current_section(page) == expected
