@@ -29,6 +29,18 @@ unseen:                   # the unseen-policy study (Fig. 7): NLL and coverage, 
   predictors: [dkl, kmdkl, gpr, dnn]   # entries as in `predictors` (a label of one of them reuses it)
   races: 30
   laps: 3
+suite:                    # the unseen-opponent suite: opponents no model was trained on, in closed loop. Held
+                          # out: no model, scale or threshold is fitted on these races (the tuning set of the
+                          # unseen-opponents work is the `cooperative` dataset of config/datasets.yaml); races: 0 leaves it out
+  opponents:              # a policy, or {policy, switch: [POLICY@SECONDS, ...], label}: the OV changes policy mid-race
+    - cooperative         # yields (the unseen policy)
+    - fast                # the blocker, faster than every trained driver
+    - late_blocker        # blocks later and harder than every trained driver
+    - {policy: aggressive, switch: [cooperative@15], label: aggressive_to_cooperative}
+  predictors: [kmdkl, dkl]   # entries as in `predictors` (a label of one of them reuses it)
+  races: 30               # per opponent and predictor
+  laps: 3
+  seed: 7000              # grids seed + i (away from Table I's, the held-out logs' and the datasets' seeds)
 open_loop:                # every predictor replayed on the same recorded races (the accuracy table)
   reference: nmpc         # the EV of the common logs (a label of `predictors`): follows close and overtakes
   table_races: true       # the reference's Table I races are common logs

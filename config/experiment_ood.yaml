@@ -21,6 +21,12 @@ unseen:
   predictors: [kmdkl, kmdkl-ood-k3, kmdkl-ood-slow]
   races: 30
   laps: 3
+suite:                    # not run here (races: 0; the key is required)
+  opponents: [cooperative]
+  predictors: [kmdkl]
+  races: 0
+  laps: 3
+  seed: 7000
 open_loop:                # not the point here: one held-out log (the key is required)
   reference: kmdkl
   table_races: false

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
+from kmdkl_racing.control.policies import policy_name
 from kmdkl_racing.errors import InputError
 from kmdkl_racing.apps import experiment
 from kmdkl_racing.apps.experiment import ExperimentConfig, PredictorEntry, RaceJob, race_jobs
@@ -100,8 +101,17 @@ def test_the_default_protocol(track):
     assert all(j.profile == "realistic" for j in jobs)
     common = experiment.common_log_jobs(config, jobs)
     assert len(common) == len(held_out) + 2 * config.races_per_policy
+    suite = [j for j in jobs if j.study == "suite"]
+    opponents = [o.label for o in config.suite.opponents]
+    assert len(opponents) >= 4 and len(suite) == 2 * len(opponents) * config.suite.races
+    assert {j.opponent_name for j in suite} == set(opponents) and {j.label for j in suite} == {"kmdkl", "dkl"}
+    switching = [j for j in suite if j.switches]
+    assert switching and all(j.race_config().switches[0].policy == "cooperative" for j in switching[:1])
+    trained = {policy_name(p) for p in config.policies}
+    assert not trained & {j.opponent_name for j in suite if not j.switches}  # held out: none is a trained policy
+    assert not {j.seed for j in suite} & {j.seed for j in jobs if j.study != "suite"}
     quick = ExperimentConfig.from_yaml(quick=True)
-    assert quick.mode == "quick" and quick.laps == 1 and len(race_jobs(quick)) == 6 * 2 + 4 + 3
+    assert quick.mode == "quick" and quick.laps == 1 and len(race_jobs(quick)) == 6 * 2 + 4 + 3 + 2 * len(opponents)
     ideal = ExperimentConfig.from_yaml(quick=True, profile="ideal", races=2)
     assert ideal.profile == "ideal" and ideal.races_per_policy == 2 and ideal.unseen.races == 2
     assert race_jobs(ideal)[0].race_config().simulation.ideal
@@ -287,6 +297,10 @@ def test_a_job_writes_its_race_only_when_complete(tmp_path):
 
 
 @pytest.mark.slow
+def statistics_families(results: dict) -> dict:
+    return results["statistics"]["families"]
+
+
 def test_quick_evaluation_produces_a_complete_report(tmp_path):
     from kmdkl_racing.cli import main
 
@@ -301,7 +315,16 @@ def test_quick_evaluation_produces_a_complete_report(tmp_path):
     assert results["profile"] == "realistic" and results["protocol_version"] == experiment.PROTOCOL_VERSION
     assert set(results["table"]) == {"nmpc", "cav", "dnn", "gpr", "dkl", "kmdkl"}
     assert set(results["unseen"]) == {"dkl", "kmdkl", "gpr", "dnn"}
-    assert len(results["races"]) == 19
+    assert len(results["races"]) == 19 + 8
+    # the suite: every opponent of both entries, a switching one with its switch, its own Holm family
+    assert "## Unseen-opponent suite" in report and "| late_blocker: 1σ / 2σ coverage in the band" in report
+    assert set(results["suite"]) == {"kmdkl", "dkl"}
+    assert set(results["suite"]["kmdkl"]) == {"cooperative", "fast", "late_blocker", "aggressive_to_cooperative"}
+    switched = results["suite"]["kmdkl"]["aggressive_to_cooperative"]
+    assert "switches" not in switched  # a 3 s race ends before the switch at 15 s
+    assert set(results["comparisons"]["suite"]) == {"dkl"}
+    assert set(results["comparisons"]["suite"]["dkl"]) == {"nll_band", "coverage_2sigma_band"}
+    assert "suite" in statistics_families(results)  # its own Holm family (sized by the finite p-values)
     for group in results["open_loop"]["groups"].values():  # identical windows for every predictor
         for window in ("band", "all"):
             counts = {row["windows"] for row in group[window]["predictors"].values()}

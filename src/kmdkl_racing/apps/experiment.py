@@ -53,7 +53,7 @@ PROTOCOL_FILE = "protocol.json"
 #: written into protocol.json beside the identity when a run starts, never compared: the release and
 #: the commit that started it (a run resumed by later code keeps them; results made before 0.3.0 lack them)
 RECORDED_ONLY = ("package_version", "commit")
-TABLE, UNSEEN, OPEN_LOOP = "table", "unseen", "open_loop"
+TABLE, UNSEEN, OPEN_LOOP, SUITE = "table", "unseen", "open_loop", "suite"
 LABEL_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -140,6 +140,56 @@ class UnseenStudy:
 
 
 @dataclass(frozen=True)
+class SuiteOpponent:
+    """One opponent of the unseen-opponent suite: a policy (a shipped name or a policy file), the
+    policy switches it makes during the race (`POLICY@SECONDS`, `session.config.PolicySwitch`) and
+    its label (default: the policy's name, then `_to_<policy>` per switch; it names directories)."""
+
+    policy: str
+    switch: Tuple[str, ...] = ()
+    label: Optional[str] = None
+
+    @classmethod
+    def parse(cls, value, where: str) -> "SuiteOpponent":
+        if isinstance(value, str):
+            value = {"policy": value}
+        opponent = dataclass_from_dict(cls, value, where)
+        if opponent.label is None:
+            label = "_to_".join([policy_name(opponent.policy)] + [policy_name(s.policy) for s in opponent.switches()])
+            opponent = replace(opponent, label=label)
+        if not LABEL_PATTERN.match(opponent.label):
+            raise InputError("%s: label %r must be letters, digits and _ . + - (it names directories)"
+                             % (where, opponent.label))
+        try:
+            load_policy(opponent.policy)
+            for switch in opponent.switches():
+                switch.check()
+        except InputError as error:
+            raise InputError("%s: %s" % (where, error)) from None
+        return opponent
+
+    def switches(self):
+        from ..session.config import PolicySwitch
+
+        return tuple(PolicySwitch.parse(text) for text in self.switch)
+
+    def to_dict(self) -> dict:
+        return {"policy": self.policy, "switch": list(self.switch), "label": self.label}
+
+
+@dataclass(frozen=True)
+class SuiteStudy:
+    """config/experiment.yaml `suite`: the unseen-opponent suite. Held out: no model, scale or
+    threshold is fitted on its races (`races: 0` leaves it out)."""
+
+    opponents: Tuple[Any, ...]
+    predictors: Tuple[Any, ...]
+    races: int
+    laps: int
+    seed: int
+
+
+@dataclass(frozen=True)
 class OpenLoopStudy:
     """config/experiment.yaml `open_loop`: the common logs every entry is replayed on."""
 
@@ -184,6 +234,7 @@ class ExperimentSettings:
     seed: int
     scoring: Scoring
     unseen: UnseenStudy
+    suite: SuiteStudy
     open_loop: OpenLoopStudy
     statistics: StatisticsSettings
     snapshots: int
@@ -220,18 +271,24 @@ class ExperimentConfig(ExperimentSettings):
                                                                          "%s: unseen: predictors" % where, table))
         values["open_loop"] = replace(settings.open_loop, variants=_entries(settings.open_loop.variants,
                                                                              "%s: open_loop: variants" % where, {}))
+        values["suite"] = replace(
+            settings.suite, predictors=_entries(settings.suite.predictors, "%s: suite: predictors" % where, table),
+            opponents=tuple(SuiteOpponent.parse(value, "%s: suite: opponents[%d]" % (where, i))
+                            for i, value in enumerate(settings.suite.opponents)))
         config = cls(**values)
         if quick:
             q = config.quick
             config = replace(config, mode="quick", races_per_policy=q.races_per_policy, laps=q.laps,
                              unseen=replace(config.unseen, races=q.unseen_races, laps=q.laps),
+                             suite=replace(config.suite, races=min(config.suite.races, q.unseen_races), laps=q.laps),
                              open_loop=replace(config.open_loop, races=q.open_loop_races, laps=q.laps))
         if profile is not None:
             config = replace(config, profile=profile)
         if races is not None:
             if races < 1:
                 raise InputError("--races must be at least 1, got %d" % races)
-            config = replace(config, races_per_policy=races, unseen=replace(config.unseen, races=races))
+            config = replace(config, races_per_policy=races, unseen=replace(config.unseen, races=races),
+                             suite=replace(config.suite, races=races if config.suite.races else 0))
         config.validate(where)
         return config
 
@@ -241,13 +298,14 @@ class ExperimentConfig(ExperimentSettings):
 
         RaceConfig.from_yaml(self.sim_config, profile=self.profile)  # an unknown profile is refused here
         for study, entries in ((TABLE, self.predictors), (UNSEEN, self.unseen.predictors),
-                               ("open-loop", self.open_loop_entries)):
+                               (SUITE, self.suite.predictors), ("open-loop", self.open_loop_entries)):
             labels = [entry.label for entry in entries]
             if len(set(labels)) != len(labels):
                 raise InputError("%s: the %s predictors have the same label twice: %s" % (source, study, labels))
         for policy in self.policies + (self.unseen.policy,) + self.open_loop.policies:
             load_policy(policy)
-        for what, policies in (("policies", self.policies), ("open_loop: policies", self.open_loop.policies)):
+        for what, policies in (("policies", self.policies), ("open_loop: policies", self.open_loop.policies),
+                               ("suite: opponents", tuple(o.label for o in self.suite.opponents))):
             names = [policy_name(policy) for policy in policies]
             if len(set(names)) != len(names):
                 raise InputError("%s: %s %s have the same name twice (races are stored by it)"
@@ -260,7 +318,7 @@ class ExperimentConfig(ExperimentSettings):
             raise InputError("%s: statistics: compare %r is not a label of `predictors` (%s)"
                              % (source, self.statistics.compare, labels))
         if self.races_per_policy < 1 or self.laps < 1 or self.unseen.races < 0 or self.unseen.laps < 1 \
-                or self.open_loop.races < 0 or self.open_loop.laps < 1:
+                or self.open_loop.races < 0 or self.open_loop.laps < 1 or self.suite.races < 0 or self.suite.laps < 1:
             raise InputError("%s: race counts and laps must be positive" % source)
         low, high = self.scoring.proximity
         if low > high:
@@ -279,7 +337,7 @@ class ExperimentConfig(ExperimentSettings):
         return self.predictors + self.open_loop.variants
 
     def entry(self, label: str) -> PredictorEntry:
-        for entry in self.predictors + self.unseen.predictors:
+        for entry in self.predictors + self.unseen.predictors + self.suite.predictors:
             if entry.label == label:
                 return entry
         raise KeyError(label)
@@ -309,6 +367,8 @@ class RaceJob:
     profile: str = "realistic"
     sim_config: Optional[str] = None
     max_duration: Optional[float] = None
+    switches: Tuple[str, ...] = ()        # the OV's policy switches, POLICY@SECONDS
+    opponent: Optional[str] = None        # the OV's label in directories (default: the policy's name)
 
     @property
     def label(self) -> str:
@@ -319,7 +379,12 @@ class RaceJob:
         return self.entry.name
 
     def directory(self, out) -> Path:
-        return Path(out) / "races" / self.study / self.label / ("%s_%02d" % (policy_name(self.policy), self.index))
+        return Path(out) / "races" / self.study / self.label / ("%s_%02d" % (self.opponent_name, self.index))
+
+    @property
+    def opponent_name(self) -> str:
+        """The OV as tables and directories name it: its label in the suite, else its policy's name."""
+        return self.opponent or policy_name(self.policy)
 
     def race_config(self):
         from ..session.config import RaceConfig
@@ -330,6 +395,10 @@ class RaceJob:
             overrides["ood_reaction"] = self.entry.reaction()
         if self.max_duration is not None:
             overrides["max_duration"] = self.max_duration
+        if self.switches:
+            from ..session.config import PolicySwitch
+
+            overrides["switches"] = tuple(PolicySwitch.parse(text) for text in self.switches)
         return RaceConfig.from_yaml(self.sim_config, **overrides)
 
 
@@ -342,6 +411,10 @@ def race_jobs(config: ExperimentConfig) -> List[RaceJob]:
     unseen = config.unseen
     jobs += [RaceJob(UNSEEN, entry, unseen.policy, i, config.seed + i, unseen.laps, **common)
              for entry in unseen.predictors for i in range(unseen.races)]
+    suite = config.suite
+    jobs += [RaceJob(SUITE, entry, opponent.policy, i, suite.seed + i, suite.laps, switches=tuple(opponent.switch),
+                     opponent=opponent.label, **common)
+             for entry in suite.predictors for opponent in suite.opponents for i in range(suite.races)]
     held_out = config.open_loop
     jobs += [RaceJob(OPEN_LOOP, config.reference, policy, i, held_out.seed + i, held_out.laps, **common)
              for policy in held_out.policies for i in range(held_out.races)]
@@ -381,8 +454,9 @@ def _file_digest(path) -> str:
 def protocol_identity(config: ExperimentConfig) -> dict:
     """Everything that defines the races of a results directory (not how many there are, nor how
     they are scored): races of two directories with the same identity are interchangeable."""
-    entries = {entry.label: entry for entry in config.predictors + config.unseen.predictors + config.open_loop.variants}
-    return {
+    entries = {entry.label: entry for entry in config.predictors + config.unseen.predictors + config.open_loop.variants
+               + (config.suite.predictors if config.suite.races else ())}
+    identity = {
         "protocol_version": PROTOCOL_VERSION,
         "profile": config.profile,
         "sim_config": _file_digest(config.sim_config or config_path("sim.yaml")),
@@ -398,6 +472,15 @@ def protocol_identity(config: ExperimentConfig) -> dict:
                       "laps": config.open_loop.laps, "seed": config.open_loop.seed},
         "max_duration": config.max_duration,
     }
+    if config.suite.races:  # (only then: the identity of runs made before the suite is unchanged)
+        suite = config.suite
+        identity["suite"] = {"predictors": [entry.to_dict() for entry in suite.predictors],
+                             "opponents": [opponent.to_dict() for opponent in suite.opponents],
+                             "policies": {policy_name(p): _file_digest(_policy_path(p)) for p in sorted(
+                                 {o.policy for o in suite.opponents} | {s.policy for o in suite.opponents
+                                                                        for s in o.switches()})},
+                             "laps": suite.laps, "seed": suite.seed}
+    return identity
 
 
 def _policy_path(policy: str) -> Path:
@@ -503,6 +586,8 @@ def config_summary(config: ExperimentConfig) -> dict:
     values = asdict(config)
     values["predictors"] = [entry.to_dict() for entry in config.predictors]
     values["unseen"]["predictors"] = [entry.to_dict() for entry in config.unseen.predictors]
+    values["suite"]["predictors"] = [entry.to_dict() for entry in config.suite.predictors]
+    values["suite"]["opponents"] = [opponent.to_dict() for opponent in config.suite.opponents]
     values["open_loop"]["variants"] = [entry.to_dict() for entry in config.open_loop.variants]
     for key in ("quick", "scheduler", "workers"):  # how the races ran, not what they are
         values.pop(key, None)

@@ -262,6 +262,14 @@ def report_markdown(results: dict, figures: Dict[str, Optional[Path]]) -> str:
                  " to block).", "", tables.unseen_markdown(results), ""]
         if figures.get("nll"):
             text += ["![NLL histograms](nll_unseen.png)", ""]
+    suite = tables.suite_markdown(results)
+    if suite:
+        text += ["## Unseen-opponent suite", "",
+                 "Closed-loop races against opponents no model was trained on (config/experiment.yaml `suite`;"
+                 " held out: nothing is fitted on them): step-12 coverage in the band (0 <= s_ov - s_ev <= 2 m, the"
+                 " EV close behind, whatever the OV's blocking term) and over every scored prediction, the mean NLL"
+                 " in the band, the outcomes, and for an OV that switches policy mid-race how soon the OOD flag"
+                 " rose after the switch.", "", suite, ""]
     comparisons = tables.comparison_rows(results)
     if comparisons:
         text += ["## Paired comparisons", "", tables.comparison_method(results), "",

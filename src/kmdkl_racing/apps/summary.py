@@ -25,7 +25,7 @@ import numpy as np
 from ..control.policies import policy_name
 from ..session.result import RaceResult
 from ..track import Track
-from .experiment import OPEN_LOOP, PROTOCOL_VERSION, TABLE, UNSEEN, ExperimentConfig, RaceJob, config_summary, \
+from .experiment import OPEN_LOOP, PROTOCOL_VERSION, SUITE, TABLE, UNSEEN, ExperimentConfig, RaceJob, config_summary, \
     load_race
 from .scoring import UNSCORED, analyse_race, band_mask, blocking_of, race_scalars
 from .stats import CORRECTION, PAIRED_TEST, Bootstrap, SignFlip, holm, interval, median_interval, paired
@@ -76,7 +76,7 @@ def analyse_jobs(config: ExperimentConfig, jobs: Sequence[RaceJob], out, track: 
         blocking = blocking_of(result, job.policy) if job.study == UNSEEN else None
         analysis = analyse_race(track, log, dt, config.scoring.start_s, config.scoring.proximity, blocking)
         analysis["race"] = result
-        record = {"study": job.study, "label": job.label, "predictor": job.predictor, "policy": policy_name(job.policy),
+        record = {"study": job.study, "label": job.label, "predictor": job.predictor, "policy": job.opponent_name,
                   "index": job.index, "seed": job.seed, "directory": str(job.directory(out).relative_to(out)),
                   "result": result.to_dict(collisions=False),
                   "collisions": result.collisions, "scores": race_scalars(analysis)}
@@ -165,6 +165,23 @@ def unseen_cells(pairs, bootstrap: Bootstrap) -> dict:
             "coverage_2sigma_last": interval([float(a["inside_2"][m, -1].sum()) for a, m in zip(analyses, masks)],
                                              count, bootstrap=bootstrap),
         }
+    return cells
+
+
+def suite_cells(pairs, bootstrap: Bootstrap) -> dict:
+    """One entry against one opponent of the suite: NLL and coverage in the band and over all
+    scored predictions (`unseen_cells`), the race outcomes, and per policy switch how soon the
+    OOD flag rose (`RaceResult.policy_switches`)."""
+    cells = unseen_cells(pairs, bootstrap)
+    outcomes = _outcomes(pairs)
+    cells.update({metric: interval(outcomes[metric], bootstrap=bootstrap)
+                  for metric in ("overtaking_rate", "minor_collision_rate", "major_collision_rate")})
+    delays = [switch["ood_flag_after_s"] for _, a in pairs for switch in a["race"].policy_switches]
+    if delays:
+        raised = [delay for delay in delays if delay is not None]
+        cells["switches"] = {"count": len(delays), "flagged": len(raised),
+                             "flagged_within_0_5_s": int(sum(1 for delay in raised if delay <= 0.5 + 1e-9)),
+                             "delay_median_s": float(np.median(raised)) if raised else None}
     return cells
 
 
@@ -308,7 +325,7 @@ def summarise(config: ExperimentConfig, jobs: Sequence[RaceJob], out, track: Tra
     bootstrap, sign_flip = bootstrap_of(config), sign_flip_of(config)
     families: Dict[str, int] = {}  # the Holm families' sizes, filled as their comparisons are made
     analysed = analyse_jobs(config, jobs, out, track, dt)
-    by_study: Dict[str, Dict[str, list]] = {TABLE: {}, UNSEEN: {}, OPEN_LOOP: {}}
+    by_study: Dict[str, Dict[str, list]] = {TABLE: {}, UNSEEN: {}, SUITE: {}, OPEN_LOOP: {}}
     for (record, analysis), job in zip(analysed, jobs):
         by_study[job.study].setdefault(job.label, []).append((record, analysis))
     compare = config.statistics.compare
@@ -334,6 +351,15 @@ def summarise(config: ExperimentConfig, jobs: Sequence[RaceJob], out, track: Tra
         },
         "open_loop": {},
     }
+    if by_study[SUITE]:
+        summary["suite"] = {entry.label: {opponent.label: suite_cells(
+            [(r, a) for r, a in by_study[SUITE][entry.label] if r["policy"] == opponent.label], bootstrap)
+            for opponent in config.suite.opponents}
+            for entry in config.suite.predictors if entry.label in by_study[SUITE]}
+        summary["comparisons"][SUITE] = holm_family(
+            _paired_races(by_study[SUITE], compare, {"nll_band": _unseen_metric("nll"),
+                                                     "coverage_2sigma_band": _unseen_metric("in2")},
+                          bootstrap, sign_flip), SUITE, families)
     if sources and replays:
         results = {str(job.directory(".")): analysis["race"] for (_, analysis), job in zip(analysed, jobs)}
         units = open_loop_units(config, sources, replays, results)

@@ -316,11 +316,45 @@ def unseen_markdown(results: dict) -> str:
     return _markdown([""] + [display(n) for n in names], [[label] + [f(unseen[n]) for n in names] for label, f in rows])
 
 
+def suite_markdown(results: dict) -> str:
+    """The unseen-opponent suite: per opponent (rows) and entry (columns), the step-12 coverage in the
+    band (the target) and over all predictions, the mean NLL in the band, and the race outcomes; a
+    switching opponent adds how soon the OOD flag rose."""
+    suite = results.get("suite") or {}
+    names = [entry["label"] for entry in results["config"]["suite"]["predictors"] if entry["label"] in suite]
+    if not names:
+        return ""
+    opponents = [opponent["label"] for opponent in results["config"]["suite"]["opponents"]]
+    rows = []
+    for opponent in opponents:
+        mine = {name: suite[name].get(opponent) for name in names}
+        if not any(mine.values()):
+            continue
+
+        def row(title, f):
+            rows.append(["%s: %s" % (opponent, title)] + [f(mine[name]) if mine[name] else "n/a" for name in names])
+
+        row("1σ / 2σ coverage in the band (nominal 0.39 / 0.86)",
+            lambda r: "%s / %s" % (cell(r["band"]["coverage_1sigma_last"], 2), cell(r["band"]["coverage_2sigma_last"], 2)))
+        row("1σ / 2σ coverage, all predictions",
+            lambda r: "%s / %s" % (cell(r["all"]["coverage_1sigma_last"], 2), cell(r["all"]["coverage_2sigma_last"], 2)))
+        row("mean NLL in the band", lambda r: cell(r["band"]["nll_mean"], 2))
+        row("predictions in the band", lambda r: str(r["band"]["predictions"]))
+        row("overtaking rate / major collision rate",
+            lambda r: "%s / %s" % (cell(r["overtaking_rate"], 2), cell(r["major_collision_rate"], 2)))
+        if any(r and r.get("switches") for r in mine.values()):
+            row("policy switches: OOD flag within 0.5 s / ever",
+                lambda r: "%d / %d of %d" % (r["switches"]["flagged_within_0_5_s"], r["switches"]["flagged"],
+                                            r["switches"]["count"]) if r.get("switches") else "n/a")
+    return _markdown([""] + [display(n) for n in names], rows)
+
+
 # ---------------------------------------------------------------------- comparisons
 #: the comparison tables shown (report.md, README) and their Holm families' names in results.json
 SHOWN_FAMILIES = (("open_loop.trained.band", "open loop (trained policies, band)", "open loop"),
                   ("table", "closed loop (Table I races)", "Table I"),
-                  ("unseen", "unseen policy (closed loop)", "unseen"))
+                  ("unseen", "unseen policy (closed loop)", "unseen"),
+                  ("suite", "unseen-opponent suite (closed loop)", "suite"))
 
 
 def comparison_family(results: dict, family: str) -> dict:
