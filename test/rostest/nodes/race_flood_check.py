@@ -1,0 +1,232 @@
+#!/usr/bin/env python3
+"""rostest node: floods of valid-looking messages on the ego's inputs during a simulated race
+(docs/network-safety.md).
+
+The flooder (flooder.py, a process of its own named FLOODER) is on the allow-list of every input it
+floods (race_flood.test: a buggy node that is trusted, the case the allow-list cannot stop and the
+rate limit must). For each input topic in turn it republishes the newest real message of the topic
+(relayed to it by this node) at FLOOD_HZ (wall) for FLOOD_S s of wall time, and this node measures, in sim time over the flood, the rates of the estimators' state (100 Hz), the
+MPCCs' commands (20 Hz) and the ego predictor's predictions (10 Hz), counting only the messages of
+the node that should publish them, and the missed periods the MPCCs and the predictor count in their
+diagnostics (overruns). Checked per flood:
+- every control rate within TOLERANCE of its nominal rate (see TOLERANCE for why 5 %),
+- missed periods at most MISSED_SHARE of the periods, or the baseline's share plus MISSED_MARGIN,
+- the `network` diagnostics of each consumer of the topic WARN naming the topic,
+- the flood really ran at >= MIN_FLOOD_HZ;
+and at the end no node died and no major collision. Figures: $ROS_HOME/race_flood.json, FLOOD lines.
+"""
+import json
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+import unittest
+
+import rospy
+import rostest
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu
+
+from kmdkl_racing.msg import TrajectoryPrediction, VehicleCommand, VehicleState
+
+sys.path.insert(0, __file__.rsplit("/", 1)[0])
+from fault_tools import DiagnosticsLog, RaceWatch, node_pid, sim_sleep  # noqa: E402
+from rostest_helpers import Collector, wait_until  # noqa: E402
+
+NAME = "/race_flood_check"
+FLOODER = "/race_flood_check_flooder"
+HERE = os.path.dirname(os.path.abspath(__file__))
+FLOOD_HZ, FLOOD_S = 2000.0, 10.0
+# The flood must really be a flood: a Python publisher on the two shared cores reaches ~2 kHz; below
+# MIN_FLOOD_HZ the test would not test what it says, and fails.
+MIN_FLOOD_HZ = 1500.0
+# The flood (the flooder at SCHED_FIFO, the consumers' receive threads at theirs) slows sim_node, a
+# normal-priority process, on a loaded machine: the clock then runs slower than real_time_factor (the
+# figures give the factor reached); the rates are measured in sim time, over at least MIN_SIM_S.
+MIN_SIM_S = 1.0
+# Control rates are counted in sim time: sim_node slows the clock when the machine cannot keep up, so a
+# flood that costs the nodes CPU shows as ticks they miss in sim time, not as a slower clock. 5 % is the
+# issue's target; a tick missed here and there under the CI's load (other jobs on the two cores) is
+# within it (20 Hz over the ~5 s of sim time of a flood: 5 % is 5 of ~100 ticks).
+TOLERANCE = 0.05
+# Missed periods (the MPCCs' and the predictor's overruns, counted as their diagnostics count them):
+# the target is 1 %; on a loaded CI machine the race misses periods without any flood, so a flood may
+# add at most MISSED_MARGIN to the share measured before the floods.
+MISSED_SHARE, MISSED_MARGIN = 0.01, 0.02
+NODES = ["/sim", "/ego/estimator", "/ego/state_exchange", "/ego/predictor", "/ego/mpcc", "/opp/estimator",
+         "/opp/state_exchange", "/opp/mpcc"]
+# topic, type, the `network` statuses that must WARN naming it (its consumers on the allow-list)
+FLOODS = [
+    ("/ego/tracked_pose", PoseStamped, ["ego/estimator: network"]),
+    ("/ego/imu", Imu, ["ego/estimator: network"]),
+    ("/ego/wheel_odom", Odometry, ["ego/estimator: network"]),
+    ("/ego/state", VehicleState, ["ego/predictor: network", "ego/mpcc: network"]),
+    ("/ego/opponent/state", VehicleState, ["ego/predictor: network", "ego/mpcc: network"]),
+    ("/ego/opponent/prediction", TrajectoryPrediction, ["ego/mpcc: network"]),
+    ("/ego/plan", TrajectoryPrediction, ["ego/predictor: network", "opp/mpcc: network"]),
+    ("/opp/state", VehicleState, ["ego/state_exchange: network", "opp/mpcc: network"]),
+]
+# label: (topic, type, its publisher, nominal Hz)
+RATES = {"ego estimator": ("/ego/state", VehicleState, "/ego/estimator", 100.0),
+         "opp estimator": ("/opp/state", VehicleState, "/opp/estimator", 100.0),
+         "ego mpcc": ("/ego/command", VehicleCommand, "/ego/mpcc", 20.0),
+         "opp mpcc": ("/opp/command", VehicleCommand, "/opp/mpcc", 20.0),
+         "ego predictor": ("/ego/opponent/prediction", TrajectoryPrediction, "/ego/predictor", 10.0)}
+# label: (diagnostics status, nominal Hz of its periods)
+MISSED = {"ego mpcc": ("ego/mpcc: mpcc", 20.0), "opp mpcc": ("opp/mpcc: mpcc", 20.0),
+          "ego predictor": ("ego/predictor: prediction", 10.0)}
+
+
+def caller(message):
+    return (getattr(message, "_connection_header", None) or {}).get("callerid", "")
+
+
+class Arrivals:
+    """The sim times at which `publisher`'s messages on `topic` arrived (the flood's copies left out)."""
+
+    def __init__(self, topic, message_type, publisher):
+        self.publisher, self.lock, self.times = publisher, threading.Lock(), []
+        rospy.Subscriber(topic, message_type, self._on, queue_size=500)
+
+    def _on(self, message):
+        if caller(message) == self.publisher:
+            now = rospy.get_time()
+            with self.lock:
+                self.times.append(now)
+
+    def rate(self, start, end):
+        """Messages per second of sim time between the first and the last arrival in [start, end) (not the
+        count over the window: a flood slows the clock, and over ~2 s of sim time one message more or less
+        would be 5 % of a 10 Hz rate)."""
+        with self.lock:
+            inside = [t for t in self.times if start <= t < end]
+        if len(inside) < 3 or inside[-1] <= inside[0]:
+            return 0.0
+        return (len(inside) - 1) / (inside[-1] - inside[0])
+
+
+class Latest:
+    """The newest real message of a topic (not the flood's copies), relayed to the flooder while it floods."""
+
+    def __init__(self, topic, message_type):
+        self.message, self.relaying = None, False
+        self.source = "/race_flood/source" + topic
+        self.relay = rospy.Publisher(self.source, message_type, queue_size=1)
+        rospy.Subscriber(topic, message_type, self._on, queue_size=1)
+
+    def _on(self, message):
+        if caller(message) != FLOODER:
+            self.message = message
+            if self.relaying:
+                self.relay.publish(message)
+
+
+def overruns(values):
+    """The total of an MPCC's ("17 (3 % of ...)") or the predictor's ("17") overruns."""
+    match = re.match(r"(\d+)", values.get("overruns", ""))
+    return int(match.group(1)) if match else 0
+
+
+class Flooded(unittest.TestCase):
+    def missed(self, diagnostics):
+        counts = {}
+        for label, (name, _) in MISSED.items():
+            item = diagnostics.latest(name)
+            counts[label] = overruns(item[4]) if item else 0
+        return counts
+
+    def window(self, diagnostics, arrivals, body):
+        """Rates and missed periods over `body()` (sim time)."""
+        before, start = self.missed(diagnostics), rospy.get_time()
+        extra = body()
+        end = rospy.get_time()
+        sim_sleep(0.3)  # the diagnostics of the window's end (every 0.1 s)
+        after = self.missed(diagnostics)
+        extra = extra or {}
+        # the rates over the flood itself (the flooder's sim times), the missed periods over the whole window
+        # (they count a few periods on each side of the flood, per flood period: pessimistic)
+        first, last = extra.get("sim_start", start), extra.get("sim_end", end)
+        rates = {label: arrivals[label].rate(first, last) for label in RATES}
+        missed = {label: (after[label] - before[label]) / max(1.0, MISSED[label][1] * (last - first))
+                  for label in MISSED}
+        return dict(extra, sim_s=last - first, rates=rates, missed=missed, start=start, end=end)
+
+    def test_floods_leave_the_control_rates(self):
+        diagnostics = DiagnosticsLog()
+        race = RaceWatch(18.025)
+        arrivals = {label: Arrivals(topic, kind, publisher) for label, (topic, kind, publisher, _) in RATES.items()}
+        latest = {topic: Latest(topic, kind) for topic, kind, _ in FLOODS}
+        predictions = Collector("/ego/opponent/prediction", TrajectoryPrediction)
+        plans = {car: Collector("/%s/plan" % car, TrajectoryPrediction) for car in ("ego", "opp")}
+        self.assertTrue(wait_until(lambda: all(p.items for p in plans.values()) and predictions.items, 300.0),
+                        "the race did not start")
+        self.assertTrue(wait_until(lambda: all(item.message is not None for item in latest.values()), 30.0),
+                        "no message yet on %s" % [t for t, item in latest.items() if item.message is None])
+        pids = {node: node_pid(node) for node in NODES}
+        only = [t for t in rospy.get_param("~topics", "").split(",") if t]
+        sim_sleep(2.0)
+        baseline = self.window(diagnostics, arrivals, lambda: time.sleep(FLOOD_S))
+        print("FLOOD baseline %s" % json.dumps(baseline), flush=True)
+        results, failures = {"baseline": baseline}, []
+        for topic, kind, consumers in FLOODS:
+            if only and topic not in only:
+                continue
+            mark = diagnostics.mark()
+
+            def flood(topic=topic, kind=kind, consumers=consumers):
+                source = latest[topic]
+                source.relaying = True
+                try:  # its consumers, this node's Latest and maybe Arrivals: at least the consumers + 1
+                    run = subprocess.run([sys.executable, os.path.join(HERE, "flooder.py"), topic, kind._type,
+                                          source.source, str(FLOOD_HZ), str(FLOOD_S), str(len(consumers) + 1)],
+                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=FLOOD_S + 60.0)
+                finally:
+                    source.relaying = False
+                output = run.stdout.decode(errors="replace")
+                try:
+                    return json.loads([line for line in output.splitlines() if line.startswith("{")][-1])
+                except (ValueError, IndexError):
+                    return {"sent": 0, "flood_hz": 0.0, "flooder": output[-1000:]}
+
+            result = self.window(diagnostics, arrivals, flood)
+            warned = {}
+            for name in consumers:
+                item = diagnostics.first(mark, name, "WARN", [topic + " from " + FLOODER])
+                warned[name] = None if item is None else round(item[0] - result["start"], 2)
+                if item is None:
+                    failures.append("%s: %s did not WARN naming the topic" % (topic, name))
+            result["warned_after_s"] = warned
+            results[topic] = result
+            print("FLOOD %s %s" % (topic, json.dumps(result)), flush=True)
+            result["real_time_factor"] = result["sim_s"] / FLOOD_S
+            if result["sim_s"] < MIN_SIM_S:
+                failures.append("%s: the sim clock moved only %.2f s during the flood: no rate to measure"
+                                % (topic, result["sim_s"]))
+            if result["flood_hz"] < MIN_FLOOD_HZ:
+                failures.append("%s: flooded at only %.0f Hz" % (topic, result["flood_hz"]))
+            for label, (_, _, _, nominal) in RATES.items():
+                rate = result["rates"][label]
+                if abs(rate - nominal) > TOLERANCE * nominal:
+                    failures.append("%s: %s at %.1f Hz (nominal %.0f, baseline %.1f)"
+                                    % (topic, label, rate, nominal, baseline["rates"][label]))
+            for label, share in result["missed"].items():
+                allowed = max(MISSED_SHARE, baseline["missed"][label] + MISSED_MARGIN)
+                if share > allowed:
+                    failures.append("%s: %s missed %.1f %% of its periods (allowed %.1f %%)"
+                                    % (topic, label, 100.0 * share, 100.0 * allowed))
+            sim_sleep(1.0)
+        results["majors"] = len(race.majors())
+        with open(os.path.join(os.environ.get("ROS_HOME", "/tmp"), "race_flood.json"), "w") as out:
+            json.dump(results, out, indent=1)
+        self.assertEqual(failures, [], "\n".join(failures))
+        self.assertEqual(race.majors(), [], "major collision while flooded")
+        for node, pid in pids.items():
+            self.assertEqual(node_pid(node), pid, "%s died while flooded" % node)
+
+
+if __name__ == "__main__":
+    rospy.init_node(NAME[1:])
+    rostest.rosrun("kmdkl_racing", "race_flood_check", Flooded)
