@@ -27,7 +27,7 @@ BUILD_INPUTS := CMakeLists.txt package.xml setup.py $(wildcard msg/*.msg cfg/*.c
 SYSTEM_ACKERMANN := $(firstword $(wildcard /usr/share/ackermann_msgs/package.xml /opt/ros/*/share/ackermann_msgs/package.xml))
 PY_SOURCES := src scripts test bench tools bin/kmdkl-racing .ci/absent_modules.py
 
-.PHONY: all setup build test lint unit car-env car-wheels demo models bench clean
+.PHONY: all setup build test lint unit docs docs-check car-env car-wheels demo models bench clean
 
 all: build
 
@@ -43,9 +43,9 @@ $(STAMPS)/apt: Makefile
 	fi
 	@mkdir -p $(STAMPS) && touch $@
 
-$(STAMPS)/venv: requirements.txt $(STAMPS)/apt
+$(STAMPS)/venv: requirements.txt requirements-docs.txt $(STAMPS)/apt
 	@[ -x $(PYTHON) ] || /usr/bin/python3 -m venv --system-site-packages $(VENV)
-	$(PYTHON) -m pip install -qq --disable-pip-version-check -r requirements.txt
+	$(PYTHON) -m pip install -qq --disable-pip-version-check -r requirements.txt -r requirements-docs.txt
 	@touch $@
 
 build: $(WS)/.built
@@ -66,6 +66,16 @@ lint: build
 unit: build
 	$(ENV) python -m pytest
 
+# The documentation site (docs/, mkdocs.yml): the generated reference pages written again from the code
+# (tools/docs_pages.py), then built with --strict (a broken link, a missing page or a docstring the API
+# reference cannot render fails) into out/site/ (open out/site/index.html).
+docs: build
+	$(ENV) python tools/docs_pages.py && NO_MKDOCS_2_WARNING=1 mkdocs build --strict --quiet
+
+# What `make test` checks of it: the generated pages are current, and the strict build passes.
+docs-check: build
+	$(ENV) python tools/docs_pages.py --check && NO_MKDOCS_2_WARNING=1 mkdocs build --strict --quiet
+
 # The cars' environment (requirements-car.txt): the ROS-free unit tests under the car pins in
 # .venv-car/, and the torch-free modules under Python 3.8 in .venv-car38/ where an interpreter is
 # found (.ci/car-env says what stands in for the car's builds). Skipped, saying so, when nothing
@@ -77,7 +87,7 @@ car-env: $(STAMPS)/apt
 car-wheels:
 	.ci/car-env wheels
 
-test: lint unit car-env
+test: lint docs-check unit car-env
 
 demo: build
 	$(ENV) kmdkl-racing demo --out $(ROOT)/out/demo
