@@ -65,7 +65,7 @@ def test_each_pip_rule_covers_the_platforms_and_installs_a_pinned_package():
                 assert name.lower() in pins, "%s installs %s, which no requirements file pins" % (key, name)
 
 
-def test_the_readme_installs_a_car_with_rosdep_and_the_sources_file():
-    readme = (ROOT / "README.md").read_text()
-    assert "rosdep install --from-paths . --ignore-src" in readme
-    assert "rosdep/kmdkl_racing.yaml" in readme
+def test_the_installation_page_installs_a_car_with_rosdep_and_the_sources_file():
+    page = (ROOT / "docs" / "operations" / "installing.md").read_text()
+    assert "rosdep install --from-paths . --ignore-src" in page
+    assert "rosdep/kmdkl_racing.yaml" in page
