@@ -2,7 +2,7 @@
      and the MPCC. On the real car (sim:=false) the MPCC's command goes to the VESC stack
      through ackermann_adapter; in simulation sim_node takes the MPCC's command, or with
      ackermann:=true the adapter's drive, as on the car.
-     Every node is respawned if it dies; meanwhile the others degrade (README, "Faults").
+     Every node is respawned if it dies; meanwhile the others degrade (docs/operations/faults.md).
        roslaunch kmdkl_racing ego.launch pose_topic:=/tracked_pose predictor:=kmdkl -->
 <launch>
   <!-- numpy's OpenBLAS, multi-threaded, takes ~170 ms instead of 0.2 ms for the MPCC's small

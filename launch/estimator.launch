@@ -9,7 +9,7 @@
      below that is set overrides its value), its vehicle.yaml and estimator.yaml are used.
      On the real car remap the sensor topics with the *_topic args (e.g. pose_topic:=/tracked_pose).
      The estimator, the state exchange and the lap timer are respawned if they die (the others degrade meanwhile:
-     README, "Faults"). -->
+     docs/operations/faults.md). -->
 <launch>
   <arg name="car" default="ego" doc="the car's name: its namespace and tf prefix (any name)"/>
   <arg name="other" default="opp" doc="the other car, whose state this car receives"/>

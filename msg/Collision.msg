@@ -3,7 +3,7 @@
 std_msgs/Header header    # stamp: when the contact began
 uint32 id                 # episode number within the race
 string[] cars             # the two cars, e.g. ["ego", "opp"]
-string severity           # "minor" (any contact) or "major" (see README: simulator)
+string severity           # "minor" (any contact) or "major" (docs/simulator.md, "Collisions")
 string[] reasons          # why it is major (empty when minor)
 float64 x                 # m, where the contact began (map frame)
 float64 y                 # m

@@ -5,7 +5,7 @@
 # package's name only, so a torch installed beforehand (NVIDIA's Jetson wheel) satisfies
 # python3-torch-pip: rosdistro's python3-torch has no rule for Ubuntu focal.
 #
-# Use it (the README's "Installing on a car"):
+# Use it (docs/operations/installing.md):
 #   echo "yaml file://$PWD/rosdep/kmdkl_racing.yaml" | sudo tee /etc/ros/rosdep/sources.list.d/10-kmdkl_racing.list
 #   rosdep update && rosdep install --from-paths . --ignore-src -y
 # A file under sources.list.d that sorts before 20-default.list is searched first.
@@ -17,7 +17,7 @@ python3-gpytorch-pip:
     pip:
       packages: [gpytorch]
 # gtsam's Python wrapper: PyPI has wheels for x86_64 only; on the Jetson (aarch64) build it from
-# source first (README), which this rule then finds installed.
+# source first (docs/operations/installing.md), which this rule then finds installed.
 python3-gtsam-pip:
   debian:
     pip:

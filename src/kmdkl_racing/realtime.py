@@ -5,7 +5,7 @@ simulator) a computation at normal priority waits behind whatever else is runnab
 wakes. In `make demo` at real time the prediction's p99 was 20-31 ms at normal priority and
 10.5-14 ms with the estimator, the MPCC and the predictor at FIFO priorities 30 / 20 / 10
 (config/nodes.yaml: rate-monotonic, the faster loop first), the simulator and the tools at
-normal priority (README, "Real-time scheduling"; results/realtime/).
+normal priority (docs/design/realtime.md, "Real-time scheduling"; results/realtime/).
 
 Every thread of the process gets the priority, not only the one that computes: a callback
 thread left at normal priority could hold the GIL while it waits for a core. Threads started
@@ -68,7 +68,7 @@ def request(priority: int) -> Tuple[bool, str]:
     try:
         set_fifo(priority)
     except (ValueError, OSError) as error:
-        return False, "%s: SCHED_FIFO priority %d refused (%s); see the README's real-time scheduling" % (
+        return False, "%s: SCHED_FIFO priority %d refused (%s); see docs/design/realtime.md (real-time scheduling)" % (
             NORMAL, priority, error)
     return True, describe()
 

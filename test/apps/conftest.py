@@ -13,7 +13,7 @@ START_TIMEOUT_S = 60.0
 
 class LocalDaskCluster:
     """`dask scheduler` and `dask worker` processes on 127.0.0.1 (random free ports, a scheduler
-    file to find them), each worker one process with one thread, as the README tells a cluster's
+    file to find them), each worker one process with one thread, as docs/experiment/reproduce.md tells a cluster's
     machines to start them. Stopped (process groups killed) on close."""
 
     def __init__(self, directory, workers: int = 2):

@@ -155,7 +155,7 @@ class SolverConfig:
         iterations, 1 = the real-time iteration; a solve without multipliers takes at least
         `sqp.COLD_START_ITERATIONS`); max_wall_time: s per solve (Ipopt's, and the SQP's between
         iterations; None: no cap).
-    objective_scale: factor on every weight inside the NLP. The DESIGN weights make the
+    objective_scale: factor on every weight inside the NLP. The shipped weights make the
         objective O(1e3..1e4); scaled to O(10) the multipliers and the interior point's
         barrier parameter and tolerances are on a sensible scale (fewer iterations).
     tol, acceptable_tol, acceptable_iter: convergence tolerances on the scaled problem; an

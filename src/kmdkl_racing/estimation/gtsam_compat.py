@@ -19,7 +19,7 @@ else:
         raise ImportError(
             "this gtsam has no IncrementalFixedLagSmoother and there is no gtsam_unstable (%s): the estimator "
             "needs gtsam >= 4.3, or gtsam 4.2 built with -DGTSAM_BUILD_UNSTABLE=ON -DGTSAM_UNSTABLE_BUILD_PYTHON=ON "
-            "(README: Installing on a car)" % error) from error
+            "(docs/operations/installing.md)" % error) from error
     IncrementalFixedLagSmoother = gtsam_unstable.IncrementalFixedLagSmoother
     KeyTimestampMap = gtsam_unstable.FixedLagSmootherKeyTimestampMap
 

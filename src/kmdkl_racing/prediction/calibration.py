@@ -1,4 +1,4 @@
-"""Calibrated uncertainty (DESIGN.md, "Uncertainty is a contract"): an online conformal
+"""Calibrated uncertainty (uncertainty is a contract: docs/design/calibration.md): an online conformal
 recalibrator of any probabilistic predictor's covariances and an out-of-distribution score.
 
 Imports only base modules (numpy, `metrics`, `trajectory`), so that it can wrap any predictor

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest node: faults at start (README, "Faults"). A model that does not load: the predictor runs
+"""rostest node: faults at start (docs/operations/faults.md). A model that does not load: the predictor runs
 CAV, its diagnostics say ERROR "model failed to load" from the first report on, every message's
 predictor field reads "kmdkl->cav (model failed to load: ...)". A corrupt solver cache: the MPCCs
 rebuild and race. An unknown predictor, an unknown private parameter, an ill-typed one: the node

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest node: one simulated race with a scripted sequence of faults and recoveries (README, "Faults").
+"""rostest node: one simulated race with a scripted sequence of faults and recoveries (docs/operations/faults.md).
 
 Each phase injects one fault mid-race, checks that the diagnostics named it within the contract's
 time (0.5 s of sim time), ends it, and measures how long the stack took to report OK again. At
