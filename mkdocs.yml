@@ -116,6 +116,8 @@ nav:
           - mpcc_ego.yaml: reference/config/mpcc_ego.md
           - mpcc_opponent_aggressive.yaml: reference/config/mpcc_opponent_aggressive.md
           - mpcc_opponent_cooperative.yaml: reference/config/mpcc_opponent_cooperative.md
+          - mpcc_opponent_fast.yaml: reference/config/mpcc_opponent_fast.md
+          - mpcc_opponent_late_blocker.yaml: reference/config/mpcc_opponent_late_blocker.md
           - mpcc_opponent_passive.yaml: reference/config/mpcc_opponent_passive.md
           - nodes.yaml: reference/config/nodes.md
           - predictor.yaml: reference/config/predictor.md
