@@ -174,7 +174,7 @@ def test_the_command_writes_and_checks_the_page_and_the_readme(tmp_path, capsys)
         results_section.load_results(bad)
 
 
-def test_the_results_page_is_generated_from_the_committed_results():
+def test_the_results_page_and_the_readme_headline_are_generated_from_the_committed_results():
     committed = package_root() / "results" / "results.json"
     if not committed.is_file():
         pytest.skip("no committed full run yet (results/results.json): the results page is written from it")
@@ -185,3 +185,7 @@ def test_the_results_page_is_generated_from_the_committed_results():
                                        results_section.load_results(ideal) if ideal.is_file() else None,
                                        "results/ideal/results.json" if ideal.is_file() else None)
     assert results_section.current_section(page) == expected
+    readme = (package_root() / "README.md").read_text()
+    assert results_section.BEGIN not in readme  # the section lives on the results page
+    assert results_section.current_section(readme, results_section.HEADLINE_BEGIN, results_section.HEADLINE_END) == \
+        results_section.headline(results, "results/results.json")
