@@ -10,6 +10,15 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+#: no reading of a 1/10 car comes near this magnitude (m, rad, m/s, m/s^2, rad/s): a larger finite value
+#: is a corrupt message, and would overflow the estimator's maths (cos of an infinite heading), so
+#: `is_finite` refuses it like a NaN (stamps, epoch seconds, need only be finite)
+MAX_MAGNITUDE = 1e6
+
+
+def _usable(stamp: float, *values: float) -> bool:
+    return math.isfinite(stamp) and all(math.isfinite(v) and abs(v) <= MAX_MAGNITUDE for v in values)
+
 
 @dataclass(frozen=True)
 class PoseMeasurement:
@@ -22,7 +31,7 @@ class PoseMeasurement:
     psi: float
 
     def is_finite(self) -> bool:
-        return all(math.isfinite(v) for v in (self.stamp, self.x, self.y, self.psi))
+        return _usable(self.stamp, self.x, self.y, self.psi)
 
 
 @dataclass(frozen=True)
@@ -39,7 +48,7 @@ class ImuMeasurement:
     yaw_rate: float
 
     def is_finite(self) -> bool:
-        return all(math.isfinite(v) for v in (self.stamp, self.accel_x, self.accel_y, self.yaw_rate))
+        return _usable(self.stamp, self.accel_x, self.accel_y, self.yaw_rate)
 
 
 @dataclass(frozen=True)
@@ -51,4 +60,4 @@ class WheelSpeedMeasurement:
     speed: float
 
     def is_finite(self) -> bool:
-        return math.isfinite(self.stamp) and math.isfinite(self.speed)
+        return _usable(self.stamp, self.speed)

@@ -4,14 +4,15 @@ Profiles (HYPOTHESIS_PROFILE picks one; without it `ci` where CI=true, else `dev
 - `dev`: random examples, the failing ones kept in .hypothesis/ and replayed first next time;
 - `ci`: the same number of examples, derandomized (the same examples on every run) and no
   example database, so that CI is deterministic;
-- `thorough`: THOROUGH_FACTOR times the examples of every property, random (a long local run).
+- `thorough`: THOROUGH_FACTOR times the examples of every property, random (a long local run);
+- `explicit`: only the failing examples kept with @example (the crashes fuzzing found), in seconds.
 
 Every property states its number of examples with `examples(n)`; the profile scales it.
 """
 import math
 import os
 
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, Phase, settings
 from hypothesis import strategies as st
 
 THOROUGH_FACTOR = 20
@@ -21,6 +22,7 @@ DEADLINE_MS = 1000
 settings.register_profile("dev", deadline=DEADLINE_MS)
 settings.register_profile("ci", deadline=DEADLINE_MS, derandomize=True, database=None, print_blob=True)
 settings.register_profile("thorough", deadline=DEADLINE_MS)
+settings.register_profile("explicit", deadline=None, phases=[Phase.explicit])
 PROFILE = os.environ.get("HYPOTHESIS_PROFILE") or ("ci" if os.environ.get("CI", "").lower() in ("1", "true", "yes")
                                                   else "dev")
 settings.load_profile(PROFILE)
@@ -46,6 +48,35 @@ hostile_float = st.one_of(st.floats(-50.0, 50.0), any_float,
                           st.sampled_from([0.0, -0.0, 1e-300, 1e300, -1e300, 1.7976931348623157e308, math.pi]))
 #: epoch-like and small stamps, and broken ones
 stamp_float = st.one_of(st.floats(0.0, 2e9), st.floats(990.0, 1010.0), any_float)
+
+# Cheap values for long streams (one integer or one choice per value: a float draw costs ~0.3 ms here,
+# and a stream of 40 events draws hundreds): values on a grid of the physical range, and the extremes.
+EXTREMES = (0.0, -0.0, 5e-324, 1e-300, 1e6, -1e6, 1e7, 1e150, -1e300, 1e300, 1.7976931348623157e308,
+            -1.7976931348623157e308, math.nan, math.inf, -math.inf)
+
+
+class Times:
+    """x -> x * factor (a named callable: hypothesis reads a lambda's source for every new strategy)."""
+
+    def __init__(self, factor: float):
+        self.factor = factor
+
+    def __call__(self, value):
+        return value * self.factor
+
+    def __repr__(self):
+        return "times(%r)" % self.factor
+
+
+def physical(limit: float = 10.0, resolution: float = 0.01):
+    """Values in [-limit, limit] on a grid of `resolution` (one integer draw; shrinks towards 0).
+    Build strategies once, at module level: a strategy made inside a composite costs ~1 ms per draw."""
+    steps = int(round(limit / resolution))
+    return st.integers(-steps, steps).map(Times(resolution))
+
+
+#: mostly physical, a quarter extremes (NaN, infinities, huge and tiny numbers)
+cheap_hostile = st.one_of(physical(), physical(), physical(), st.sampled_from(EXTREMES))
 
 
 def yaml_scalars():

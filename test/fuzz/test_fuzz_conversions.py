@@ -190,7 +190,10 @@ def wheel_messages(draw):
 
 
 def finite_reading(reading) -> bool:
-    return reading.is_finite() and (not isinstance(reading, PoseMeasurement) or -math.pi <= reading.psi < math.pi)
+    """Every field finite (the estimator refuses magnitudes no car reaches itself), a heading wrapped."""
+    values = [getattr(reading, name) for name in reading.__dataclass_fields__]
+    return (all(math.isfinite(v) for v in values)
+            and (not isinstance(reading, PoseMeasurement) or -math.pi <= reading.psi < math.pi))
 
 
 @examples(150)
