@@ -15,8 +15,8 @@ from .release import version_line
 COMMANDS = {
     # name: (module, one-line help)
     "calibrate": ("kmdkl_racing.apps.calibrate", "add the offline calibration of its covariances to a trained model"),
-    "demo": ("kmdkl_racing.apps.demo", "one simulated race through roslaunch until the KM-DKL EV has passed an "
-             "aggressive OV: its outcome, and a picture of the pass"),
+    "demo": ("kmdkl_racing.apps.demo", "one simulated race through roslaunch until the KM-DKL EV has passed the "
+             "OV: its outcome, and a picture of the pass"),
     "evaluate": ("kmdkl_racing.apps.evaluate", "run the paper's experiment in simulation and write a report"),
     "extract-bag": ("kmdkl_racing.apps.extract_bag", "turn recorded rosbags into a training dataset"),
     "replay-estimator": ("kmdkl_racing.apps.replay_bag", "run a car's state estimator again on a bag's raw sensors "

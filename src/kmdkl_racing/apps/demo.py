@@ -1,12 +1,16 @@
 """`kmdkl-racing demo`: one simulated race through roslaunch until the EV has passed the OV, then its outcome.
 
 Runs launch/sim_race.launch headless (sim_node, both cars' estimators, state exchange, the
-ego's predictor, both MPCCs, race_monitor) with the shipped KM-DKL model against an aggressive
-OV (or the policy given by name or file), in the realistic world of race seed 0 (the plant, the
-actuation, the Wi-Fi between the cars and the OV's driver drawn from the seed, as `kmdkl-racing
-race --profile realistic --seed 0` draws them): the aggressive OV blocks, and in the ideal world
-(`--profile ideal`) it drives its own plan so exactly that the EV rarely gets past it. The race
-ends once the EV has passed (`--until-overtakes`, the pass held for 1 s) or after `--laps` laps.
+ego's predictor, both MPCCs, race_monitor) with the shipped KM-DKL model, in the realistic world
+of race seed 0 (the plant, the actuation, the Wi-Fi between the cars and the OV's driver drawn
+from the seed, as `kmdkl-racing race --profile realistic --seed 0` draws them), against the
+passive OV (or the policy given by name or file): it keeps its line and its speed and ignores the
+EV, neither blocking nor avoiding it, so keeping the two apart while passing is the EV's alone,
+around the OV's predicted ellipses. The aggressive OV blocks: through ROS the EV got past it in 4
+of 7 runs on the development machine (seeds 0 and 30), the duel turning on small differences of
+timing that a ROS race does not repeat, and in the ideal world it drives its own plan so exactly
+that the EV rarely does. The race ends once the EV has passed (`--until-overtakes`, the pass held
+for 1 s) or after `--laps` laps.
 Keeps roslaunch's output in DIR/roslaunch.log, prints the outcome that race_monitor wrote to
 DIR/result.json and whether and when the EV passed; DIR/race.png is the whole race and, beside
 it, the moment of the pass with the OV's predicted 1- and 2-sigma ellipses and the EV's plan.
@@ -31,8 +35,8 @@ from ..session.result import RaceResult
 def add_arguments(parser) -> None:
     parser.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
     parser.add_argument("--predictor", default="kmdkl", help="the EV's predictor (default: kmdkl)")
-    parser.add_argument("--policy", default="aggressive", help="the OV's policy: %s or a policy YAML file "
-                        "(default: aggressive)" % ", ".join(shipped_policies()))
+    parser.add_argument("--policy", default="passive", help="the OV's policy: %s or a policy YAML file "
+                        "(default: passive)" % ", ".join(shipped_policies()))
     parser.add_argument("--laps", type=int, default=3, help="EV laps at most (default: 3, the protocol's race)")
     parser.add_argument("--until-overtakes", type=int, default=1,
                         help="end the race once the EV has passed this many times (default: 1; 0: race every lap)")

@@ -103,7 +103,7 @@ def _moment(axes, track: Track, moment: dict, result: RaceResult) -> None:
     axes.set_xlabel("x (m)")
     axes.set_title("t = %.1f s, %s: what %s predicted and the EV planned" % (moment["race_t"], moment["why"],
                                                                           result.predictor), fontsize=8)
-    axes.legend(loc="best", fontsize=7)
+    axes.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=4, fontsize=7)
 
 
 def plot_race(track: Track, log: Dict[str, np.ndarray], result: RaceResult, path) -> Path:
