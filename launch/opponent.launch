@@ -14,6 +14,7 @@
   <arg name="sim" default="false" doc="true: sensors and actuation come from sim_node"/>
   <arg name="policy" default="aggressive" doc="a shipped policy (config/mpcc_opponent_NAME.yaml) or a policy YAML file"/>
   <arg name="max_wall_time" default="" doc="MPCC solver time cap in s (default: the MPCC YAML's)"/>
+  <arg name="switch" default="" doc="policy switches during the race, POLICY@SECONDS[,POLICY@SECONDS...] (s after the MPCC's first control period with its own state; e.g. cooperative@15)"/>
   <arg name="backend" default="" doc="MPCC solver back end: sqp | ipopt | fatrop, each with its own iteration and time limits (default: the MPCC YAML's)"/>
   <arg name="sim_profile" default="" doc="in simulation, config/sim.yaml's profile: with its driver part the policy's parameters are drawn from driver_seed; with its exchange part the received states are delayed and dropped as over Wi-Fi, and the OV knows the EV only by them"/>
   <arg name="driver_seed" default="0"/>
@@ -53,6 +54,7 @@
       <param unless="$(arg realtime)" name="realtime_priority" value="0"/>
       <param if="$(eval max_wall_time != '')" name="max_wall_time" value="$(arg max_wall_time)"/>
       <param if="$(eval backend != '')" name="backend" value="$(arg backend)"/>
+      <param if="$(eval switch != '')" name="switch" value="$(arg switch)"/>
       <param name="sim_profile" value="$(arg sim_profile)"/>
       <param name="driver_seed" value="$(arg driver_seed)"/>
       <remap from="opponent/plan" to="/$(arg other)/plan"/>

@@ -10,6 +10,7 @@
   <arg name="opp_config" default="$(find kmdkl_racing)/config/cars/$(arg opp)" doc="the OV's configuration directory"/>
   <arg name="predictor" default="kmdkl" doc="the EV's predictor"/>
   <arg name="policy" default="aggressive" doc="the OV's driving policy: a shipped name or a policy YAML file"/>
+  <arg name="switch" default="" doc="the OV's policy switches, POLICY@SECONDS[,...] (e.g. cooperative@15)"/>
   <arg name="laps" default="1" doc="the race ends after the EV's laps"/>
   <arg name="until_overtakes" default="0" doc="the race ends once the EV has completed this many overtakes (0: race the laps)"/>
   <arg name="time_limit" default="90" doc="s of simulated time after which the race ends anyway"/>
@@ -64,6 +65,7 @@
     <arg name="sim" value="true"/>
     <arg name="ackermann" value="$(arg ackermann)"/>
     <arg name="policy" value="$(arg policy)"/>
+    <arg name="switch" value="$(arg switch)"/>
     <arg name="max_wall_time" value="$(arg max_wall_time)"/>
     <arg name="backend" value="$(arg backend)"/>
     <arg name="sim_profile" value="$(arg profile)"/>

@@ -451,3 +451,13 @@ def test_the_ev_reacts_to_the_ood_flag_as_configured_and_only_then(monkeypatch, 
     assert OODReaction().applied(nominal, True) is nominal and not OODReaction().active
     with pytest.raises(InputError, match="ood_reaction.k_sigma must be a positive number"):
         short_race(ood_reaction=OODReaction(k_sigma=-1.0))
+
+
+def test_mpcc_nodes_switch_setting_reads_a_list_of_switches_in_time_order():
+    from kmdkl_racing.session.config import PolicySwitch
+
+    switches = PolicySwitch.parse_list(" passive@30, cooperative@15 ")
+    assert [(s.policy, s.at) for s in switches] == [("cooperative", 15.0), ("passive", 30.0)]
+    assert PolicySwitch.parse_list("") == ()
+    with pytest.raises(InputError, match="unknown OV policy"):
+        PolicySwitch.parse_list("cooperative@15,nobody@20")

@@ -128,6 +128,15 @@ class PolicySwitch:
             raise InputError("a policy switch is POLICY@SECONDS: %r is not a number of seconds" % (at,)) from None
         return cls(seconds, policy)
 
+    @classmethod
+    def parse_list(cls, text: str) -> Tuple["PolicySwitch", ...]:
+        """`POLICY@SECONDS[,POLICY@SECONDS...]` (mpcc_node's `switch` setting), checked, in time order."""
+        switches = sorted((cls.parse(part.strip()) for part in str(text or "").split(",") if part.strip()),
+                          key=lambda switch: switch.at)
+        for switch in switches:
+            switch.check()
+        return tuple(switches)
+
     def __str__(self) -> str:
         return "%s@%g" % (self.policy, self.at)
 

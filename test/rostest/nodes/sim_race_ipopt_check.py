@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """rostest node: with backend:=ipopt both MPCC nodes solve with Ipopt (their diagnostics say so and
-count its converged solves), and the EV completes a lap without a major collision."""
+count its converged solves), the EV completes a lap without a major collision, and the OV, started
+aggressive, drives cooperative after its switch (switch:=cooperative@10: its diagnostics' policy)."""
 import sys
 import unittest
 
@@ -28,9 +29,16 @@ class IpoptRace(unittest.TestCase):
             found = [loop_counts((v.key, v.value) for v in status.values) for status in statuses]
             return next((c for c in reversed(found) if c is not None), None)
 
+        def policies():
+            """The OV's policy in each of its MPCC statuses, in time order (its other tasks have none)."""
+            found = [(t, next((v.value for v in status.values if v.key == "policy"), None))
+                     for t, status in diagnostics.matching("mpcc") if status.hardware_id == "opp"]
+            return [policy for _, policy in sorted(found, key=lambda item: item[0]) if policy is not None]
+
         self.assertTrue(wait_until(lambda: all(counts(car) and counts(car)["solver"]["solves"] > 20
                                                for car in ("ego", "opp")), STARTUP_S),
                         "the MPCC nodes did not start solving")
+        self.assertEqual(policies()[0], "aggressive")
         start_lap = ev_truth.items[-1][1].lap
 
         def lap_done():
@@ -40,6 +48,8 @@ class IpoptRace(unittest.TestCase):
         majors = [m.reasons for _, m in collisions.since(0.0) if m.severity == "major"]
         self.assertEqual(majors, [], "major collision(s): %s" % majors)
         rospy.sleep(1.5)  # one more diagnostics period
+        self.assertTrue(wait_until(lambda: policies()[-1] == "cooperative", 25.0),
+                        "the OV did not switch to cooperative: %s" % sorted(set(policies())))
         for car in ("ego", "opp"):
             solver = counts(car)["solver"]
             rospy.loginfo("sim_race_ipopt_check: %s: %s", car, solver)
