@@ -11,6 +11,7 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from .measurements import MAX_MAGNITUDE
 from .track import Track
 
 
@@ -38,9 +39,11 @@ class CarState:
         return np.array([self.s, self.e_lat, self.e_psi, self.state[3]])
 
     def is_finite(self) -> bool:
-        return bool(math.isfinite(self.stamp) and np.all(np.isfinite(self.state))
-                    and np.all(np.isfinite(self.covariance))
-                    and all(math.isfinite(v) for v in (self.s, self.e_lat, self.e_psi)))
+        """Finite, and every number but the stamp within measurements.MAX_MAGNITUDE: a larger one is no
+        state of a car (a corrupt or hostile message) and overflows the predictors' and the MPCC's maths."""
+        values = np.concatenate([np.ravel(self.state), np.ravel(self.covariance), [self.s, self.e_lat, self.e_psi]])
+        return bool(math.isfinite(self.stamp) and np.all(np.isfinite(values))
+                    and np.all(np.abs(values) <= MAX_MAGNITUDE))
 
 
 class ProgressTracker:

@@ -266,3 +266,12 @@ def test_readings_that_overflow_in_the_frame_transform_are_refused():
     message.pose.position.x = message.pose.position.y = 1.7e308
     with pytest.raises(InvalidMessage, match="out of range"):
         frames.pose(message)
+
+
+def test_a_vehicle_state_of_impossible_size_is_refused():
+    """A VehicleState with a finite but huge value passed, and made CAV predict NaN (test_fuzz_prediction)."""
+    message = VehicleState(car_id="opp", v_lon=1e300, covariance=[0.0] * 36)
+    with pytest.raises(InvalidMessage, match="impossibly large"):
+        car_state_from_msg(message)
+    message.v_lon, message.x = 5.0, 1e6
+    assert car_state_from_msg(message).state[0] == 1e6

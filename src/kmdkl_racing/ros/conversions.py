@@ -119,7 +119,7 @@ def car_state_from_msg(msg: VehicleState) -> CarState:
     result = CarState(msg.car_id, msg.header.stamp.to_sec(), state, float(msg.s), float(msg.e_lat),
                       float(msg.e_psi), int(msg.lap), covariance.reshape(6, 6))
     if not result.is_finite():
-        raise InvalidMessage("VehicleState of %r has a NaN or infinite value" % msg.car_id)
+        raise InvalidMessage("VehicleState of %r has a NaN, infinite or impossibly large value" % msg.car_id)
     return result
 
 
