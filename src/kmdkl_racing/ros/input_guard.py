@@ -12,9 +12,10 @@ config/nodes.yaml (overridable per key as a private parameter, e.g. `~inputs/sta
   (`/{other}/estimator` -> `/opp/estimator`). `*` admits anyone: an input whose driver no launch
   file names (a car's localisation and IMU drivers; simulation names `/sim`).
 - `max_rate`: Hz of the ROS clock, per publisher: a token bucket holding BURST s of messages
-  (at least MIN_BURST) refilled at that rate, so that one publisher flooding an input at kHz
-  costs the node a dictionary look-up per message, and cannot starve the expected publisher
-  of the same topic (it has a bucket of its own).
+  (at least MIN_BURST) refilled at that rate, so that what one publisher floods an input with at
+  kHz costs the node a look-up per message (node_kit deserializes only what is admitted; rospy's
+  receipt remains), and cannot starve the expected publisher of the same topic (it has a bucket
+  of its own).
 
 A message from a publisher not on the list is an intruder's: dropped and counted per intruder;
 `rosbag play`'s node (`.../play_<digits>`, its anonymous name) is named as a replayed bag. A

@@ -19,7 +19,7 @@ import rospy
 from .. import realtime
 from ..errors import InputError
 from . import master_watch, topics
-from .input_guard import OK, Drop, InputGuard, describe, input_rules
+from .input_guard import ERROR, OK, Drop, InputGuard, describe, input_rules
 from .params import namespace_car_id
 
 
@@ -223,7 +223,12 @@ class CheckedInputs:
     `inputs`, decided by input_guard.InputGuard), and their diagnostics task (`status`, with the
     master's state): a message from a publisher not on an input's list, or over its rate, never
     reaches the node's callback. The first message of an intruder (or of a rate-limited spell) is
-    logged and updates the diagnostics at once (`updater`), so they name it within the second."""
+    logged and updates the diagnostics at once (`updater`), so they name it within the second.
+
+    The subscriptions take the raw bytes (rospy.AnyMsg) and deserialize only what is admitted: a
+    dropped message costs the node rospy's receipt and a look-up, not its deserialization (60 us for
+    a TrajectoryPrediction: 12 % of a core at 2 kHz). The publisher's type is checked from its
+    connection header instead of rospy's handshake (a publisher of another type is dropped, counted)."""
 
     def __init__(self, label: str, section: dict, expected: Sequence[str], other: Optional[str] = None,
                  updater=None, where: str = None):
@@ -232,6 +237,7 @@ class CheckedInputs:
                             rospy.get_namespace(), other)
         self.guard = InputGuard(rules)
         self.subscribers: Dict[str, rospy.Subscriber] = {}
+        self.wrong_type: Dict[tuple, int] = {}
 
     def subscribe(self, key: str, topic: str, message_type, callback: Callable, queue_size: int,
                   callback_args=None) -> rospy.Subscriber:
@@ -245,20 +251,33 @@ class CheckedInputs:
             self.guard.topics[key] = resolved
         guard, clock = self.guard, rospy.get_time
 
-        def checked(message):
-            header = getattr(message, "_connection_header", None) or {}
+        md5sum = message_type._md5sum
+
+        def checked(raw):
+            header = getattr(raw, "_connection_header", None) or {}
             publisher = header.get("callerid", "") or "(no callerid)"
             with guard.lock:
                 drop = guard.admit(key, publisher, clock())
             if drop is not None:
                 self._dropped(drop, resolved)
                 return
+            if header.get("md5sum", md5sum) not in (md5sum, "*"):
+                self._wrong_type(resolved, publisher, header.get("type", "?"), message_type._type)
+                return
+            message = message_type()
+            try:
+                message.deserialize(raw._buff)
+            except Exception as error:  # noqa: BLE001 (genpy raises DeserializationError, struct.error, ...)
+                rospy.logwarn_throttle(1.0, "%s: dropped %s from %s: cannot deserialize it (%r)", self.label,
+                                       resolved, publisher, error)
+                return
+            message._connection_header = header
             if callback_args is None:
                 callback(message)
             else:
                 callback(message, callback_args)
 
-        subscriber = rospy.Subscriber(topic, message_type, checked, queue_size=queue_size)
+        subscriber = rospy.Subscriber(topic, rospy.AnyMsg, checked, queue_size=queue_size)
         self.subscribers[key] = subscriber
         return subscriber
 
@@ -281,6 +300,12 @@ class CheckedInputs:
             except Exception as error:  # noqa: BLE001 (shutting down)
                 rospy.logdebug("%s: diagnostics update failed: %r", self.label, error)
 
+    def _wrong_type(self, topic: str, publisher: str, got: str, expected: str) -> None:
+        with self.guard.lock:
+            self.wrong_type[(topic, publisher)] = self.wrong_type.get((topic, publisher), 0) + 1
+        rospy.logerr_throttle(5.0, "%s: dropping %s from %s: it publishes %s, not %s", self.label, topic, publisher,
+                              got, expected)
+
     def counts(self, reason: str = "intruder") -> Dict[tuple, int]:
         with self.guard.lock:
             return self.guard.dropped(reason)
@@ -289,6 +314,12 @@ class CheckedInputs:
         """The diagnostics task "network": the inputs' publishers and rates, and the master."""
         with self.guard.lock:
             report = self.guard.report(rospy.get_time())
+            wrong = dict(self.wrong_type)
+        if wrong:  # another message type on an input: a misconfigured publisher, as bad as an intruder
+            text = "; ".join("%s from %s of another type (%d dropped)" % (topic, publisher, count)
+                             for (topic, publisher), count in sorted(wrong.items()))
+            report.level, report.message = ERROR, (report.message + "; " if report.level > OK else "") + text
+            report.values += [("wrong type %s from %s" % item, str(count)) for item, count in sorted(wrong.items())]
         level, message, values = master_status()
         worst = max(report.level, level)
         messages = [text for text, at in ((report.message, report.level), (message, level)) if text and at > OK]

@@ -5,10 +5,11 @@
 The flooder (flooder.py, a process of its own named FLOODER) is on the allow-list of every input it
 floods (race_flood.test: a buggy node that is trusted, the case the allow-list cannot stop and the
 rate limit must). For each input topic in turn it republishes the newest real message of the topic
-(relayed to it by this node) at FLOOD_HZ (wall) for FLOOD_S s of wall time, and this node measures, in sim time over the flood, the rates of the estimators' state (100 Hz), the
-MPCCs' commands (20 Hz) and the ego predictor's predictions (10 Hz), counting only the messages of
-the node that should publish them, and the missed periods the MPCCs and the predictor count in their
-diagnostics (overruns). Checked per flood:
+(relayed to it by this node) at FLOOD_HZ (wall) for FLOOD_S s of wall time, and this node measures, in
+sim time over the flood, the rates of the estimators' estimates (100 Hz), the MPCCs' control periods
+(20 Hz) and the ego predictor's predictions (10 Hz) as the nodes count them in their diagnostics (what
+they published, the periods they ran: not what reached this node, which the flood slows too), and the
+missed periods the MPCCs and the predictor count there (overruns). Checked per flood:
 - every control rate within TOLERANCE of its nominal rate (see TOLERANCE for why 5 %),
 - missed periods at most MISSED_SHARE of the periods, or the baseline's share plus MISSED_MARGIN,
 - the `network` diagnostics of each consumer of the topic WARN naming the topic,
@@ -20,7 +21,6 @@ import os
 import re
 import subprocess
 import sys
-import threading
 import time
 import unittest
 
@@ -30,7 +30,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
-from kmdkl_racing.msg import TrajectoryPrediction, VehicleCommand, VehicleState
+from kmdkl_racing.msg import TrajectoryPrediction, VehicleState
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from fault_tools import DiagnosticsLog, RaceWatch, node_pid, sim_sleep  # noqa: E402
@@ -47,10 +47,15 @@ MIN_FLOOD_HZ = 1500.0
 # normal-priority process, on a loaded machine: the clock then runs slower than real_time_factor (the
 # figures give the factor reached); the rates are measured in sim time, over at least MIN_SIM_S.
 MIN_SIM_S = 1.0
-# Control rates are counted in sim time: sim_node slows the clock when the machine cannot keep up, so a
-# flood that costs the nodes CPU shows as ticks they miss in sim time, not as a slower clock. 5 % is the
-# issue's target; a tick missed here and there under the CI's load (other jobs on the two cores) is
-# within it (20 Hz over the ~5 s of sim time of a flood: 5 % is 5 of ~100 ticks).
+# Control rates are counted in sim time, the nodes' clock. sim_node runs at normal priority and slows the
+# clock when it does not get the CPU, which a flood on a loaded two-core machine does (the figures give the
+# real-time factor reached): the test shows the nodes keep their rates on their clock, not what a car,
+# whose clock never slows, would do with the load (there the control nodes run at SCHED_FIFO above any
+# other node, and a dropped message costs them no deserialization and no callback). The check fails when
+# a node falls behind its own clock. 5 % is the issue's target; a tick missed here and there under the
+# CI's load (other jobs on the two cores) is within it. A node counts whole periods: over a span of T s of sim time one period more or less is 1/T Hz,
+# which the check allows on top (the flood slows the clock: 10 s of flood can be 1.2 s of sim time, where
+# one prediction is 8 % of the predictor's 10 Hz).
 TOLERANCE = 0.05
 # Missed periods (the MPCCs' and the predictor's overruns, counted as their diagnostics count them):
 # the target is 1 %; on a loaded CI machine the race misses periods without any flood, so a flood may
@@ -69,12 +74,12 @@ FLOODS = [
     ("/ego/plan", TrajectoryPrediction, ["ego/predictor: network", "opp/mpcc: network"]),
     ("/opp/state", VehicleState, ["ego/state_exchange: network", "opp/mpcc: network"]),
 ]
-# label: (topic, type, its publisher, nominal Hz)
-RATES = {"ego estimator": ("/ego/state", VehicleState, "/ego/estimator", 100.0),
-         "opp estimator": ("/opp/state", VehicleState, "/opp/estimator", 100.0),
-         "ego mpcc": ("/ego/command", VehicleCommand, "/ego/mpcc", 20.0),
-         "opp mpcc": ("/opp/command", VehicleCommand, "/opp/mpcc", 20.0),
-         "ego predictor": ("/ego/opponent/prediction", TrajectoryPrediction, "/ego/predictor", 10.0)}
+# label: (the node's diagnostics status, the count it keeps there, nominal Hz)
+RATES = {"ego estimator": ("ego/estimator: ego estimate", "published", 100.0),
+         "opp estimator": ("opp/estimator: opp estimate", "published", 100.0),
+         "ego mpcc": ("ego/mpcc: mpcc", "periods", 20.0),
+         "opp mpcc": ("opp/mpcc: mpcc", "periods", 20.0),
+         "ego predictor": ("ego/predictor: prediction", "published", 10.0)}
 # label: (diagnostics status, nominal Hz of its periods)
 MISSED = {"ego mpcc": ("ego/mpcc: mpcc", 20.0), "opp mpcc": ("opp/mpcc: mpcc", 20.0),
           "ego predictor": ("ego/predictor: prediction", 10.0)}
@@ -84,28 +89,24 @@ def caller(message):
     return (getattr(message, "_connection_header", None) or {}).get("callerid", "")
 
 
-class Arrivals:
-    """The sim times at which `publisher`'s messages on `topic` arrived (the flood's copies left out)."""
+def count(values, key):
+    """A node's own count: "published" as it is, "periods" the sum of the MPCC's "periods <mode>"."""
+    if key == "periods":
+        return sum(int(value) for name, value in values.items() if name.startswith("periods "))
+    return int(values.get(key, "0"))
 
-    def __init__(self, topic, message_type, publisher):
-        self.publisher, self.lock, self.times = publisher, threading.Lock(), []
-        rospy.Subscriber(topic, message_type, self._on, queue_size=500)
 
-    def _on(self, message):
-        if caller(message) == self.publisher:
-            now = rospy.get_time()
-            with self.lock:
-                self.times.append(now)
-
-    def rate(self, start, end):
-        """Messages per second of sim time between the first and the last arrival in [start, end) (not the
-        count over the window: a flood slows the clock, and over ~2 s of sim time one message more or less
-        would be 5 % of a 10 Hz rate)."""
-        with self.lock:
-            inside = [t for t in self.times if start <= t < end]
-        if len(inside) < 3 or inside[-1] <= inside[0]:
-            return 0.0
-        return (len(inside) - 1) / (inside[-1] - inside[0])
+def node_rate(diagnostics, name, key, start, end):
+    """What the node counted per second of its sim time, from its last status before `start` to its first
+    after `end` (its diagnostics come every 0.1 s: the flood's window and at most 0.1 s on each side)."""
+    with diagnostics.lock:
+        items = [item for item in diagnostics.items if item[1] == name]
+    before = [item for item in items if item[0] <= start]
+    after = [item for item in items if item[0] >= end]
+    if not before or not after or after[0][0] <= before[-1][0]:
+        return 0.0, 0.0
+    a, b = before[-1], after[0]
+    return (count(b[4], key) - count(a[4], key)) / (b[0] - a[0]), b[0] - a[0]
 
 
 class Latest:
@@ -138,7 +139,7 @@ class Flooded(unittest.TestCase):
             counts[label] = overruns(item[4]) if item else 0
         return counts
 
-    def window(self, diagnostics, arrivals, body):
+    def window(self, diagnostics, body):
         """Rates and missed periods over `body()` (sim time)."""
         before, start = self.missed(diagnostics), rospy.get_time()
         extra = body()
@@ -149,15 +150,16 @@ class Flooded(unittest.TestCase):
         # the rates over the flood itself (the flooder's sim times), the missed periods over the whole window
         # (they count a few periods on each side of the flood, per flood period: pessimistic)
         first, last = extra.get("sim_start", start), extra.get("sim_end", end)
-        rates = {label: arrivals[label].rate(first, last) for label in RATES}
+        measured = {label: node_rate(diagnostics, name, key, first, last) for label, (name, key, _) in RATES.items()}
+        rates = {label: rate for label, (rate, _) in measured.items()}
+        spans = {label: span for label, (_, span) in measured.items()}
         missed = {label: (after[label] - before[label]) / max(1.0, MISSED[label][1] * (last - first))
                   for label in MISSED}
-        return dict(extra, sim_s=last - first, rates=rates, missed=missed, start=start, end=end)
+        return dict(extra, sim_s=last - first, rates=rates, spans=spans, missed=missed, start=start, end=end)
 
     def test_floods_leave_the_control_rates(self):
         diagnostics = DiagnosticsLog()
         race = RaceWatch(18.025)
-        arrivals = {label: Arrivals(topic, kind, publisher) for label, (topic, kind, publisher, _) in RATES.items()}
         latest = {topic: Latest(topic, kind) for topic, kind, _ in FLOODS}
         predictions = Collector("/ego/opponent/prediction", TrajectoryPrediction)
         plans = {car: Collector("/%s/plan" % car, TrajectoryPrediction) for car in ("ego", "opp")}
@@ -168,7 +170,7 @@ class Flooded(unittest.TestCase):
         pids = {node: node_pid(node) for node in NODES}
         only = [t for t in rospy.get_param("~topics", "").split(",") if t]
         sim_sleep(2.0)
-        baseline = self.window(diagnostics, arrivals, lambda: time.sleep(FLOOD_S))
+        baseline = self.window(diagnostics, lambda: time.sleep(FLOOD_S))
         print("FLOOD baseline %s" % json.dumps(baseline), flush=True)
         results, failures = {"baseline": baseline}, []
         for topic, kind, consumers in FLOODS:
@@ -179,7 +181,7 @@ class Flooded(unittest.TestCase):
             def flood(topic=topic, kind=kind, consumers=consumers):
                 source = latest[topic]
                 source.relaying = True
-                try:  # its consumers, this node's Latest and maybe Arrivals: at least the consumers + 1
+                try:  # its consumers and this node's Latest
                     run = subprocess.run([sys.executable, os.path.join(HERE, "flooder.py"), topic, kind._type,
                                           source.source, str(FLOOD_HZ), str(FLOOD_S), str(len(consumers) + 1)],
                                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=FLOOD_S + 60.0)
@@ -191,7 +193,7 @@ class Flooded(unittest.TestCase):
                 except (ValueError, IndexError):
                     return {"sent": 0, "flood_hz": 0.0, "flooder": output[-1000:]}
 
-            result = self.window(diagnostics, arrivals, flood)
+            result = self.window(diagnostics, flood)
             warned = {}
             for name in consumers:
                 item = diagnostics.first(mark, name, "WARN", [topic + " from " + FLOODER])
@@ -207,9 +209,9 @@ class Flooded(unittest.TestCase):
                                 % (topic, result["sim_s"]))
             if result["flood_hz"] < MIN_FLOOD_HZ:
                 failures.append("%s: flooded at only %.0f Hz" % (topic, result["flood_hz"]))
-            for label, (_, _, _, nominal) in RATES.items():
-                rate = result["rates"][label]
-                if abs(rate - nominal) > TOLERANCE * nominal:
+            for label, (_, _, nominal) in RATES.items():
+                rate, span = result["rates"][label], result["spans"][label]
+                if span <= 0.0 or abs(rate - nominal) > TOLERANCE * nominal + 1.0 / span:
                     failures.append("%s: %s at %.1f Hz (nominal %.0f, baseline %.1f)"
                                     % (topic, label, rate, nominal, baseline["rates"][label]))
             for label, share in result["missed"].items():
