@@ -15,6 +15,8 @@ RUN_ELSEWHERE = {"sim_race.test": "test_sim_race_ros.py, which also extracts the
                  "race_bad_start.test": "test_race_faults_ros.py, which corrupts a copy of the solver cache"}
 ROSTESTS = sorted(path.name for path in TEST_DIR.glob("*.test") if path.name not in RUN_ELSEWHERE)
 TIMEOUT_S = 300
+# rostests that take longer (race_flood: a baseline and eight 10 s floods after the stack starts)
+TIMEOUTS = {"race_flood.test": 600}
 
 
 def run_rostest(launch_file, directory, *launch_args, timeout=TIMEOUT_S, env=None):
@@ -39,4 +41,4 @@ def run_rostest(launch_file, directory, *launch_args, timeout=TIMEOUT_S, env=Non
 @pytest.mark.ros
 @pytest.mark.parametrize("launch_file", ROSTESTS)
 def test_rostest(launch_file, tmp_path):
-    run_rostest(launch_file, tmp_path)
+    run_rostest(launch_file, tmp_path, timeout=TIMEOUTS.get(launch_file, TIMEOUT_S))
