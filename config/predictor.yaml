@@ -29,6 +29,9 @@ common:
   calibration_local_steps: 6       # the first steps whose scores drive that local inflation
   ood_window: 1.0        # s of matured scores the out-of-distribution score looks at
   ood_thresholds: [0.5, 0.25]      # the OOD flag is raised at this score and cleared at this one
+  ood_alarm: hysteresis  # the OOD flag: hysteresis (ood_thresholds) or conformal (raised while the score is
+                         # above the model's conformal threshold, kmdkl-racing calibrate-ood: false alarms
+                         # on races like its calibration races at most its alpha)
 
 predictors:
   cav: {calibration: none}    # the paper's fixed circle (calibration: online recalibrates it too)

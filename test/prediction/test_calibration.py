@@ -392,3 +392,49 @@ def test_the_conformal_scales_are_those_without_inflation_and_the_issued_ones_ne
     issued_plain = np.array([scale for _, scale, *_ in plain.issued])
     issued_local = np.array([scale for _, scale, *_ in local.issued])
     assert np.all(issued_local >= issued_plain * (1.0 - 1e-12)) and np.any(issued_local > issued_plain)
+
+
+# ---------------------------------------------------------------- the conformal OOD alarm
+def test_the_conformal_threshold_is_the_finite_sample_quantile_and_bounds_the_false_alarms():
+    from kmdkl_racing.prediction.calibration import ConformalOOD
+
+    scores = np.arange(1, 100) / 100.0  # 99 scores 0.01 .. 0.99
+    alarm = ConformalOOD.fit(scores, 0.05, 3, "test")
+    assert alarm.threshold == pytest.approx(0.95)  # the ceil(100 * 0.95) = 95th smallest
+    assert np.mean(scores > alarm.threshold) <= 0.05
+    fresh = np.random.default_rng(0).uniform(0.0, 1.0, 20000)  # more draws of the same distribution
+    assert np.mean(fresh > ConformalOOD.fit(np.random.default_rng(1).uniform(0, 1, 999), 0.05, 1, "t").threshold) \
+        <= 0.05 + 0.01
+    with pytest.raises(ValueError, match="too few for alpha"):
+        ConformalOOD.fit(scores[:10], 0.05, 1, "test")
+    with pytest.raises(ValueError, match="alpha must lie"):
+        ConformalOOD.fit(scores, 1.5, 1, "test")
+    # model.json: the calibration section carries it, and a malformed one is refused
+    offline = replace(OfflineCalibration.identity(N), ood_conformal=alarm.to_dict())
+    again = OfflineCalibration.from_dict(offline.to_dict())
+    assert again.ood_conformal == alarm.to_dict()
+    assert "ood_conformal" not in OfflineCalibration.identity(N).to_dict()
+    with pytest.raises(ValueError, match="ood_conformal"):
+        OfflineCalibration.from_dict(dict(offline.to_dict(), ood_conformal={"threshold": 2.0, "alpha": 0.05,
+                                                                             "scores": 9, "races": 1, "source": "x"}))
+
+
+def test_the_conformal_alarm_is_up_exactly_while_the_score_is_above_the_models_threshold():
+    from kmdkl_racing.prediction.calibration import ConformalOOD
+
+    offline = replace(OfflineCalibration.identity(N),
+                      ood_conformal=ConformalOOD(0.3, 0.05, 1000, 10, "test").to_dict())
+    conformal = replace(SETTINGS, ood_alarm="conformal")
+    recalibrator = OnlineRecalibrator(conformal, N, offline)
+    assert recalibrator.ood_threshold == 0.3
+    stream = Stream(recalibrator, seed=3).run(600, spread=1.0)
+    stream.run(120, spread=2.6)
+    issued = [(flag, score) for _, _, _, flag, score, _ in stream.issued]
+    assert any(flag for flag, _ in issued)
+    # no hysteresis: every issued prediction's flag is its score against the threshold (the flag is
+    # set from the score the prediction carries, at the same update)
+    assert all(flag == (score > 0.3) for flag, score in issued)
+    # without a threshold in the model the flag falls back to ood_thresholds (and says so in the log)
+    assert OnlineRecalibrator(conformal, N).ood_threshold is None
+    with pytest.raises(ValueError, match="ood_alarm must be one of"):
+        OnlineRecalibrator(replace(SETTINGS, ood_alarm="sometimes"), N)

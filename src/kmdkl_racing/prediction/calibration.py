@@ -74,7 +74,10 @@ distribution, 1 when every recent position is beyond what 90 % of validation pos
 It is computed from the raw scores, so the online scale, which adapts the ellipses, does not
 hide it. With fewer than `OOD_MIN_SCORES` recent scores it holds its last value. The flag has
 hysteresis: raised when the score reaches `ood_thresholds[0]`, cleared when it falls to
-`ood_thresholds[1]`.
+`ood_thresholds[1]`. With `ood_alarm: conformal` the flag is up exactly while the score is above
+the model's conformal threshold (`ConformalOOD`, model.json `calibration.ood_conformal`, fitted by
+`kmdkl-racing calibrate-ood` on races of the trained policies): on races drawn like those, at
+most `alpha` of the predictions raise it.
 
 **Restarts.** `reset` (a new race) returns to the offline start: scales, pending predictions,
 running coverage, OOD window and flag. So does a clock jump backwards (an input stamped more
@@ -109,6 +112,7 @@ STALE_AFTER = 3.0
 OOD_QUANTILE = 0.9
 #: recent scores needed before the OOD score moves
 OOD_MIN_SCORES = 12
+OOD_ALARMS = ("hysteresis", "conformal")
 #: recent short-step scores needed before the local inflation moves
 LOCAL_MIN_SCORES = 3
 #: pending predictions kept at most (a caller that never observes must not grow memory)
@@ -130,6 +134,7 @@ class CalibrationSettings:
     ood_thresholds: Tuple[float, float]    # (raise, clear) of the OOD flag
     local_window: float = 0.0              # s of short-step scores the local inflation looks at (0: off)
     local_steps: int = 6                   # the first steps whose scores drive the local inflation
+    ood_alarm: str = "hysteresis"          # the flag: ood_thresholds' hysteresis, or the model's conformal threshold
 
     def check(self, where: str = "calibration settings") -> None:
         """Raise ValueError (naming `where`) for settings no recalibrator can run with."""
@@ -149,6 +154,8 @@ class CalibrationSettings:
             problems.append("calibration_local_steps must be a positive integer, got %r" % (self.local_steps,))
         if not self.ood_window > 0.0:
             problems.append("ood_window must be positive, got %r" % self.ood_window)
+        if self.ood_alarm not in OOD_ALARMS:
+            problems.append("ood_alarm must be one of %s, got %r" % (", ".join(OOD_ALARMS), self.ood_alarm))
         if not 0.0 <= clear_at < raise_at <= 1.0:
             problems.append("ood_thresholds must be [raise, clear] with 0 <= clear < raise <= 1, got %r"
                             % (list(self.ood_thresholds),))
@@ -177,6 +184,7 @@ class OfflineCalibration:
     coverage_raw: Optional[Dict[int, np.ndarray]] = None
     coverage_scaled: Optional[Dict[int, np.ndarray]] = None
     source: str = "validation"
+    ood_conformal: Optional[dict] = None   # `ConformalOOD.to_dict()`: the OOD score's threshold (calibrate-ood)
 
     @property
     def horizon(self) -> int:
@@ -206,7 +214,8 @@ class OfflineCalibration:
                 "score_quantiles": {"levels": list(QUANTILE_LEVELS),
                                     "values": [[float(v) for v in self.quantiles[level]]
                                                for level in QUANTILE_LEVELS]},
-                "coverage_raw": lists(self.coverage_raw), "coverage_scaled": lists(self.coverage_scaled)}
+                "coverage_raw": lists(self.coverage_raw), "coverage_scaled": lists(self.coverage_scaled),
+                **({} if self.ood_conformal is None else {"ood_conformal": dict(self.ood_conformal)})}
 
     @classmethod
     def from_dict(cls, data: dict, horizon: Optional[int] = None) -> "OfflineCalibration":
@@ -241,7 +250,54 @@ class OfflineCalibration:
             raise ValueError("calibration: score_quantiles lack the level(s) %s" % missing)
         n = horizon or scales.size
         quantiles = {level: values[levels.index(level)][:n] for level in QUANTILE_LEVELS}
-        return cls(scales[:n], one_sigma[:n], quantiles, windows, source=str(data.get("source", "validation")))
+        conformal = data.get("ood_conformal")
+        if conformal is not None:
+            conformal = ConformalOOD.from_dict(conformal).to_dict()  # a malformed one is a ValueError here
+        return cls(scales[:n], one_sigma[:n], quantiles, windows, source=str(data.get("source", "validation")),
+                   ood_conformal=conformal)
+
+
+@dataclass(frozen=True)
+class ConformalOOD:
+    """A split-conformal threshold on the OOD score (`OnlineRecalibrator.ood_score`): on
+    calibration races of the trained policies, `threshold` is the ceil((n + 1)(1 - alpha))-th
+    smallest of their n prediction-time scores, so a prediction of a race drawn like them has a
+    score above it with probability at most alpha (exchangeable scores; the scores of one race are
+    correlated, so read it per race drawn, not per prediction). `source` says which races."""
+
+    threshold: float
+    alpha: float
+    scores: int
+    races: int
+    source: str
+
+    @classmethod
+    def fit(cls, scores, alpha: float, races: int, source: str) -> "ConformalOOD":
+        scores = np.sort(np.asarray(scores, dtype=float))
+        if not 0.0 < alpha < 1.0:
+            raise ValueError("alpha must lie in (0, 1), got %r" % alpha)
+        if scores.size == 0 or not np.all(np.isfinite(scores)):
+            raise ValueError("a conformal threshold needs finite scores, got %d" % scores.size)
+        rank = int(math.ceil((scores.size + 1) * (1.0 - alpha)))
+        if rank > scores.size:
+            raise ValueError("%d scores are too few for alpha %g: at least %d are needed"
+                             % (scores.size, alpha, int(math.ceil(1.0 / alpha)) - 1))
+        return cls(float(scores[rank - 1]), float(alpha), int(scores.size), int(races), str(source))
+
+    def to_dict(self) -> dict:
+        return {"method": "split_conformal", "threshold": self.threshold, "alpha": self.alpha,
+                "scores": self.scores, "races": self.races, "source": self.source}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ConformalOOD":
+        try:
+            read = cls(float(data["threshold"]), float(data["alpha"]), int(data["scores"]), int(data["races"]),
+                       str(data["source"]))
+        except (KeyError, TypeError, ValueError) as error:
+            raise ValueError("calibration: ood_conformal: missing or malformed field %s" % error) from error
+        if not (0.0 <= read.threshold <= 1.0 and 0.0 < read.alpha < 1.0 and read.scores > 0):
+            raise ValueError("calibration: ood_conformal: threshold must lie in [0, 1], alpha in (0, 1), scores > 0")
+        return read
 
 
 def offline_scales(scores) -> Tuple[float, float]:
@@ -338,6 +394,13 @@ class OnlineRecalibrator:
         self._log_high = {k: (np.log(start) + math.log(high)).tolist() for k, start in self._start.items()}
         self._threshold = self.offline.threshold()[:self.horizon].tolist()
         self._typical = self.offline.threshold(0.5)[:self.horizon].tolist()
+        self.ood_threshold = None  # the conformal alarm's threshold (settings.ood_alarm "conformal")
+        if settings.ood_alarm == "conformal":
+            if self.offline.ood_conformal is None:
+                LOG.warning("ood_alarm conformal, but the model has no conformal OOD threshold: the flag uses "
+                            "ood_thresholds; kmdkl-racing calibrate-ood --model-dir DIR adds one")
+            else:
+                self.ood_threshold = float(self.offline.ood_conformal["threshold"])
         self.restarts = 0  # at clock jumps (not at `reset`)
         self.reset()
 
@@ -538,6 +601,9 @@ class OnlineRecalibrator:
             return
         rate = sum(exceeded for _, exceeded in recent) / len(recent)
         self.ood_score = float(min(max((rate - (1.0 - OOD_QUANTILE)) / OOD_QUANTILE, 0.0), 1.0))
+        if self.ood_threshold is not None:  # conformal: up exactly while the score is above the threshold
+            self.ood_flag = self.ood_score > self.ood_threshold
+            return
         raise_at, clear_at = self.settings.ood_thresholds
         if not self.ood_flag and self.ood_score >= raise_at:
             self.ood_flag = True

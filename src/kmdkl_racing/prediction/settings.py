@@ -26,6 +26,7 @@ class PredictorOptions:
     calibration_local_steps: int              # the first steps whose scores drive the local inflation
     ood_window: float                         # s of matured scores the OOD score looks at
     ood_thresholds: Tuple[float, float]       # [raise, clear] of the OOD flag
+    ood_alarm: str                            # "hysteresis" (ood_thresholds) or "conformal" (the model's threshold)
 
 
 @dataclass(frozen=True)
