@@ -51,6 +51,11 @@ def stamp_seconds(stamp) -> float:
     return float(stamp.sec) + float(stamp.nanosec) / 1e9
 
 
+def message_type(message) -> str:
+    """The ROS type of a message of either reader (genpy: _type, rosbags: __msgtype__)."""
+    return str(getattr(message, "_type", None) or getattr(message, "__msgtype__", None) or type(message).__name__)
+
+
 @dataclass
 class StateStream:
     """Time-stamped Cartesian states and lap counts of one car from a bag."""
@@ -60,15 +65,21 @@ class StateStream:
     laps: List[int] = field(default_factory=list)
     non_finite: int = 0
     recorded: List[float] = field(default_factory=list)  # the bag's record time of each message
+    wrong_type: Optional[str] = None  # the type of a message on the topic that is no VehicleState
 
     def add(self, message, recorded: Optional[float] = None) -> None:
-        values = [float(getattr(message, name)) for name in STATE_FIELDS]
+        try:
+            values = [float(getattr(message, name)) for name in STATE_FIELDS]
+            lap, stamp = int(message.lap), stamp_seconds(message.header.stamp)
+        except (AttributeError, TypeError, ValueError):  # a topic of another type (read_state_streams says so)
+            self.wrong_type = message_type(message)
+            return
         if not np.all(np.isfinite(values)):
             self.non_finite += 1
             return
-        self.stamps.append(stamp_seconds(message.header.stamp))
+        self.stamps.append(stamp)
         self.states.append(values)
-        self.laps.append(int(message.lap))
+        self.laps.append(lap)
         self.recorded.append(float(len(self.recorded)) if recorded is None else float(recorded))
 
     def resets(self, tolerance: float = RESET_TOLERANCE) -> List[float]:
@@ -154,9 +165,12 @@ class _RosbagBag(_OpenBag):
     """ROS's rosbag; an unindexed bag is re-indexed on a copy in `scratch_dir`."""
 
     def __init__(self, path: str, scratch_dir: str):
+        import genpy
         import rosbag
 
-        self.damage = (rosbag.ROSBagException, OSError, ValueError, EOFError)
+        # a message whose bytes were damaged fails to deserialise (genpy), the rest is rosbag's or struct's
+        self.damage = (rosbag.ROSBagException, genpy.MessageException, OSError, ValueError, EOFError, struct.error,
+                       IndexError, KeyError, RuntimeError)
         try:
             self.bag = rosbag.Bag(path, "r")
         except rosbag.ROSBagUnindexedException:
@@ -202,8 +216,15 @@ class _RosbagsBag(_OpenBag):
 
     def __init__(self, path: str):
         AnyReader, AnyReaderError, ReaderError, _, _, _ = _rosbags_modules()
+        from rosbags.serde import SerdeError
+        from rosbags.typesys import TypesysError
+
         self.path = path
-        self.damage = (ReaderError, AnyReaderError, _Damaged, OSError, ValueError, EOFError, KeyError)
+        # what rosbags and the decompressors raise on damaged bytes: their own errors (a message or a
+        # message definition that does not parse included), struct's, UnicodeDecodeError (a ValueError),
+        # lz4's RuntimeError and rosbags' format assertions
+        self.damage = (ReaderError, AnyReaderError, SerdeError, TypesysError, _Damaged, OSError, ValueError, EOFError,
+                       KeyError, IndexError, struct.error, RuntimeError, AssertionError)
         self.reader = AnyReader([Path(path)])
         self.records = None
         try:
@@ -215,6 +236,9 @@ class _RosbagsBag(_OpenBag):
             self.reader = None
             self.records = _BagRecords(path)
             self.warning = "bag %s was not indexed (recording killed?): read its records in order" % path
+        except self.damage as error:  # garbage where the bag's header and index should be
+            raise BagError("cannot open bag %s: not a readable bag (%s: %s)"
+                           % (path, type(error).__name__, error)) from error
 
     def expected(self, topics):
         if self.reader is None:
@@ -417,6 +441,9 @@ def read_state_streams(paths: Sequence[str], ev_topic: str, ov_topic: str, reade
         _, (report,) = read_messages([path], [ev_topic, ov_topic], reader,
                                      lambda topic, message, recorded_at: streams[topic].add(message, recorded_at))
         for topic, stream in streams.items():
+            if stream.wrong_type is not None:
+                raise BagError("bag %s: %s holds %s messages, not kmdkl_racing/VehicleState"
+                               % (path, topic, stream.wrong_type))
             if stream.non_finite > dropped[topic]:
                 report.warnings.append("bag %s: dropped %d state(s) with NaN or infinite values on %s"
                                        % (path, stream.non_finite - dropped[topic], topic))
@@ -438,13 +465,18 @@ class PredictionStream:
     stamps: List[float] = field(default_factory=list)
     rows: Dict[str, list] = field(default_factory=dict)
     dropped: int = 0
+    wrong_type: Optional[str] = None  # the type of a message on the topic that is no TrajectoryPrediction
 
     def add(self, message) -> None:
-        n = len(message.x)
+        try:
+            n = len(message.x)
+            scale = np.asarray(getattr(message, "covariance_scale", ()), dtype=float)
+            one_sigma = np.asarray(getattr(message, "one_sigma_scale", ()), dtype=float)
+            cov = np.asarray(message.xy_covariance, dtype=float)
+        except (AttributeError, TypeError, ValueError):  # a topic of another type (read_prediction_stream says so)
+            self.wrong_type = message_type(message)
+            return
         horizon = len(self.rows["pred_xy_mean"][0]) if self.stamps else n
-        scale = np.asarray(getattr(message, "covariance_scale", ()), dtype=float)
-        one_sigma = np.asarray(getattr(message, "one_sigma_scale", ()), dtype=float)
-        cov = np.asarray(message.xy_covariance, dtype=float)
         if (n == 0 or n != horizon or len(message.y) != n or cov.size != 4 * n or scale.size not in (0, n)
                 or one_sigma.size not in (0, n)):
             self.dropped += 1
@@ -480,6 +512,9 @@ def read_prediction_stream(paths: Sequence[str], topic: str, reader: str = "auto
     for path in paths:
         dropped = stream.dropped
         _, (report,) = read_messages([path], [topic], reader, lambda _, message, __: stream.add(message))
+        if stream.wrong_type is not None:
+            raise BagError("bag %s: %s holds %s messages, not kmdkl_racing/TrajectoryPrediction"
+                           % (path, topic, stream.wrong_type))
         if stream.dropped > dropped:
             report.warnings.append("bag %s: dropped %d prediction(s) on %s whose steps do not agree"
                                    % (path, stream.dropped - dropped, topic))
