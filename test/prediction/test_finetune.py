@@ -143,9 +143,31 @@ def test_rehearsal_windows_join_the_training_split_only(track, datasets, tiny_co
     rehearsal = data["rehearsal"]
     assert rehearsal["datasets"] == ["old"] and rehearsal["hash"] == dataset_hash([datasets["old"]])
     assert rehearsal["windows"] == round(0.5 * data["windows"]["train"])
+    # whole rehearsal stretches join the validation split, about as many windows as the new data's
+    assert rehearsal["validation_windows"] >= data["windows"]["validation"] > 0
     # the split counts are of the new data; validation and test only hold new windows
     assert data["windows"]["train"] + data["windows"]["validation"] + data["windows"]["test"] == \
         data["windows"]["total"]
+
+
+def test_a_gp_fine_tune_counts_its_parents_windows_in_the_elbo(track, datasets, tiny_config, parents, tmp_path,
+                                                              monkeypatch):
+    import gpytorch
+
+    from kmdkl_racing.prediction import gp_family
+
+    counts = []
+
+    class Recording(gpytorch.mlls.VariationalELBO):
+        def __init__(self, likelihood, model, num_data, **kwargs):
+            counts.append(num_data)
+            super().__init__(likelihood, model, num_data, **kwargs)
+
+    monkeypatch.setattr(gp_family.gpytorch.mlls, "VariationalELBO", Recording)
+    metadata = finetune_model(parents / "gpr", [datasets["new"]], tmp_path / "elbo", track, tiny_config,
+                              overrides={"max_epochs": 1}, progress=False)
+    parent_train = read_metadata(parents / "gpr")["data"]["windows"]["train"]
+    assert counts == [metadata["data"]["windows"]["train"] + parent_train]
 
 
 def test_one_long_recording_is_split_into_stretches(track, datasets, tiny_config, parents, tmp_path):

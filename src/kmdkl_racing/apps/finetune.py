@@ -13,8 +13,8 @@ within `--time-cap` minutes (default 4); the model card records the parent
 from ..errors import InputError
 from ..paths import default_track_path
 from ..prediction.features import TARGET_NAMES
-from ..prediction.finetune import (DEFAULT_LEARNING_RATE_SCALE, DEFAULT_SEGMENT_S, DEFAULT_TIME_CAP_MINUTES,
-                                   FinetuneSettings, finetune_model)
+from ..prediction.finetune import (DEFAULT_LEARNING_RATE_SCALE, DEFAULT_SEGMENT_S, DEFAULT_SPLIT,
+                                   DEFAULT_TIME_CAP_MINUTES, FinetuneSettings, finetune_model)
 from ..prediction.predictor_config import load_predictor_config
 from ..track import Track
 
@@ -37,6 +37,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--segment-s", type=float, default=DEFAULT_SEGMENT_S,
                         help="s: the split keeps stretches of at most this long together (default %g)"
                         % DEFAULT_SEGMENT_S)
+    parser.add_argument("--split", type=float, nargs=3, default=list(DEFAULT_SPLIT), metavar=("TRAIN", "VAL", "TEST"),
+                        help="fractions of the new data's stretches (default %s)" % " ".join("%g" % f for f in DEFAULT_SPLIT))
     parser.add_argument("--config", metavar="YAML", help="predictor config (default: config/predictor.yaml)")
     parser.add_argument("--track", metavar="YAML", help="track file (default: the L-shape track)")
     parser.add_argument("--seed", type=int, help="override training.common.seed")
@@ -56,7 +58,8 @@ def run(args) -> int:
     overrides = {key: value for key, value in (("seed", args.seed), ("max_epochs", args.max_epochs),
                                                ("patience", args.patience), ("threads", args.threads))
                  if value is not None}
-    settings = FinetuneSettings(args.time_cap, args.learning_rate_scale, args.segment_s, args.rehearsal_ratio)
+    settings = FinetuneSettings(args.time_cap, args.learning_rate_scale, args.segment_s, args.rehearsal_ratio,
+                                tuple(args.split))
     metadata = finetune_model(args.parent, args.data, args.out, track, config, settings, args.rehearse, overrides,
                               progress=not args.no_progress)
     summary = metadata["training"]
@@ -70,8 +73,8 @@ def run(args) -> int:
     rehearsal = metadata["data"].get("rehearsal")
     print("new data: %d windows in %d stretches (train %d, validation %d, test %d)%s"
           % (windows["total"], metadata["data"]["units"], windows["train"], windows["validation"], windows["test"],
-             "" if not rehearsal else "; rehearsal %d windows of %s" % (rehearsal["windows"],
-                                                                      ", ".join(rehearsal["datasets"]))))
+             "" if not rehearsal else "; rehearsal of %s: %d training, %d validation windows"
+             % (", ".join(rehearsal["datasets"]), rehearsal["windows"], rehearsal["validation_windows"])))
     one_step = metadata["test_metrics"]["one_step"]
     print("test one-step MSE " + ", ".join("%s %.3g" % (name, one_step["mse"][name]) for name in TARGET_NAMES))
     for label, horizon in (("validation", metadata["validation_metrics"]["horizon"]),

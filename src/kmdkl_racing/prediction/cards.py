@@ -132,8 +132,9 @@ def card_lines(metadata: dict, directory=None) -> List[str]:
             ("; " + ", ".join(origin)) if origin else ""))
     rehearsal = data.get("rehearsal")
     if rehearsal:
-        lines.append("rehearsal: %s windows of %s" % (rehearsal.get("windows"), ", ".join(
-            source.get("name") for source in rehearsal.get("sources", []))))
+        lines.append("rehearsal: %s training and %s validation windows of %s" % (
+            rehearsal.get("windows"), rehearsal.get("validation_windows"),
+            ", ".join(source.get("name") for source in rehearsal.get("sources", []))))
     training = metadata.get("training", {})
     if training:
         settings = training.get("settings", {})

@@ -24,7 +24,7 @@ class DNNFamily(ModelFamily):
     def data_horizon(self, settings, horizon: int) -> int:
         return max(horizon, settings.architecture.horizon)
 
-    def train(self, kind, data, split, settings, track, horizon, rng, progress, start=None) -> Fit:
+    def train(self, kind, data, split, settings, track, horizon, rng, progress, start=None, start_windows=0) -> Fit:
         architecture = settings.architecture
         if architecture.horizon < horizon:
             raise InputError("the DNN's horizon (%d) is shorter than the prediction horizon %d"

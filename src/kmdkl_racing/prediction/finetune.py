@@ -12,28 +12,33 @@ weights were fitted in its units, and a refit on a few laps would move every inp
 (a new track's curvature range, an opponent that drives slower) before a single step of
 training; kept, the new data is what the model sees through the same lens.
 
-**The held-out split** is of the new data only: its races are cut into stretches of at most
-`segment_s` seconds (whole races when shorter), and these go at random (seeded) to train,
-validation and test in config/predictor.yaml's fractions, so even one long recording leaves
+**The held-out split** is of the new data only: its races are cut into stretches of about
+`segment_s` seconds (default 10 s; whole races when shorter), and these go at random (seeded) to
+train, validation and test in the fractions `split` (default 0.8 / 0.1 / 0.1: a few laps are
+mostly to learn from; each part gets at least one stretch), so even one long recording leaves
 some aside (adjacent stretches share up to one window's history at their boundary). The
 validation NLL after each epoch stops training (patience, epochs); the parent itself is scored
 first as epoch 0, so the model saved is never worse on the validation split than its parent.
 The test split gives the test metrics, the validation split the validation metrics and the
 offline calibration, refitted (`training.save_trained`).
 
-**Rehearsal** (optional): windows of earlier datasets (e.g. a part of the parent's training data,
-`rehearsal_dirs`), at most `rehearsal_ratio` times as many as the new training windows, are added
-to the training split only, so the model keeps seeing the opponents it knew. They are never
-validated or tested on: `kmdkl-racing gate` checks those opponents on held-out logs.
+**Rehearsal** (optional): earlier datasets (e.g. a part of the parent's training data,
+`rehearsal_dirs`) are cut into stretches like the new data; stretches drawn at random, about as
+many windows as the new validation split, join the validation split (so early stopping also
+watches the opponents the model knew), and of the rest at most `rehearsal_ratio` times as many
+windows as the new training split join the training split. The test split stays the new data's:
+`kmdkl-racing gate` checks the old opponents on held-out logs.
 
 **The time cap** (`time_cap_minutes`, default 4 min: fits between heats on a 2-core machine) is
 for the whole fine-tune, from loading to the saved model: the epoch loop gets what remains after
-loading, less the measured cost of the scoring that follows (`_scoring_seconds`).
+loading, less the measured cost of the scoring that follows (`_scoring_seconds`, at most half of
+what remains: on a busy machine the scoring may then run past the cap, and the card says how long
+it all took, `total_seconds`).
 """
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 import torch
@@ -52,7 +57,9 @@ from .training import save_trained
 from .training_data import TrainingData, concatenate, load_training_data, split_indices
 
 #: s of racing that the split keeps together at most
-DEFAULT_SEGMENT_S = 20.0
+DEFAULT_SEGMENT_S = 10.0
+#: train, validation, test fractions of the new data's stretches (few laps: most of them to train on)
+DEFAULT_SPLIT = (0.8, 0.1, 0.1)
 #: the fine-tune's learning rates are config/predictor.yaml's times this
 DEFAULT_LEARNING_RATE_SCALE = 0.3
 #: minutes for the whole fine-tune
@@ -69,6 +76,7 @@ class FinetuneSettings:
     learning_rate_scale: float = DEFAULT_LEARNING_RATE_SCALE
     segment_s: float = DEFAULT_SEGMENT_S
     rehearsal_ratio: float = 1.0
+    split: Tuple[float, float, float] = DEFAULT_SPLIT
 
     def check(self) -> None:
         """InputError (naming the command line's option) for a value no fine-tune can run with."""
@@ -99,6 +107,21 @@ def segment_units(data_dirs: Sequence, race_ids: np.ndarray, segment_s: float) -
     return units
 
 
+def _rehearsal_split(units: np.ndarray, validation: int, rng):
+    """(validation, training pool) window indices of the rehearsal data: whole stretches, drawn at
+    random, go to validation until it holds about `validation` windows (as many as the new data's)."""
+    held, pool, count = [], [], 0
+    for unit in rng.permutation(np.unique(units)):
+        members = np.flatnonzero(units == unit)
+        if count < validation:
+            held.append(members)
+            count += len(members)
+        else:
+            pool.append(members)
+    join = lambda parts: np.sort(np.concatenate(parts)) if parts else np.zeros(0, dtype=int)
+    return join(held), join(pool)
+
+
 def _scaled(settings, scale: float):
     """The training settings with every learning rate times `scale`."""
     if isinstance(settings, GPTrainingSettings):
@@ -112,13 +135,15 @@ def _scoring_seconds(family, kind, track, model: TrainedModel, options, data: Tr
     """The expected wall time of what follows the epoch loop (`training.save_trained`): the
     full-horizon predictions of the test metrics (twice for the GP family), the validation metrics
     and the calibration, at the measured time of one prediction."""
-    windows = [index for index in split[1][:3]] or [0]
+    windows = [index for index in split[1][:4]] or [0]
     predictor = family.predictor(kind, track, model, options)
+    histories = [InteractionHistory(0.0, data.ev_history[index], data.ov_history[index], data.ov_state[index],
+                                    ev_plan=data.ev_future[index, :predictor.horizon]) for index in windows]
+    predictor.predict(histories[0])  # the first one builds what the others reuse
     started = time.perf_counter()
-    for index in windows:
-        predictor.predict(InteractionHistory(0.0, data.ev_history[index], data.ov_history[index],
-                                             data.ov_state[index], ev_plan=data.ev_future[index, :predictor.horizon]))
-    per_prediction = (time.perf_counter() - started) / len(windows)
+    for history in histories:
+        predictor.predict(history)
+    per_prediction = (time.perf_counter() - started) / len(histories)
     count = lambda indices, cap: min(int(np.sum(data.has_future[indices])), cap)
     rollouts = (2 if kind.variant is not None else 1) * count(split[2], settings.evaluation_windows)
     rollouts += count(split[1], settings.calibration_windows) + count(split[1], settings.evaluation_windows)
@@ -150,7 +175,8 @@ def finetune_model(parent_dir, data_dirs: Sequence, out_dir, track: Track, confi
         model, _ = family.load(kind, parent_dir)
         architecture = dataclass_from_dict(type(training.architecture), parent["architecture"],
                                            "%s: architecture" % parent_dir, required=True)
-        training = _scaled(replace(training, architecture=architecture), settings.learning_rate_scale)
+        training = _scaled(replace(training, architecture=architecture, split=tuple(settings.split)),
+                           settings.learning_rate_scale)
         options = predictor_options(kind.name, config)
         if abs(model.spec.dt - options.dt) > 1e-9:
             raise InputError("the model in %s steps %.3f s, config %s predicts every %.3f s"
@@ -169,24 +195,31 @@ def finetune_model(parent_dir, data_dirs: Sequence, out_dir, track: Track, confi
         data, rehearsal_card = new, None
         if rehearsal_dirs:
             old = load_training_data(rehearsal_dirs, track, model.spec, horizon)
-            count = min(len(old), int(round(settings.rehearsal_ratio * len(split[0]))))
-            chosen = np.sort(rng.choice(len(old), count, replace=False)) if count else np.zeros(0, int)
+            held, pool = _rehearsal_split(segment_units(rehearsal_dirs, old.race_ids, settings.segment_s),
+                                          len(split[1]), rng)
+            count = min(len(pool), int(round(settings.rehearsal_ratio * len(split[0]))))
+            chosen = np.sort(rng.choice(pool, count, replace=False)) if count else np.zeros(0, int)
             data = concatenate(new, old)
-            split = (np.concatenate([split[0], len(new) + chosen]), split[1], split[2])
-            rehearsal_card = {"windows": int(count), "datasets": [Path(d).name for d in rehearsal_dirs],
+            split = (np.concatenate([split[0], len(new) + chosen]), np.concatenate([split[1], len(new) + held]),
+                     split[2])
+            rehearsal_card = {"windows": int(count), "validation_windows": int(len(held)),
+                              "datasets": [Path(d).name for d in rehearsal_dirs],
                               "hash": dataset_hash(rehearsal_dirs), "ratio": settings.rehearsal_ratio,
                               "sources": dataset_sources(rehearsal_dirs, old.race_ids)}
         seeded = replace(options, seed=training.seed)
         scoring = _scoring_seconds(family, kind, track, model, seeded, data, split, training)
-        loop_minutes = max(MIN_LOOP_MINUTES, (deadline - time.monotonic() - scoring) / 60.0)
+        left = deadline - time.monotonic()
+        loop_minutes = max(MIN_LOOP_MINUTES, (left - min(scoring, 0.5 * left)) / 60.0)
         training = replace(training, max_minutes=round(loop_minutes, 3))
         loop_started = time.monotonic()
-        fit = family.train(kind, data, split, training, track, options.horizon, rng, progress, start=model)
+        start_windows = int(parent.get("data", {}).get("windows", {}).get("train", 0) or 0)
+        fit = family.train(kind, data, split, training, track, options.horizon, rng, progress, start=model,
+                           start_windows=start_windows)
         summary = dict(fit.summary, seconds=round(time.monotonic() - loop_started, 1))
         data_card = {"datasets": [Path(d).name for d in data_dirs], "hash": dataset_hash(data_dirs),
                      "track": track.name,
                      "windows": {"total": len(new), "train": int(np.sum(split[0] < len(new))),
-                                 "validation": len(split[1]), "test": len(split[2])},
+                                 "validation": int(np.sum(split[1] < len(new))), "test": len(split[2])},
                      "races": int(len(np.unique(new.race_ids))), "units": int(len(np.unique(units))),
                      "sources": dataset_sources(data_dirs, new.race_ids), "rehearsal": rehearsal_card}
         finetune = dict(asdict(settings), normalization="kept from the parent",

@@ -5,7 +5,8 @@ mini-batches; a kind with metric losses (KM-DKL) adds w2 * L_dist + w3 * L_sense
 on the latent and the normalised targets. Adam has one learning-rate group per part
 (encoder, GP hyperparameters, variational parameters, likelihood, metric kernels). The
 validation NLL is the one-step predictive's. A fine-tune (`start`) continues from the parent's
-network and keeps its normalisation. The trained model is tested over the full
+network and keeps its normalisation; its ELBO's `num_data` adds the parent's training windows
+(`start_windows`). The trained model is tested over the full
 horizon twice, sampling y = f + noise and sampling f only.
 """
 from dataclasses import replace
@@ -42,7 +43,7 @@ def _gp_predictive(model: GPDynamicsModel, windows: torch.Tensor):
 
 class GPFamily(ModelFamily):
 
-    def train(self, kind, data, split, settings, track, horizon, rng, progress, start=None) -> Fit:
+    def train(self, kind, data, split, settings, track, horizon, rng, progress, start=None, start_windows=0) -> Fit:
         train, validation, test = split
         if start is None:
             normalization = Normalization.fit(data.z[train], data.y[train])
@@ -68,7 +69,10 @@ class GPFamily(ModelFamily):
             metric = list(model.latent_kernel.parameters()) + list(model.output_kernel.parameters())
             groups.append({"params": metric, "lr": rates.metric})
         optimizer = torch.optim.Adam([group for group in groups if group["params"]])
-        elbo = gpytorch.mlls.VariationalELBO(model.likelihood, model.gp, num_data=len(train))
+        # a fine-tune's ELBO counts the windows its parent was fitted to as well: with only the few new
+        # ones, the KL term (which does not shrink with the data) would pull the variational distribution
+        # back towards the prior within a few epochs and undo what the parent learnt
+        elbo = gpytorch.mlls.VariationalELBO(model.likelihood, model.gp, num_data=len(train) + int(start_windows))
         weights = settings.losses
 
         def batch_loss(batch: np.ndarray) -> torch.Tensor:

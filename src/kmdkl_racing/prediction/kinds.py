@@ -35,10 +35,11 @@ class ModelFamily(abc.ABC):
 
     @abc.abstractmethod
     def train(self, kind: "PredictorKind", data, split, settings, track, horizon: int, rng, progress: bool,
-              start: Optional[TrainedModel] = None):
+              start: Optional[TrainedModel] = None, start_windows: int = 0):
         """Fit a network on `data` (`training_data.TrainingData`) with the epoch loop of
         `training.fit`; returns a `training.Fit`. A new network, or with `start` (a fine-tune)
-        that model's network, trained further in its normalisation."""
+        that model's network, trained further in its normalisation; `start_windows`: the training
+        windows the parent was fitted to (a variational GP's ELBO counts them)."""
 
     @abc.abstractmethod
     def load(self, kind: "PredictorKind", directory):
