@@ -65,7 +65,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     module = importlib.import_module(args.module)
     try:
         return int(module.run(args) or 0)
-    except InputError as error:
-        parser.exit(2, "kmdkl-racing %s: error: %s\n" % (args.command, error))
+    except InputError as error:  # one line, also for a multi-line message (a YAML parser's)
+        parser.exit(2, "kmdkl-racing %s: error: %s\n" % (args.command, " ".join(str(error).split())))
     except KeyboardInterrupt:
         parser.exit(130, "kmdkl-racing %s: interrupted\n" % args.command)

@@ -225,9 +225,9 @@ class _RosbagsBag(_OpenBag):
         # lz4's RuntimeError and rosbags' format assertions
         self.damage = (ReaderError, AnyReaderError, SerdeError, TypesysError, _Damaged, OSError, ValueError, EOFError,
                        KeyError, IndexError, struct.error, RuntimeError, AssertionError)
-        self.reader = AnyReader([Path(path)])
         self.records = None
         try:
+            self.reader = AnyReader([Path(path)])  # refuses a file it takes for no bag at all (no .bag suffix)
             self.reader.open()
         except AnyReaderError as error:
             text = str(error)

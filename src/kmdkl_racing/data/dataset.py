@@ -17,6 +17,7 @@ a 10 Hz one.
 """
 import hashlib
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, Iterable, List, Sequence, Tuple
@@ -84,11 +85,15 @@ def read_metadata(directory) -> dict:
             metadata = json.load(handle)
     except FileNotFoundError:
         raise DatasetError("%s is not a dataset directory: %s is missing" % (directory, METADATA_FILE)) from None
-    except (OSError, json.JSONDecodeError) as error:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise DatasetError("cannot read %s: %s" % (path, error)) from error
-    if metadata.get("format") != FORMAT_VERSION:
-        raise DatasetError("%s has dataset format %r; this code reads format %d"
-                           % (path, metadata.get("format"), FORMAT_VERSION))
+    if not isinstance(metadata, dict) or metadata.get("format") != FORMAT_VERSION:
+        found = metadata.get("format") if isinstance(metadata, dict) else type(metadata).__name__
+        raise DatasetError("%s has dataset format %r; this code reads format %d" % (path, found, FORMAT_VERSION))
+    entries = metadata.get("races", [])
+    if not isinstance(entries, list) or not all(isinstance(entry, dict) and isinstance(entry.get("file"), str)
+                                                for entry in entries):
+        raise DatasetError("%s: races must be a list of entries with a file name, got %r" % (path, entries))
     return metadata
 
 
@@ -101,7 +106,7 @@ def read_dataset(directory) -> Tuple[dict, List[RaceRecord]]:
         try:
             with np.load(path) as data:
                 arrays = {name: data[name] for name in RACE_ARRAYS}
-        except (OSError, KeyError, ValueError) as error:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as error:  # missing, cut or garbage
             raise DatasetError("cannot read race file %s: %s" % (path, error)) from error
         races.append(RaceRecord(arrays, entry))
     return metadata, races
