@@ -40,7 +40,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=600000, help="grid seed of the first race (default: %(default)s)")
     parser.add_argument("--alpha", type=float, default=0.05,
                         help="the false-alarm share the threshold allows (default: %(default)s)")
-    parser.add_argument("--profile", help="simulation profile (default: config/sim.yaml's)")
+    parser.add_argument("--profile", default="realistic",
+                        help="simulation profile of the calibration races (default: %(default)s, the experiment's and "
+                             "the closest to a car's: the scores of an ideal race are not a car's)")
     parser.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     parser.add_argument("--check", nargs="+", default=[], metavar="RACE_DIR",
                         help="after fitting, the share of predictions above the threshold in these finished races "
@@ -106,8 +108,7 @@ def run(args) -> int:
         raise InputError("--races and --laps must be positive")
     overrides = {"predictor": args.predictor, "laps": args.laps,
                  "predictor_options": {"model_dir": str(Path(args.model_dir).resolve()), "calibration": "online"}}
-    if args.profile:
-        overrides["profile"] = args.profile
+    overrides["profile"] = args.profile
     base = RaceConfig.from_yaml(None, policy=policies[0], **overrides)
     configs = [replace(base, policy=policy, seed=args.seed + j * args.races + i)
                for j, policy in enumerate(policies) for i in range(args.races)]
