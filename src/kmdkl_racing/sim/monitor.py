@@ -21,6 +21,14 @@ from .overtake import OvertakeDetector
 
 
 
+def plan_positions(x: Sequence[float], y: Sequence[float]) -> Optional[np.ndarray]:
+    """The (N, 2) planned positions of a plan message's x and y (race_monitor's on_plan), None when
+    there are none or their lengths disagree (a malformed plan is counted, not drawn)."""
+    if len(x) != len(y) or not len(x):
+        return None
+    return np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
+
+
 class RaceMonitor:
     """Accumulates one race's observations; `finished()` says when and why it ended."""
 
