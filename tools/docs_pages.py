@@ -753,10 +753,13 @@ def node_pages() -> Dict[str, str]:
                  if settings is None or key not in {f.name for f in dataclasses.fields(settings)}}
         for key in params.OTHER_PRIVATE.get(name, ()):
             other.setdefault(key, None)
+        own_file = CONFIG / ("%s.yaml" % name)
         if other:
             body.append("## Other private parameters\n\nRead by the node itself (`rospy.get_param`), with the "
                         "default expression it uses; those without one are read elsewhere (its start-up kit, "
-                        "dynamic_reconfigure).\n")
+                        "dynamic_reconfigure).%s\n" % (
+                            " The launch files load `config/%s.yaml` into its namespace: [its keys and shipped "
+                            "values](../config/%s.md)." % (name, name) if own_file.is_file() else ""))
             body.append(table(["parameter", "default (as the node reads it)"],
                               [[code("~" + key), code(default) if default is not None else "–"]
                                for key, default in sorted(other.items())]))
@@ -864,9 +867,13 @@ def _option_row(action) -> List[str]:
         metavar = action.metavar or (action.dest.upper() if action.option_strings else action.dest)
         if action.choices:
             metavar = "{%s}" % ",".join(map(str, action.choices))
-        value = {None: metavar, "?": "[%s]" % metavar, "*": "[%s ...]" % metavar,
-                 "+": "%s [%s ...]" % (metavar, metavar)}.get(action.nargs, " ".join([metavar] * int(action.nargs))
-                                                              if isinstance(action.nargs, int) else metavar)
+        if isinstance(metavar, tuple):  # one name per value (nargs=2, say)
+            value = " ".join(metavar)
+        elif isinstance(action.nargs, int):
+            value = " ".join([metavar] * action.nargs)
+        else:
+            value = {None: metavar, "?": "[%s]" % metavar, "*": "[%s ...]" % metavar,
+                     "+": "%s [%s ...]" % (metavar, metavar)}.get(action.nargs, metavar)
     default = action.default
     shown = "–" if default is None or default is False or default == argparse.SUPPRESS else code(
         yaml_value(list(default) if isinstance(default, tuple) else default))
