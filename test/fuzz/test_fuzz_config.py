@@ -17,7 +17,7 @@ import yaml
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from fuzzing import examples, yaml_scalars, yaml_values
+from fuzzing import examples, mutated, yaml_scalars, yaml_values
 from kmdkl_racing.config_files import check_value, dataclass_from_dict, load_yaml
 from kmdkl_racing.control.config import MPCCConfig
 from kmdkl_racing.control.degraded import DegradedConfig
@@ -111,77 +111,6 @@ FILE_READERS = {
     "datasets": ("datasets.yaml", _datasets, 20),
     "predictor config": ("predictor.yaml", _predictor_config, 20),
 }
-
-
-# ---------------------------------------------------------------------- mutations
-def node_paths(document, path=()):
-    """Every place in a document: () is the root, then keys and indices down to the leaves."""
-    yield path
-    if isinstance(document, dict):
-        for key, value in document.items():
-            yield from node_paths(value, path + (key,))
-    elif isinstance(document, list):
-        for index, value in enumerate(document):
-            yield from node_paths(value, path + (index,))
-
-
-def at(document, path):
-    for key in path:
-        document = document[key]
-    return document
-
-
-def replaced(document, path, value):
-    if not path:
-        return value
-    at(document, path[:-1])[path[-1]] = value
-    return document
-
-
-def retyped(value):
-    """The same content in another YAML type: what a typo in a file gives."""
-    if isinstance(value, bool):
-        return str(value).lower()
-    if isinstance(value, (int, float)):
-        return [value] if isinstance(value, float) else float(value) + 0.5
-    if isinstance(value, str):
-        return {value: value}
-    if isinstance(value, list):
-        return value[0] if value else {}
-    if isinstance(value, dict):
-        return list(value.values())
-    return 0
-
-
-@st.composite
-def mutated(draw, base):
-    """A copy of `base` with one to three mutations: a value replaced by a random one or by the same
-    value in another type, a key deleted, an unknown key added, a list cut short or made longer."""
-    document = copy.deepcopy(base)
-    for _ in range(draw(st.integers(1, 3))):
-        path = draw(st.sampled_from(list(node_paths(document))))
-        node = at(document, path)
-        operations = ["replace", "retype"]
-        if path:
-            operations.append("delete")
-        if isinstance(node, dict):
-            operations.append("add key")
-        if isinstance(node, list):
-            operations += ["shorten", "lengthen"]
-        operation = draw(st.sampled_from(operations))
-        if operation == "replace":
-            document = replaced(document, path, draw(yaml_values()))
-        elif operation == "retype":
-            document = replaced(document, path, retyped(node))
-        elif operation == "delete":
-            del at(document, path[:-1])[path[-1]]
-        elif operation == "add key":
-            node[draw(yaml_scalars())] = draw(yaml_values(4))
-        elif operation == "shorten":
-            del node[draw(st.integers(0, len(node))):]
-        else:
-            node.extend(draw(st.lists(yaml_values(4), min_size=1, max_size=3)))
-    return document
 
 
 def refused_clearly(read, where: str):

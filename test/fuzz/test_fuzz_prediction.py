@@ -6,14 +6,18 @@ HistoryBuffer; the GuardedPredictor then predicts from whatever history it holds
 the configured predictor or CAV in its place. The buffer keeps its promises (at most `length` rows,
 newest stamp last, a stalled stamp not appended) and the guard always answers with a finite
 distribution of the predictor's horizon: that is what goes to the MPCC."""
+import hashlib
+import json
 import math
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from fuzzing import EXTREMES, Times, examples, physical
+from fuzzing import EXTREMES, Times, examples, mutated, physical
 from kmdkl_racing.measurements import MAX_MAGNITUDE
 from kmdkl_racing.paths import default_track_path
 from kmdkl_racing.prediction.base import InteractionHistory
@@ -120,6 +124,52 @@ def test_cav_from_any_finite_state_is_finite(ov_state, ov, ev, stamp):
                                  np.array(ov_state, dtype=float))
     prediction, _ = guard.predict(history)
     check_prediction(prediction, guard.predictor)
+
+
+# ---------------------------------------------------------------------- model directories
+MODELS = Path(__file__).resolve().parents[2] / "config" / "models"
+SCRATCH = Path(tempfile.mkdtemp(prefix="kmdkl_fuzz_models_"))
+
+
+@st.composite
+def damaged_models(draw):
+    """A shipped model directory's files with model.json mutated, model.pt damaged (its hash updated in
+    model.json, so that torch reads it), or both."""
+    kind = draw(st.sampled_from(["dnn", "kmdkl"]))
+    metadata = json.loads((MODELS / kind / "model.json").read_text())
+    weights = (MODELS / kind / "model.pt").read_bytes()
+    damage = draw(st.sampled_from(["model.json", "model.pt", "both"]))
+    if damage != "model.pt":
+        metadata = draw(mutated(metadata))
+    if damage != "model.json":
+        data = bytearray(weights)
+        for _ in range(draw(st.integers(1, 4))):
+            at = draw(st.integers(0, len(data) - 1))
+            data[at:at + 8] = draw(st.binary(min_size=1, max_size=8))
+        del data[draw(st.integers(len(data) // 2, len(data))):]
+        weights = bytes(data)
+        if isinstance(metadata, dict):
+            metadata["weights_sha256"] = hashlib.sha256(weights).hexdigest()
+    return kind, metadata, weights
+
+
+@examples(20, slow=True)
+@given(model=damaged_models())
+def test_a_damaged_model_loads_as_cav_saying_why(model):
+    """load_guarded, as predictor_node starts (and switches) with a model directory: a model that does not
+    load gives CAV labelled with the reason, never an exception; either way the predictions are finite."""
+    kind, metadata, weights = model
+    directory = Path(tempfile.mkdtemp(dir=SCRATCH))
+    (directory / "model.json").write_text(json.dumps(metadata))
+    (directory / "model.pt").write_bytes(weights)
+    guard = load_guarded(kind, TRACK, {"model_dir": str(directory)})
+    assert guard.load_error is None or (isinstance(guard.load_error, str) and guard.load_error)
+    frenet = np.tile([1.0, 0.0, 0.0, 2.0], (12, 1))
+    history = InteractionHistory(1.0, frenet, frenet + [1.0, 0, 0, 0], np.array([0.0, 0.0, 0.0, 2.0, 0.0, 0.0]))
+    prediction, reason = guard.predict(history)
+    check_prediction(prediction, guard.predictor)
+    if guard.load_error is not None:
+        assert prediction.predictor.startswith("%s->cav (model failed to load: " % kind) and reason
 
 
 # ---------------------------------------------------------------------- what fuzzing found (fixed)
