@@ -19,7 +19,7 @@ theme:
 
 validation:
   nav:
-    omitted_files: warn
+    omitted_files: info   # a page not (yet) in the nav is built and reachable by link; the generated ones are all listed
     not_found: warn
   links:
     not_found: warn
