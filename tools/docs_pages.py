@@ -875,6 +875,11 @@ def _option_row(action) -> List[str]:
             value = {None: metavar, "?": "[%s]" % metavar, "*": "[%s ...]" % metavar,
                      "+": "%s [%s ...]" % (metavar, metavar)}.get(action.nargs, metavar)
     default = action.default
+    if isinstance(default, str):  # a path into the package: as the repository names it, whoever builds the docs
+        from kmdkl_racing.paths import package_root
+
+        for root in {str(ROOT), str(package_root())}:
+            default = default.replace(root + "/", "")
     shown = "–" if default is None or default is False or default == argparse.SUPPRESS else code(
         yaml_value(list(default) if isinstance(default, tuple) else default))
     text = (action.help or "")
