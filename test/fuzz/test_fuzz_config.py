@@ -281,3 +281,41 @@ def test_a_bad_option_of_an_experiment_entry_names_the_file_and_the_entry():
     with pytest.raises(InputError, match=r"%s: open_loop: variants\[\d+\]: options given for the kmdkl predictor: "
                                          r"samples must be an integer" % path):
         _experiment(path)
+
+
+# ---------------------------------------------------------------------- result.json
+RESULT = Path(__file__).resolve().parents[2] / "results" / "realtime" / "fifo_2" / "result.json"
+
+
+@examples(60)
+@given(data=st.data())
+def test_a_mutated_race_result_is_read_or_refused_with_a_value_error(data):
+    """session.result.RaceResult.from_dict (result.json of every race, read by demo, the experiment's
+    loader, the tools): its documented refusal is a ValueError naming the source."""
+    import json
+
+    from kmdkl_racing.session.result import RaceResult
+
+    document = data.draw(mutated(json.loads(RESULT.read_text())), label="result")
+    try:
+        RaceResult.from_dict(document, WHERE)
+    except ValueError as error:
+        assert WHERE in str(error), error
+
+
+def test_a_race_result_with_a_bad_schema_version_or_odd_keys_is_a_value_error():
+    """A schema_version of another type was int()'s TypeError (or a ValueError not naming the file), and
+    unknown keys of mixed types a TypeError of their sort and join."""
+    import json
+
+    from kmdkl_racing.session.result import RaceResult
+
+    document = json.loads(RESULT.read_text())
+    for version in (None, [2], "x", True):
+        with pytest.raises(ValueError, match="FUZZ-WHERE: schema_version must be an integer"):
+            RaceResult.from_dict(dict(document, schema_version=version), WHERE)
+    odd = dict(document)
+    odd.update({None: 1, False: 2})
+    with pytest.raises(ValueError, match=r"FUZZ-WHERE: unknown result key\(s\) False, None"):
+        RaceResult.from_dict(odd, WHERE)
+    assert RaceResult.from_dict(document, WHERE).schema_version == document.get("schema_version", 1)

@@ -4,7 +4,6 @@ length, any stamps and frames. A converter either gives a usable core value (fin
 or raises InvalidMessage, which every node callback catches, logs and counts; nothing else may escape."""
 import math
 
-import genpy
 import numpy as np
 import pytest
 from hypothesis import example, given
@@ -14,7 +13,7 @@ from fuzzing import any_float, examples, finite_float, hostile_float
 from kmdkl_racing.measurements import ImuMeasurement, PoseMeasurement
 from kmdkl_racing.vehicle_state import CarState
 
-pytest.importorskip("genpy", reason="the message converters need the ROS set-up of `make test`")
+genpy = pytest.importorskip("genpy", reason="the message converters need the ROS set-up of `make test`")
 from geometry_msgs.msg import PoseStamped, Quaternion  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402

@@ -95,12 +95,14 @@ class RaceResult:
         ValueError naming `source`."""
         if not isinstance(data, dict):
             raise ValueError("%s: a race result is a mapping, not %s" % (source, type(data).__name__))
-        version = int(data.get("schema_version", 1))
+        version = data.get("schema_version", 1)
+        if isinstance(version, bool) or not isinstance(version, int):
+            raise ValueError("%s: schema_version must be an integer, got %r" % (source, version))
         if version > SCHEMA_VERSION:
             raise ValueError("%s: schema %d is newer than this package's (%d): update kmdkl_racing"
                              % (source, version, SCHEMA_VERSION))
         known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
+        unknown = sorted(str(key) for key in set(data) - known)  # keys of a dict made in code may be of any type
         if unknown:
             raise ValueError("%s: unknown result key(s) %s" % (source, ", ".join(unknown)))
         missing = sorted(name for name in REQUIRED if name not in data)
