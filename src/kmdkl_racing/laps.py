@@ -60,7 +60,8 @@ class LapTimer:
             previous = None
         if previous is not None and lap > previous[2]:
             crossing = self._crossing_time(stamp, s)
-            if self._lap_start is not None and lap == previous[2] + 1 and self._samples:
+            # a lap of no time (the lap count stepped twice at one stamp: a repeated or corrupt state) is void
+            if self._lap_start is not None and lap == previous[2] + 1 and self._samples and crossing > self._lap_start:
                 lap_time = crossing - self._lap_start
                 best = min([lap_time] + [r.lap_time for r in self.records])
                 record = LapRecord(len(self.records) + 1, lap_time, best, self._e_lat_sum / self._samples, crossing,

@@ -321,3 +321,12 @@ def test_a_plan_whose_x_and_y_disagree_in_length_is_not_drawn():
     monitor = RaceMonitor(TRACK, 3)
     monitor.add_plan(EV, 1.0, 0.01, plan_positions([1.0, 2.0], [1.0]))
     assert monitor.plan_stamps[EV] == [1.0] and monitor.ev_plans == []
+
+
+def test_a_lap_of_no_time_is_not_timed():
+    """A lap count that stepped twice at one stamp (a repeated or corrupt state) timed a lap of 0 s, and
+    that was the best lap from then on."""
+    timer = LapTimer(TRACK.length)
+    records = [timer.update(t, s, 0.0, lap) for t, s, lap in ((100.0, 10.0, 0), (100.0, 0.1, 1), (100.0, 0.1, 2))]
+    assert records == [None, None, None] and timer.records == []
+    assert 9.5 < timer.update(110.0, 0.2, 0.0, 3).lap_time < 10.0  # the next lap is timed

@@ -91,6 +91,8 @@ any_distribution, finite_distribution = distributions(), distributions(finite_on
                                  st.one_of(st.none(), physical(10.0), st.sampled_from([0.0, -1.0, math.nan, 1e300])),
                                  st.integers(0, 40).map(Times(0.025))), min_size=1, max_size=4))
 @example(solves=[([0.0, 0.0, 0.0, 1e300, 0.0, 0.0], None, None, 0.0)])  # a speed no car reaches: a fallback
+# a lateral speed of -1e300: the solve raised, and the fallback's plan (the command's planned speed) was NaN
+@example(solves=[([0.0, 0.0, 0.0, 1000000.0, -1e+300, 0.0], None, None, 0.0)])
 def test_a_solve_never_raises_and_commands_within_the_limits(controller, solves):
     controller.reset()
     stamp = 0.0

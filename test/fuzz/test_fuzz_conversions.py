@@ -2,6 +2,7 @@
 values (NaN, infinities, huge numbers), per-step arrays of disagreeing lengths, covariances of the wrong
 length, any stamps and frames. A converter either gives a usable core value (finite, consistent shapes)
 or raises InvalidMessage, which every node callback catches, logs and counts; nothing else may escape."""
+import dataclasses
 import math
 
 import numpy as np
@@ -9,8 +10,8 @@ import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from fuzzing import any_float, examples, finite_float, hostile_float
-from kmdkl_racing.measurements import ImuMeasurement, PoseMeasurement
+from fuzzing import any_float, examples, hostile_float
+from kmdkl_racing.measurements import MAX_MAGNITUDE, ImuMeasurement, PoseMeasurement
 from kmdkl_racing.vehicle_state import CarState
 
 genpy = pytest.importorskip("genpy", reason="the message converters need the ROS set-up of `make test`")
@@ -190,7 +191,7 @@ def wheel_messages(draw):
 
 def finite_reading(reading) -> bool:
     """Every field finite (the estimator refuses magnitudes no car reaches itself), a heading wrapped."""
-    values = [getattr(reading, name) for name in reading.__dataclass_fields__]
+    values = [getattr(reading, field.name) for field in dataclasses.fields(reading)]
     return (all(math.isfinite(v) for v in values)
             and (not isinstance(reading, PoseMeasurement) or -math.pi <= reading.psi < math.pi))
 
@@ -228,8 +229,8 @@ def test_the_frame_check_gives_a_finite_reading_or_refuses_it(message, known, tr
 
 
 @examples(100)
-@given(state=st.lists(finite_float, min_size=6, max_size=6), stamp=st.floats(0.0, 4e9))
-def test_every_finite_state_survives_the_round_trip(state, stamp):
+@given(state=st.lists(st.floats(-MAX_MAGNITUDE, MAX_MAGNITUDE), min_size=6, max_size=6), stamp=st.floats(0.0, 4e9))
+def test_every_state_of_a_car_survives_the_round_trip(state, stamp):
     car = CarState("ego", stamp, np.array(state), 1.0, 0.1, 0.0, 2, np.eye(6))
     back = car_state_from_msg(car_state_to_msg(car, "map"))
     assert np.array_equal(back.state[[0, 1, 3, 4, 5]], car.state[[0, 1, 3, 4, 5]])

@@ -20,6 +20,7 @@ from typing import Dict, Optional, Tuple
 import numpy as np
 
 from ..errors import InputError
+from ..measurements import MAX_MAGNITUDE
 from ..trajectory import TrajectoryDistribution, align_plan
 from ..track import Track, wrap_angle
 from ..vehicle import NU, NX, VehicleParams
@@ -259,8 +260,9 @@ class MPCCController:
             state = np.asarray(state, dtype=float).reshape(NX)
         except (TypeError, ValueError) as error:
             return self._fallback(None, stamp, started, "state is not a 6-vector: %s" % error)
-        if not np.all(np.isfinite(state)):
-            return self._fallback(None, stamp, started, "state is not finite: %s" % state)
+        if not np.all(np.isfinite(state)) or np.any(np.abs(state) > MAX_MAGNITUDE):  # no car's: the plan would be NaN
+            return self._fallback(None, stamp, started,
+                                  "state is not finite (or beyond %g): %s" % (MAX_MAGNITUDE, state))
         if opponent is not None and not _finite_distribution(opponent):
             return self._fallback(state, stamp, started, "the other car's distribution is not finite")
         if self._previous is not None:
