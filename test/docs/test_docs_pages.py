@@ -32,13 +32,13 @@ def test_no_generated_page_is_stale(docs_pages, expected):
 
 
 def test_a_changed_page_or_a_page_no_longer_generated_is_found(docs_pages, expected, tmp_path, monkeypatch):
+    already = set(docs_pages.stale_files(expected))  # (empty when the pages are current: the test above)
     page = next(path for path in expected if path.name == "mpcc_node.md")
     files = dict(expected)
     files[page] = files[page] + "\nsomething the code does not say\n"
-    assert docs_pages.stale_files(files) == [str(page.relative_to(ROOT))]
+    assert set(docs_pages.stale_files(files)) - already == {str(page.relative_to(ROOT))}
     del files[page]
-    files.pop(next(path for path in expected if path.name == "mpcc_node.md"), None)
-    assert docs_pages.stale_files(files) == ["%s (no longer generated)" % page.relative_to(ROOT)]
+    assert set(docs_pages.stale_files(files)) - already == {"%s (no longer generated)" % page.relative_to(ROOT)}
 
 
 def _text(expected, relative):
