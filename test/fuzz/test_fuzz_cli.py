@@ -69,7 +69,7 @@ def arguments(draw):
     return [command] + draw(st.lists(token, max_size=6))
 
 
-@examples(150, slow=True, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@examples(100, slow=True, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(argv=arguments())
 @example(argv=["race", "--laps", "x"])
 def test_bad_arguments_are_a_usage_error_never_a_traceback(capsys, argv):

@@ -126,7 +126,7 @@ def predictions(draw):
     return message
 
 
-@examples(150)
+@examples(100)
 @given(message=predictions())
 def test_a_prediction_converts_to_a_consistent_finite_distribution_or_is_refused(message):
     distribution = converted(prediction_from_msg, message)

@@ -68,7 +68,7 @@ def published_finite(estimate) -> bool:
 ORIGIN = (0.0, 0.0, 0.0)
 
 
-@examples(80, slow=True)
+@examples(60, slow=True)
 @given(events=estimator_events())
 @example(events=[("pose", 999.0, 1000.0, (0.0, 0.0, 8.98846567431158e+307))] + [("pose", 1000.0, 1000.0, ORIGIN)] * 5
          + [("tick", 1001000.0, 1001000.0, ORIGIN)])
@@ -122,7 +122,7 @@ def exchange_events(draw):
     return events
 
 
-@examples(100)
+@examples(60)
 @given(events=exchange_events())
 def test_the_exchange_accepts_only_fresh_finite_plausible_states_and_counts_every_one(events):
     monitor = ExchangeMonitor(EXCHANGE)

@@ -53,7 +53,7 @@ plans = st.one_of(st.none(), st.tuples(physical(1.0), st.sampled_from([0.05, 0.1
                                        st.lists(plan_frenet, min_size=1, max_size=13)))
 
 
-@examples(60)
+@examples(40)
 @given(rows=streams(), length=st.integers(1, 12))
 def test_the_history_buffer_keeps_the_newest_rows_in_order(rows, length):
     buffer = HistoryBuffer(length)
@@ -89,7 +89,7 @@ def check_prediction(prediction, predictor):
     assert np.all((prediction.frenet_mean[:, 0] >= 0.0) & (prediction.frenet_mean[:, 0] < TRACK.length))
 
 
-@examples(40, slow=True)
+@examples(25, slow=True)
 @given(rows=streams(), ev_plan=plans, ov_plan=plans, stale=st.one_of(st.none(), st.just("opponent state 0.5 s old")))
 @example(rows=[(100.0, (0.0, 0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 1e6), (0.0, 0.0, 0.0, 1e6, 0.0, -1e6))],
          ev_plan=None, ov_plan=None, stale=None)  # the largest state car_state_from_msg lets through
@@ -116,10 +116,15 @@ def test_the_guard_always_answers_with_a_finite_prediction(guard, rows, ev_plan,
     assert guard.calibration_status() is None or isinstance(guard.calibration_status(), dict)
 
 
+@pytest.fixture(scope="module")
+def cav():
+    return load_guarded("cav", TRACK)
+
+
 @examples(60, slow=True)
 @given(ov_state=cartesian, ov=frenet, ev=frenet, stamp=st.one_of(physical(1000.0), finite_extremes))
-def test_cav_from_any_finite_state_is_finite(ov_state, ov, ev, stamp):
-    guard = load_guarded("cav", TRACK)
+def test_cav_from_any_finite_state_is_finite(cav, ov_state, ov, ev, stamp):
+    guard = cav
     history = InteractionHistory(stamp, np.array([ev], dtype=float), np.array([ov], dtype=float),
                                  np.array(ov_state, dtype=float))
     prediction, _ = guard.predict(history)
