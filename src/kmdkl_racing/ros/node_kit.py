@@ -28,7 +28,9 @@ START_WAIT = 5.0  # s a starting node waits for the master before it gives up (t
 
 def run_node(name: str, make, label: str = None) -> None:
     """init_node(`name`), build the node with `make()` (an InputError: logfatal with the reason, exit
-    1), then hand it the main thread: its `run()` where it has one (a node pacing itself), else spin."""
+    1), then hand it the main thread: its `run()` where it has one (a node pacing itself), else spin.
+    Without a master (it died and roslaunch respawned this node) it says so within START_WAIT s and exits;
+    it sets ~diagnostic_period where nothing did and watches the master (`watch_master`)."""
     label = label or name
     uri = rosgraph.get_master_uri()
     # without a master rospy.init_node retries for two minutes and then fails: a node respawned after the

@@ -2,7 +2,7 @@
 """rostest node: spoofed publishers during a simulated race (docs/network-safety.md).
 
 After 3 s of racing this node (not on any allow-list) publishes a valid-looking opponent, a car on
-the track's centre line where neither car is, moving at race speed, stamped now, on
+the track's centre line half a lap from the true OV, moving at race speed, stamped now, on
 /ego/opponent/state (the ego predictor's and MPCC's input) and on /opp/state (the OV's own state:
 the EV's state exchange's input and the OV's MPCC's) at 50 Hz for SPOOF_S s of sim time; then
 `rosbag play` replays a bag of such states on /ego/opponent/state. Checked:
@@ -41,8 +41,8 @@ SPOOF_S = 6.0            # s of sim time of spoofing by this node
 RATE = 50.0              # Hz of the spoofed states (wall)
 BAG_S = 6.0              # s of states in the replayed bag
 WITHIN = 1.0             # s of sim time from the first spoofed state to the ERROR naming it
-NEAR_TRUTH = 1.0         # m: a prediction's first step, or a republished state, this close to the true OV
-MIN_SPOOF_DISTANCE = 3.0  # m: the spoofed car is at least this far from both cars
+NEAR_TRUTH = 0.75        # m: a prediction's first step (0.1 s ahead), or a republished state, this close to the true OV
+MIN_SPOOF_DISTANCE = 2.0 * NEAR_TRUTH  # m: the spoofed car this far from the true OV: the two cannot be mistaken
 NODES = ["/sim", "/ego/estimator", "/ego/state_exchange", "/ego/predictor", "/ego/mpcc", "/opp/estimator",
          "/opp/state_exchange", "/opp/mpcc"]
 NETWORK = {"ego predictor": ("ego/predictor: network", "/ego/opponent/state"),
@@ -96,35 +96,35 @@ class Republished:
 
 
 class Spoofer:
-    """A car that is not there: on the centre line where neither car is, moving at 2 m/s."""
+    """A car that is not there: on the centre line half a lap from the true OV (the track's legs lie
+    2 m apart, so at least ~1.8 m from it, and from the EV close to it), at race speed, stamped now."""
 
     def __init__(self, track, truth):
         self.track, self.truth = track, truth
-        ego, opp = truth.latest("ego"), truth.latest("opp")
-        candidates = np.linspace(0.0, track.length, 73, endpoint=False)
-        xs, ys, _ = track.centreline(candidates)
-        distance = np.minimum(np.hypot(xs - ego[0], ys - ego[1]), np.hypot(xs - opp[0], ys - opp[1]))
-        self.s0, self.lap, self.start = float(candidates[int(np.argmax(distance))]), opp[3], None
+        self.sent = ([], [])  # stamps, (x, y): where the spoofed car was said to be
 
     def message(self, stamp, car_id="opp"):
-        if self.start is None:
-            self.start = stamp
-        s = self.s0 + 2.0 * (stamp - self.start)
+        opp = self.truth.latest("opp")
+        s = opp[2] + 0.5 * self.track.length
         x, y, psi = self.track.centreline(s)
         message = VehicleState()
         message.header.stamp = rospy.Time.from_sec(stamp)
         message.header.frame_id = "map"
         message.car_id = car_id
         message.x, message.y, message.psi = float(x), float(y), float(psi)
-        message.v_lon, message.s, message.lap = 2.0, float(self.track.wrap(s)), int(self.lap)
+        message.v_lon, message.s, message.lap = 2.0, float(self.track.wrap(s)), int(opp[3])
         message.covariance = list(np.diag([1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3]).ravel())
+        self.sent[0].append(stamp)
+        self.sent[1].append((message.x, message.y))
         return message
 
     def position(self, stamp):
-        if self.start is None:
+        """Where the spoofed car was said to be at `stamp` (the nearest message sent), None before the first."""
+        stamps, points = self.sent
+        if not stamps or stamp < stamps[0] - 0.05:
             return None
-        x, y, _ = self.track.centreline(self.s0 + 2.0 * (stamp - self.start))
-        return float(x), float(y)
+        i = min(bisect.bisect_left(stamps, stamp), len(stamps) - 1)
+        return points[i]
 
 
 class SpoofedRace(unittest.TestCase):
@@ -233,7 +233,7 @@ class SpoofedRace(unittest.TestCase):
         print("SPOOF figures %s" % json.dumps(figures), flush=True)
         with open(os.path.join(os.environ.get("ROS_HOME", "/tmp"), "race_spoof.json"), "w") as out:
             json.dump(figures, out, indent=1)
-        self.assertTrue(distances and min(distances) > MIN_SPOOF_DISTANCE - 1.0,
+        self.assertTrue(distances and min(distances) > MIN_SPOOF_DISTANCE,
                         "the spoofed car came too close to the true OV to tell them apart: %s" % distances)
         self.assertEqual(failures, [], "\n".join(failures))
         self.assertEqual(race.majors(), [], "major collision while spoofed")
