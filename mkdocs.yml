@@ -70,6 +70,7 @@ nav:
       - Installing on a car: operations/installing.md
       - Releases and models on a car: operations/releases.md
       - Faults and diagnostics: operations/faults.md
+      - Network safety: network-safety.md
   - Simulation and data:
       - The simulator: simulator.md
       - Datasets and bags: datasets.md
@@ -83,6 +84,8 @@ nav:
       - Reproducing it: experiment/reproduce.md
       - Results: experiment/results.md
       - Earlier runs: experiment/history.md
+  - Development:
+      - Fuzz testing: fuzzing.md
   - Reference:
       # reference:begin (tools/docs_pages.py writes this part)
       - Nodes:
