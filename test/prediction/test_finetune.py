@@ -13,7 +13,7 @@ from kmdkl_racing.data.dataset import dataset_hash, write_dataset
 from kmdkl_racing.paths import config_path
 from kmdkl_racing.prediction import finetune as finetune_module
 from kmdkl_racing.prediction.cards import card_lines, model_id
-from kmdkl_racing.prediction.finetune import FinetuneSettings, finetune_model, segment_units
+from kmdkl_racing.prediction.finetune import FinetuneSettings, finetune_model, new_repeats, segment_units
 from kmdkl_racing.prediction.model_swap import load_candidate
 from kmdkl_racing.prediction.predictor_config import load_predictor_config
 from kmdkl_racing.prediction.registry import create_predictor
@@ -145,9 +145,16 @@ def test_rehearsal_windows_join_the_training_split_only(track, datasets, tiny_co
     assert rehearsal["windows"] == round(0.5 * data["windows"]["train"])
     # whole rehearsal stretches join the validation split, about as many windows as the new data's
     assert rehearsal["validation_windows"] >= data["windows"]["validation"] > 0
-    # the split counts are of the new data; validation and test only hold new windows
+    assert rehearsal["new_repeats"] == 1  # the new windows are half of the epoch already
+    # the card's split counts are of the new data
     assert data["windows"]["train"] + data["windows"]["validation"] + data["windows"]["test"] == \
         data["windows"]["total"]
+
+
+def test_the_new_windows_are_repeated_to_their_share_of_an_epoch():
+    assert new_repeats(1000, 19000, 0.25) == 6     # 6000 of 25000: 24 %
+    assert new_repeats(1000, 19000, 0.5) == 19
+    assert new_repeats(1000, 1000, 0.25) == 1 and new_repeats(1000, 0, 0.5) == 1
 
 
 def test_a_gp_fine_tune_counts_its_parents_windows_in_the_elbo(track, datasets, tiny_config, parents, tmp_path,
@@ -228,3 +235,22 @@ def test_cli_refuses_bad_input_in_one_line(datasets, parents, tmp_path, capsys, 
     assert exit_info.value.code == 2
     error = capsys.readouterr().err
     assert message in error and "Traceback" not in error and len(error.strip().splitlines()) == 1
+
+
+def test_frozen_groups_stay_as_the_parent_had_them(track, datasets, tiny_config, parents, tmp_path):
+    from kmdkl_racing.errors import InputError
+
+    metadata = finetune_model(parents / "dkl", [datasets["new"]], tmp_path / "frozen", track, tiny_config,
+                              FinetuneSettings(freeze=("encoder",)), overrides={"max_epochs": 2, "patience": 10},
+                              progress=False)
+    assert metadata["training"]["settings"]["learning_rates"]["encoder"] == 0.0
+    assert metadata["training"]["settings"]["learning_rates"]["gp"] > 0.0
+    parent = torch.load(parents / "dkl" / WEIGHTS_FILE, weights_only=True)
+    child = torch.load(tmp_path / "frozen" / WEIGHTS_FILE, weights_only=True)
+    assert all(torch.equal(parent[key], child[key]) for key in parent if key.startswith("encoder."))
+    with pytest.raises(InputError, match="a DNN is fine-tuned whole"):
+        finetune_model(parents / "dnn", [datasets["new"]], tmp_path / "no", track, tiny_config,
+                       FinetuneSettings(freeze=("encoder",)), progress=False)
+    with pytest.raises(InputError, match="unknown parameter group"):
+        finetune_model(parents / "dkl", [datasets["new"]], tmp_path / "no", track, tiny_config,
+                       FinetuneSettings(freeze=("wheels",)), progress=False)

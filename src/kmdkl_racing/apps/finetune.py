@@ -14,7 +14,7 @@ from ..errors import InputError
 from ..paths import default_track_path
 from ..prediction.features import TARGET_NAMES
 from ..prediction.finetune import (DEFAULT_LEARNING_RATE_SCALE, DEFAULT_SEGMENT_S, DEFAULT_SPLIT,
-                                   DEFAULT_TIME_CAP_MINUTES, FinetuneSettings, finetune_model)
+                                   DEFAULT_TIME_CAP_MINUTES, FREEZABLE, FinetuneSettings, finetune_model)
 from ..prediction.predictor_config import load_predictor_config
 from ..track import Track
 
@@ -29,6 +29,9 @@ def add_arguments(parser) -> None:
                         help="earlier datasets (e.g. of the parent's opponents) mixed into the training split")
     parser.add_argument("--rehearsal-ratio", type=float, default=1.0,
                         help="rehearsal windows per new training window, at most (default 1)")
+    parser.add_argument("--new-share", type=float, default=0.25,
+                        help="with rehearsal: the new windows are repeated to be at least this share of an epoch "
+                             "(default 0.25)")
     parser.add_argument("--time-cap", type=float, default=DEFAULT_TIME_CAP_MINUTES, metavar="MINUTES",
                         help="minutes for the whole fine-tune, loading to saved (default %g)"
                         % DEFAULT_TIME_CAP_MINUTES)
@@ -39,6 +42,8 @@ def add_arguments(parser) -> None:
                         % DEFAULT_SEGMENT_S)
     parser.add_argument("--split", type=float, nargs=3, default=list(DEFAULT_SPLIT), metavar=("TRAIN", "VAL", "TEST"),
                         help="fractions of the new data's stretches (default %s)" % " ".join("%g" % f for f in DEFAULT_SPLIT))
+    parser.add_argument("--freeze", nargs="+", default=[], choices=FREEZABLE, metavar="GROUP",
+                        help="GP parameter groups left as the parent had them: %s" % ", ".join(FREEZABLE))
     parser.add_argument("--config", metavar="YAML", help="predictor config (default: config/predictor.yaml)")
     parser.add_argument("--track", metavar="YAML", help="track file (default: the L-shape track)")
     parser.add_argument("--seed", type=int, help="override training.common.seed")
@@ -59,7 +64,7 @@ def run(args) -> int:
                                                ("patience", args.patience), ("threads", args.threads))
                  if value is not None}
     settings = FinetuneSettings(args.time_cap, args.learning_rate_scale, args.segment_s, args.rehearsal_ratio,
-                                tuple(args.split))
+                                tuple(args.split), tuple(args.freeze), args.new_share)
     metadata = finetune_model(args.parent, args.data, args.out, track, config, settings, args.rehearse, overrides,
                               progress=not args.no_progress)
     summary = metadata["training"]

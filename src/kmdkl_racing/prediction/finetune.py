@@ -64,6 +64,8 @@ DEFAULT_SPLIT = (0.8, 0.1, 0.1)
 DEFAULT_LEARNING_RATE_SCALE = 0.3
 #: minutes for the whole fine-tune
 DEFAULT_TIME_CAP_MINUTES = 4.0
+#: the parameter groups of a GP model (`settings.LearningRates`) a fine-tune may leave as they are
+FREEZABLE = ("encoder", "gp", "variational", "likelihood", "metric")
 #: the epoch loop gets at least this long, whatever the estimate of the scoring says
 MIN_LOOP_MINUTES = 0.1
 
@@ -77,6 +79,8 @@ class FinetuneSettings:
     segment_s: float = DEFAULT_SEGMENT_S
     rehearsal_ratio: float = 1.0
     split: Tuple[float, float, float] = DEFAULT_SPLIT
+    freeze: Tuple[str, ...] = ()    # GP parameter groups (`FREEZABLE`) left as the parent had them
+    new_share: float = 0.25         # with rehearsal: the new windows' share of an epoch, at least
 
     def check(self) -> None:
         """InputError (naming the command line's option) for a value no fine-tune can run with."""
@@ -87,6 +91,11 @@ class FinetuneSettings:
                 raise InputError("%s must be a positive number, got %r" % (option, value))
         if not (np.isfinite(self.rehearsal_ratio) and self.rehearsal_ratio >= 0):
             raise InputError("--rehearsal-ratio must be 0 or more, got %r" % self.rehearsal_ratio)
+        if not 0.0 < self.new_share < 1.0:
+            raise InputError("--new-share must be between 0 and 1, got %r" % self.new_share)
+        unknown = sorted(set(self.freeze) - set(FREEZABLE))
+        if unknown:
+            raise InputError("--freeze: unknown parameter group(s) %s; choose from %s" % (unknown, ", ".join(FREEZABLE)))
 
 
 def segment_units(data_dirs: Sequence, race_ids: np.ndarray, segment_s: float) -> np.ndarray:
@@ -107,27 +116,45 @@ def segment_units(data_dirs: Sequence, race_ids: np.ndarray, segment_s: float) -
     return units
 
 
-def _rehearsal_split(units: np.ndarray, validation: int, rng):
-    """(validation, training pool) window indices of the rehearsal data: whole stretches, drawn at
-    random, go to validation until it holds about `validation` windows (as many as the new data's)."""
-    held, pool, count = [], [], 0
-    for unit in rng.permutation(np.unique(units)):
-        members = np.flatnonzero(units == unit)
-        if count < validation:
-            held.append(members)
-            count += len(members)
-        else:
-            pool.append(members)
+def new_repeats(new: int, old: int, share: float) -> int:
+    """How often each of `new` training windows is repeated beside `old` rehearsal windows for the new
+    ones to be about `share` of an epoch (at least once)."""
+    return max(1, int(round(share * old / ((1.0 - share) * max(new, 1)))))
+
+
+def _dataset_of_races(directories: Sequence) -> np.ndarray:
+    """Per race (numbered in turn over the datasets), the index of its dataset."""
+    counts = [len(read_dataset_metadata(directory).get("races", [])) for directory in directories]
+    return np.repeat(np.arange(len(counts)), counts)
+
+
+def _rehearsal_split(units: np.ndarray, datasets: np.ndarray, validation: int, rng):
+    """(validation, training pool) window indices of the rehearsal data: of each dataset (`datasets`:
+    per window), whole stretches drawn at random go to validation until they hold about `validation`
+    windows (as many as the new data's), the rest to the pool."""
+    held, pool = [], []
+    for dataset in np.unique(datasets):
+        count = 0
+        for unit in rng.permutation(np.unique(units[datasets == dataset])):
+            members = np.flatnonzero(units == unit)
+            if count < validation:
+                held.append(members)
+                count += len(members)
+            else:
+                pool.append(members)
     join = lambda parts: np.sort(np.concatenate(parts)) if parts else np.zeros(0, dtype=int)
     return join(held), join(pool)
 
 
-def _scaled(settings, scale: float):
-    """The training settings with every learning rate times `scale`."""
+def _scaled(settings, scale: float, freeze: Sequence[str] = ()):
+    """The training settings with every learning rate times `scale`, those of `freeze` 0 (Adam then
+    leaves them as they are)."""
     if isinstance(settings, GPTrainingSettings):
         rates = settings.learning_rates
-        return replace(settings, learning_rates=LearningRates(**{key: value * scale
-                                                                 for key, value in asdict(rates).items()}))
+        return replace(settings, learning_rates=LearningRates(**{
+            key: 0.0 if key in freeze else value * scale for key, value in asdict(rates).items()}))
+    if freeze:
+        raise InputError("--freeze applies to the GP models' parameter groups; a DNN is fine-tuned whole")
     return replace(settings, learning_rate=settings.learning_rate * scale)
 
 
@@ -176,7 +203,7 @@ def finetune_model(parent_dir, data_dirs: Sequence, out_dir, track: Track, confi
         architecture = dataclass_from_dict(type(training.architecture), parent["architecture"],
                                            "%s: architecture" % parent_dir, required=True)
         training = _scaled(replace(training, architecture=architecture, split=tuple(settings.split)),
-                           settings.learning_rate_scale)
+                           settings.learning_rate_scale, settings.freeze)
         options = predictor_options(kind.name, config)
         if abs(model.spec.dt - options.dt) > 1e-9:
             raise InputError("the model in %s steps %.3f s, config %s predicts every %.3f s"
@@ -196,13 +223,15 @@ def finetune_model(parent_dir, data_dirs: Sequence, out_dir, track: Track, confi
         if rehearsal_dirs:
             old = load_training_data(rehearsal_dirs, track, model.spec, horizon)
             held, pool = _rehearsal_split(segment_units(rehearsal_dirs, old.race_ids, settings.segment_s),
-                                          len(split[1]), rng)
+                                          _dataset_of_races(rehearsal_dirs)[old.race_ids], len(split[1]), rng)
             count = min(len(pool), int(round(settings.rehearsal_ratio * len(split[0]))))
             chosen = np.sort(rng.choice(pool, count, replace=False)) if count else np.zeros(0, int)
+            # the new windows repeated so that they are at least `new_share` of what an epoch trains on
+            repeats = new_repeats(len(split[0]), count, settings.new_share)
             data = concatenate(new, old)
-            split = (np.concatenate([split[0], len(new) + chosen]), np.concatenate([split[1], len(new) + held]),
-                     split[2])
-            rehearsal_card = {"windows": int(count), "validation_windows": int(len(held)),
+            split = (np.concatenate([np.tile(split[0], repeats), len(new) + chosen]),
+                     np.concatenate([split[1], len(new) + held]), split[2])
+            rehearsal_card = {"windows": int(count), "validation_windows": int(len(held)), "new_repeats": repeats,
                               "datasets": [Path(d).name for d in rehearsal_dirs],
                               "hash": dataset_hash(rehearsal_dirs), "ratio": settings.rehearsal_ratio,
                               "sources": dataset_sources(rehearsal_dirs, old.race_ids)}
@@ -218,7 +247,7 @@ def finetune_model(parent_dir, data_dirs: Sequence, out_dir, track: Track, confi
         summary = dict(fit.summary, seconds=round(time.monotonic() - loop_started, 1))
         data_card = {"datasets": [Path(d).name for d in data_dirs], "hash": dataset_hash(data_dirs),
                      "track": track.name,
-                     "windows": {"total": len(new), "train": int(np.sum(split[0] < len(new))),
+                     "windows": {"total": len(new), "train": int(len(np.unique(split[0][split[0] < len(new)]))),
                                  "validation": int(np.sum(split[1] < len(new))), "test": len(split[2])},
                      "races": int(len(np.unique(new.race_ids))), "units": int(len(np.unique(units))),
                      "sources": dataset_sources(data_dirs, new.race_ids), "rehearsal": rehearsal_card}
