@@ -319,3 +319,42 @@ def test_a_race_result_with_a_bad_schema_version_or_odd_keys_is_a_value_error():
     with pytest.raises(ValueError, match=r"FUZZ-WHERE: unknown result key\(s\) False, None"):
         RaceResult.from_dict(odd, WHERE)
     assert RaceResult.from_dict(document, WHERE).schema_version == document.get("schema_version", 1)
+
+
+# ---------------------------------------------------------------------- the nodes' allow-lists
+INPUT_NODES = sorted(name for name, section in shipped("nodes.yaml").items()
+                     if isinstance(section, dict) and "inputs" in section)
+
+
+@pytest.mark.parametrize("node", INPUT_NODES)
+@examples(40)
+@given(data=st.data())
+def test_an_allow_list_section_is_read_or_refused_with_an_input_error(node, data):
+    """ros.input_guard.input_rules on a node's mutated `inputs` section (config/nodes.yaml, or the
+    ~inputs private parameter): the rules, or an InputError naming where."""
+    from kmdkl_racing.ros.input_guard import ANY, input_rules
+
+    base = shipped("nodes.yaml", node, "inputs")
+    section = data.draw(mutated(base), label="inputs")
+    rules = refused_clearly(lambda: input_rules(section, sorted(base), WHERE, "/ego/", "opp"), WHERE)
+    if rules is not None:
+        assert sorted(rules) == sorted(base)
+        for rule in rules.values():
+            assert rule.max_rate > 0.0 and rule.publishers
+            assert all(name == ANY or name.startswith("/") for name in rule.publishers)
+
+
+def test_an_allow_list_with_keys_of_mixed_types_is_refused_naming_them():
+    """Sorting the unknown keys {None, 'state', ...} for the message was a TypeError."""
+    from kmdkl_racing.ros.input_guard import input_rules
+
+    base = copy.deepcopy(shipped("nodes.yaml", "predictor_node", "inputs"))
+    expected = sorted(base)
+    base["state"][None] = None
+    with pytest.raises(InputError, match=r"FUZZ-WHERE: state must have exactly the keys max_rate and publishers, "
+                                         r"got \[None, 'max_rate', 'publishers'\]"):
+        input_rules(base, expected, WHERE, "/ego/", "opp")
+    del base["state"][None]
+    base[False] = {}
+    with pytest.raises(InputError, match=r"unknown input\(s\) \[False\]"):
+        input_rules(base, expected, WHERE, "/ego/", "opp")

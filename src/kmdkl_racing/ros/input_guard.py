@@ -96,7 +96,8 @@ def input_rules(section, expected: Sequence[str], where: str, namespace: str,
     """The rules of a node's `inputs` section: one entry per name of `expected` (none missing, none
     unknown), each {publishers: [names], max_rate: Hz}; names resolved with `resolve_publisher`."""
     section = check_value(section, dict, where)
-    missing, unknown = sorted(set(expected) - set(section)), sorted(set(section) - set(expected))
+    # keys of a YAML mapping may be of any type: sorted by their text
+    missing, unknown = sorted(set(expected) - set(section)), sorted(set(section) - set(expected), key=str)
     if missing or unknown:
         raise InputError("%s: %s%s%s; the inputs are %s" % (
             where, "missing input(s) %s" % missing if missing else "", "; " if missing and unknown else "",
@@ -105,8 +106,9 @@ def input_rules(section, expected: Sequence[str], where: str, namespace: str,
     for key in expected:
         here = "%s: %s" % (where, key)
         entry = check_value(section[key], dict, here)
-        if sorted(entry) != ["max_rate", "publishers"]:
-            raise InputError("%s must have exactly the keys max_rate and publishers, got %s" % (here, sorted(entry)))
+        if set(entry) != {"max_rate", "publishers"}:
+            raise InputError("%s must have exactly the keys max_rate and publishers, got %s"
+                             % (here, sorted(entry, key=str)))
         names = check_value(entry["publishers"], Tuple[str, ...], here + ": publishers")
         if not names:
             raise InputError("%s: publishers is empty: every message would be dropped (use [%s] to admit anyone)"
