@@ -6,7 +6,8 @@ or are NaN; values near the track, huge or non-finite; while the node's timer up
 tracks the progress and asks for the health. No input may raise, and what is published is finite.
 The exchange monitor gets any states at any arrival times, clock jumps included: every state is
 accepted or rejected for one of its reasons, the counts add up, an accepted state is finite, fresh
-and no impossible jump from the last one, and the status can always be reported."""
+and no impossible jump from the last one, and the status can always be reported. The allow-lists every
+checked input runs before its callback (ros.input_guard.InputGuard) get any publishers at any rate."""
 import math
 
 import numpy as np
@@ -153,3 +154,39 @@ def test_the_exchange_accepts_only_fresh_finite_plausible_states_and_counts_ever
         assert 0.0 <= status.rate <= LATENCY_WINDOW
         assert math.isnan(status.latency_mean) == (last is None)
         assert last is None or -EXCHANGE.max_future <= status.latency_max <= EXCHANGE.max_age
+
+
+# ---------------------------------------------------------------------- the allow-lists (ros.input_guard)
+publishers = st.sampled_from(["/ego/estimator", "/ego/state_exchange", "/intruder", "/play_1699999999", "", "/x" * 40,
+                              "/ego/mpcc", "/opp/mpcc"])
+guard_times = st.one_of(st.integers(0, 50).map(Times(0.001)), st.integers(0, 50).map(Times(0.001)), physical(3.0),
+                        st.sampled_from([1e6, -1e6]))
+
+
+@examples(60)
+@given(events=st.lists(st.tuples(st.sampled_from(["state", "opponent_state", "plan"]), publishers, guard_times),
+                       min_size=1, max_size=60))
+def test_the_input_guard_admits_only_allowed_publishers_and_counts_every_drop(events):
+    """What every checked input of the nodes runs for each message (node_kit.CheckedInputs): any
+    publishers, bursts and a clock that jumps. A message is admitted or dropped as an intruder or over
+    the rate, and counted; the diagnostics' report can always be made."""
+    from kmdkl_racing.ros.input_guard import ANY, InputGuard, InputRule
+
+    rules = {"state": InputRule(("/ego/estimator",), 250.0), "opponent_state": InputRule(("/ego/state_exchange",), 2.0),
+             "plan": InputRule((ANY,), 50.0)}
+    guard = InputGuard(rules, {key: "/ego/" + key for key in rules})
+    now, admitted, dropped = 100.0, 0, 0
+    for key, publisher, step in events:
+        now += step
+        drop = guard.admit(key, publisher, now)
+        if drop is None:
+            admitted += 1
+            assert rules[key].allows(publisher)
+        else:
+            dropped += 1
+            assert drop.reason in ("intruder", "rate") and drop.input == key
+            assert (drop.reason == "intruder") == (not rules[key].allows(publisher))
+        report = guard.report(now)
+        assert report.level in (0, 1, 2) and report.message
+    assert sum(guard.accepted.values()) == admitted
+    assert sum(guard.dropped("intruder").values()) + sum(guard.dropped("rate").values()) == dropped
