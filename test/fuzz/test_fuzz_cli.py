@@ -41,13 +41,16 @@ def asks_for_help(argv) -> bool:
 
 
 def assert_one_clear_line(captured, command=None):
-    """No traceback; the last line of stderr is the error, one line naming the command (or argparse's)."""
+    """No traceback; the last line of stderr is the error, one line naming the command. Without a command:
+    argparse's usage error, which quotes the arguments it refuses as they are (newlines included)."""
     text = captured.out + captured.err
     assert "Traceback" not in text, text
+    if command is None:
+        assert "kmdkl-racing" in captured.err and "error:" in captured.err, captured.err
+        return
     last = captured.err.rstrip("\n").split("\n")[-1]  # split("\n"): an argument may hold \x1e, a line end to splitlines
     assert "error:" in last, captured.err
-    if command is not None:
-        assert last.startswith("kmdkl-racing %s" % command) or last.startswith("kmdkl-racing: error:"), last
+    assert last.startswith("kmdkl-racing %s: error: " % command), last
 
 
 # ---------------------------------------------------------------------- arguments
@@ -72,6 +75,7 @@ def arguments(draw):
 @examples(100, slow=True, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(argv=arguments())
 @example(argv=["race", "--laps", "x"])
+@example(argv=["make-models", "\n0"])  # argparse quotes the refused argument, its newline too
 def test_bad_arguments_are_a_usage_error_never_a_traceback(capsys, argv):
     """Every command's parser (the command's run() replaced: the arguments are all that is fuzzed here)."""
     capsys.readouterr()
@@ -157,6 +161,8 @@ BAD_COMMANDS = [
          bad=("garbage directory", {"format": 1, "races": [3]}))
 # a NUL in a YAML file: the parser's error spans two lines, and so did the CLI's
 @example(template=["race", "--out", "{out}", "--track", "{bad}"], bad=("garbage", b"\x00"))
+# a results.json holding null: a TypeError in results-section
+@example(template=["results-section", "--results", "{bad}", "--print"], bad=("json", None))
 def test_a_bad_input_file_ends_the_command_with_one_clear_line(capsys, template, bad):
     capsys.readouterr()
     path = bad_path(*bad)

@@ -37,7 +37,7 @@ def load_results(path) -> dict:
     except (OSError, ValueError) as error:
         raise InputError("cannot read results %s: %s" % (path, error))
     for key in ("protocol_version", "config", "table", "comparisons", "statistics"):
-        if key not in results:
+        if not isinstance(results, dict) or key not in results:  # a JSON null, list or number is no results.json
             raise InputError("%s is not a results.json of `kmdkl-racing evaluate` (no %r)" % (path, key))
     return results
 
