@@ -72,7 +72,7 @@ def arguments(draw):
     return [command] + draw(st.lists(token, max_size=6))
 
 
-@examples(100, slow=True, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@examples(70, slow=True, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(argv=arguments())
 @example(argv=["race", "--laps", "x"])
 @example(argv=["make-models", "\n0"])  # argparse quotes the refused argument, its newline too

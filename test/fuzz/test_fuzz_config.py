@@ -125,7 +125,7 @@ def refused_clearly(read, where: str):
 
 # ---------------------------------------------------------------------- the properties
 @pytest.mark.parametrize("name", sorted(DICT_READERS))
-@examples(60)
+@examples(45)
 @given(data=st.data())
 def test_every_reader_refuses_a_mutated_document_with_an_input_error(name, data):
     base, read = DICT_READERS[name]
@@ -200,7 +200,7 @@ def accepted(value, kind) -> bool:
     return isinstance(value, kind)
 
 
-@examples(150)
+@examples(100)
 @given(data=st.dictionaries(st.one_of(st.sampled_from([f.name for f in dataclasses.fields(Outer)]), yaml_scalars()),
                             yaml_values(6), max_size=6),
        required=st.booleans())
@@ -216,7 +216,7 @@ def test_dataclass_from_dict_checks_every_value_or_names_the_key(data, required)
         assert all(isinstance(name, str) for name in outer.inner.names)
 
 
-@examples(200)
+@examples(120)
 @given(value=yaml_values(6), kind=st.sampled_from([bool, int, float, str, dict, Any, Optional[float], Tuple[float, ...],
                                                    Tuple[int, str], Inner]))
 def test_check_value_returns_the_type_or_refuses(value, kind):

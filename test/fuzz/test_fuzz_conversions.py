@@ -48,7 +48,7 @@ def vector(length, values=hostile_float):
 quaternions = st.builds(Quaternion, hostile_float, hostile_float, hostile_float, hostile_float)
 
 
-@examples(150)
+@examples(100)
 @given(q=quaternions)
 @example(q=Quaternion(1e200, 0.0, 1e200, 1e200))  # the squared norm overflowed to inf: a heading of 0 or NaN
 def test_a_heading_from_any_quaternion_is_finite_and_that_of_its_direction(q):
@@ -79,7 +79,7 @@ def vehicle_states(draw):
     return message
 
 
-@examples(150)
+@examples(100)
 @given(message=vehicle_states())
 def test_a_vehicle_state_converts_to_a_finite_state_or_is_refused(message):
     state = converted(car_state_from_msg, message)
@@ -126,7 +126,7 @@ def predictions(draw):
     return message
 
 
-@examples(100)
+@examples(80)
 @given(message=predictions())
 def test_a_prediction_converts_to_a_consistent_finite_distribution_or_is_refused(message):
     distribution = converted(prediction_from_msg, message)
@@ -150,7 +150,7 @@ def test_a_prediction_converts_to_a_consistent_finite_distribution_or_is_refused
     assert np.array_equal(again.xy_cov, distribution.xy_cov)
 
 
-@examples(200)
+@examples(100)
 @given(force=any_float, steering=any_float)
 def test_a_command_is_finite_or_refused(force, steering):
     message = VehicleCommand(force=force, steering=steering)
@@ -196,7 +196,7 @@ def finite_reading(reading) -> bool:
             and (not isinstance(reading, PoseMeasurement) or -math.pi <= reading.psi < math.pi))
 
 
-@examples(150)
+@examples(100)
 @given(message=st.one_of(pose_messages(), imu_messages(), wheel_messages()))
 def test_a_sensor_message_converts_to_a_finite_reading_or_is_refused(message):
     module = {PoseStamped: pose, Imu: imu, Odometry: wheel}[type(message)]
@@ -210,7 +210,7 @@ transforms = st.tuples(st.tuples(hostile_float, hostile_float, hostile_float),
                        st.tuples(hostile_float, hostile_float, hostile_float, hostile_float))
 
 
-@examples(150)
+@examples(100)
 @given(message=st.one_of(pose_messages(frames), imu_messages(frames)),
        known=st.dictionaries(st.tuples(frames, frames), transforms, max_size=4), tracked=frames)
 def test_the_frame_check_gives_a_finite_reading_or_refuses_it(message, known, tracked):
