@@ -42,13 +42,9 @@ def examples(n: int, slow: bool = False, **kwargs) -> settings:
 # ---------------------------------------------------------------------- values
 #: floats a hostile or broken publisher may send: anything, NaN, infinities and huge values included
 any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
-#: finite values of any size (what survives a NaN check)
-finite_float = st.floats(allow_nan=False, allow_infinity=False, width=64)
 #: values near the physical range, plus the extremes, so that both the checks and the maths are reached
 hostile_float = st.one_of(st.floats(-50.0, 50.0), any_float,
                           st.sampled_from([0.0, -0.0, 1e-300, 1e300, -1e300, 1.7976931348623157e308, math.pi]))
-#: epoch-like and small stamps, and broken ones
-stamp_float = st.one_of(st.floats(0.0, 2e9), st.floats(990.0, 1010.0), any_float)
 
 # Cheap values for long streams (one integer or one choice per value: a float draw costs ~0.3 ms here,
 # and a stream of 40 events draws hundreds): values on a grid of the physical range, and the extremes.
