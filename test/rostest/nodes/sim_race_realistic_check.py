@@ -62,7 +62,9 @@ class RealisticRace(unittest.TestCase):
         self.assertEqual(shown["profile"], "realistic")
         self.assertEqual(shown["plant friction"], "%.3f" % plant.params.friction)
         self.assertEqual(shown["motor gain"], "%.3f" % plant.motor_gain)
-        opponent = [status for _, status in diagnostics.matching("mpcc") if status.hardware_id == "opp"]
+        # the OV's MPCC task's statuses, in time order (its node's other tasks, e.g. network, match "mpcc" too)
+        opponent = [status for _, status in sorted(diagnostics.matching("mpcc"), key=lambda item: item[0])
+                    if status.hardware_id == "opp" and "driver" in values(status)]
         self.assertTrue(opponent, "no diagnostics from the OV's MPCC")
         expected = ", ".join("%s %.3g" % item for item in sorted(driver.items()))
         self.assertEqual(values(opponent[-1])["driver"], expected)
