@@ -106,7 +106,7 @@ def test_every_kind_is_fine_tuned_from_its_parent(track, datasets, tiny_config, 
     assert training["best_validation_nll"] <= training["start_validation_nll"]
     assert 0 <= training["best_epoch"] <= training["epochs_run"] <= 3
     assert training["finetune"]["normalization"] == "kept from the parent"
-    assert training["total_seconds"] >= training["seconds"] > 0.0
+    assert training["total_seconds"] >= training["seconds"] >= 0.0  # rounded to 0.1 s: a DNN fine-tune can take less
     # the calibration refitted on the new data's validation stretches
     assert saved["calibration"]["source"] == "validation"
     assert saved["calibration"] != parent["calibration"]
