@@ -69,6 +69,7 @@ nav:
       - Running with ROS: operations/ros.md
       - Installing on a car: operations/installing.md
       - Releases and models on a car: operations/releases.md
+      - Fine-tune, gate, swap a model: model-lifecycle.md
       - Faults and diagnostics: operations/faults.md
       - Network safety: network-safety.md
   - Simulation and data:

@@ -10,8 +10,8 @@ data first (`kmdkl-racing generate`, 5 races of 2 laps against the cooperative O
 with --rehearse-default 6 races of each trained policy on config/datasets.yaml's seeds), outside
 the timing.
 
-    python bench/finetune.py [--data DIR ...] [--rehearse DIR ...] [--from config/models/kmdkl] [--repeats 1]
-        [--json OUT.json]
+    python bench/finetune.py [--data DIR ...] [--rehearse DIR ...] [--rehearsal-ratio R] [--from config/models/kmdkl]
+        [--repeats 1] [--json OUT.json]
 """
 import argparse
 import json
@@ -35,6 +35,7 @@ def main() -> int:
     parser.add_argument("--from", dest="parent", default=str(REPOSITORY / "config" / "models" / "kmdkl"))
     parser.add_argument("--data", nargs="+", help="the new datasets (default: 10 generated laps, cooperative OV)")
     parser.add_argument("--rehearse", nargs="+", default=[], help="rehearsal datasets")
+    parser.add_argument("--rehearsal-ratio", type=float, help="finetune --rehearsal-ratio (default: finetune's)")
     parser.add_argument("--rehearse-default", action="store_true",
                         help="generate 6 races of each trained policy for rehearsal (without --rehearse)")
     parser.add_argument("--repeats", type=int, default=1)
@@ -56,7 +57,8 @@ def main() -> int:
     for index in range(args.repeats):
         out = work / ("model_%d" % index)
         command = kmdkl_racing("finetune", "--from", args.parent, "--data", *data, "--out", out, "--no-progress",
-                               *(["--rehearse", *rehearse] if rehearse else []))
+                               *(["--rehearse", *rehearse] if rehearse else []),
+                               *(["--rehearsal-ratio", args.rehearsal_ratio] if args.rehearsal_ratio else []))
         before = os.getloadavg()
         started = time.perf_counter()
         subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
@@ -76,7 +78,8 @@ def main() -> int:
                  runs[-1]["rehearsal_windows"], "/".join("%.1f" % v for v in before),
                  "/".join("%.1f" % v for v in runs[-1]["load_average_after"]), os.cpu_count(),
                  "within %.0f s" % TARGET_S if seconds <= TARGET_S else "OVER %.0f s" % TARGET_S))
-    figures = {"runs": runs, "target_s": TARGET_S, "data": data, "rehearse": rehearse, "cpus": os.cpu_count(),
+    figures = {"runs": runs, "target_s": TARGET_S, "data": data, "rehearse": rehearse,
+               "rehearsal_ratio": args.rehearsal_ratio, "cpus": os.cpu_count(),
                "met": all(run["wall_s"] <= TARGET_S for run in runs)}
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=1) + "\n")

@@ -47,7 +47,7 @@ NEW_POLICY = "cooperative"
 TRAINED_POLICIES = ("aggressive", "passive")
 # seeds no shipped dataset (config/datasets.yaml: 100000+, 200000+, 300000+) nor the experiment uses
 SEEDS = {"ros_train": 950000, "ros_heldout": 960000, "swap": 970000,
-         "heldout_cooperative": 910000, "heldout_aggressive": 920000, "heldout_passive": 930000}
+         "heldout_cooperative": 915000, "heldout_aggressive": 925000, "heldout_passive": 935000}
 
 
 def log(text: str) -> None:
@@ -119,6 +119,7 @@ def step_record(args, out: Path, summary: dict) -> dict:
     if laps["train"] < args.train_laps or not bags["heldout"]:
         raise SystemExit("the ROS races gave %d laps for training (%d wanted) and %d held-out bag(s): see %s/races"
                          % (laps["train"], args.train_laps, len(bags["heldout"]), out))
+    runs = runs or summary.get("record", {}).get("runs", [])  # a resumed loop keeps the first run's figures
     summary["record"] = {"bags": {part: [p.name for p in paths] for part, paths in bags.items()}, "runs": runs,
                          "laps": laps, "laps_per_race": args.laps, "real_time_factor": args.real_time_factor,
                          "policy": NEW_POLICY, "profile": "realistic"}
@@ -166,8 +167,11 @@ def step_generate(args, out: Path, summary: dict) -> dict:
             if result["rc"] != 0:
                 raise SystemExit("generate failed: %s" % (out / ("%s.log" % name)))
         datasets[name] = directory
-    summary["generate"] = {"runs": runs, "datasets": {name: dict(_dataset_figures(d), seed_first=seed)
-                                                      for (name, _, _, seed), d in zip(plan, datasets.values())}}
+    previous = {run["name"]: run for run in summary.get("generate", {}).get("runs", [])}
+    previous.update((run["name"], run) for run in runs)
+    summary["generate"] = {"runs": [previous[name] for name, *_ in plan if name in previous],
+                           "datasets": {name: dict(_dataset_figures(d), seed_first=seed)
+                                        for (name, _, _, seed), d in zip(plan, datasets.values())}}
     return datasets
 
 
@@ -369,8 +373,11 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     commit = subprocess.run(["git", "-C", str(REPOSITORY), "rev-parse", "--short", "HEAD"], stdout=subprocess.PIPE,
                             text=True).stdout.strip()
-    summary = {"commit": commit, "started": time.strftime("%Y-%m-%d %H:%M:%S"),
-               "load_average_start": os.getloadavg(), "settings": vars(args)}
+    # a resumed loop keeps the figures of the steps it does not run again (out/summary.json)
+    summary = json.loads((out / "summary.json").read_text()) if (out / "summary.json").is_file() else {}
+    summary.update(commit=commit, started=time.strftime("%Y-%m-%d %H:%M:%S"), load_average_start=os.getloadavg(),
+                   settings=vars(args))
+    summary.setdefault("first_started", summary["started"])
     started = time.monotonic()
     bags = step_record(args, out, summary)
     datasets = step_extract(bags, out, summary)
@@ -383,6 +390,7 @@ def main() -> int:
         log("the gate failed: the fine-tuned model does not race (no swap; --swap-anyway swaps all the same)")
     summary["wall_seconds"] = round(time.monotonic() - started, 1)
     summary["load_average_end"] = os.getloadavg()
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
     write_results(out, results, summary)
     print("\n".join(summary_lines(summary)))
     return 0
