@@ -32,6 +32,7 @@ from kmdkl_racing.prediction.base import InteractionHistory
 from kmdkl_racing.prediction.calibration import OnlineRecalibrator
 from kmdkl_racing.prediction.dkl import GPDynamicsModel
 from kmdkl_racing.prediction.features import FeatureSpec
+from kmdkl_racing.prediction.kinds import KINDS
 from kmdkl_racing.prediction.normalization import Normalization
 from kmdkl_racing.prediction.predictor_config import calibration_settings, predictor_options, training_settings
 from kmdkl_racing.prediction.settings import LearnedOptions
@@ -60,7 +61,7 @@ def histories(track: Track, count: int, steps: int):
 
 
 def untrained_predictor(track: Track, options: LearnedOptions) -> SampledRolloutPredictor:
-    model = GPDynamicsModel("kmdkl", training_settings("kmdkl").architecture)
+    model = GPDynamicsModel(KINDS["kmdkl"].variant, training_settings("kmdkl").architecture)
     model.initialise_inducing(torch.randn(model.architecture.inducing_points, model.history_length, 10))
     model.train()
     model(torch.randn(2, model.history_length, 10))  # initialises the variational distribution

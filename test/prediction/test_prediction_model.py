@@ -13,6 +13,7 @@ from kmdkl_racing.errors import InputError
 from kmdkl_racing.paths import config_path
 from kmdkl_racing.prediction.base import InteractionHistory
 from kmdkl_racing.prediction.dkl import GPDynamicsModel
+from kmdkl_racing.prediction.families import family_of
 from kmdkl_racing.prediction.fast import FastPredictive
 from kmdkl_racing.prediction.features import FeatureSpec, interaction_features
 from kmdkl_racing.prediction.kinds import KINDS
@@ -32,7 +33,7 @@ NORMALIZATION = Normalization(np.linspace(-1.0, 1.0, 10), np.linspace(0.5, 2.0, 
 def random_model(kind="kmdkl", nu=1.5, seed=0):
     """A model with random (not prior) variational parameters and hyperparameters."""
     torch.manual_seed(seed)
-    model = GPDynamicsModel(kind, replace(SMALL, nu=nu))
+    model = GPDynamicsModel(KINDS[kind].variant, replace(SMALL, nu=nu))
     model.initialise_inducing(torch.randn(SMALL.inducing_points, 10, 10))
     model.train()
     model(torch.randn(3, 10, 10))  # GPyTorch initialises the variational distribution on the first call
@@ -120,7 +121,7 @@ def test_fast_predictive_equals_gpytorch(kind, nu):
 
 def test_fast_predictive_refuses_an_untrained_model():
     with pytest.raises(ValueError, match="never initialised"):
-        FastPredictive(GPDynamicsModel("dkl", SMALL), NORMALIZATION)
+        FastPredictive(GPDynamicsModel(KINDS["dkl"].variant, SMALL), NORMALIZATION)
 
 
 # ---------------------------------------------------------------- Algorithm 1
@@ -307,7 +308,7 @@ def test_bad_model_files_are_refused_with_the_file_named(track, tmp_path):
 # ---------------------------------------------------------------- the shipped models
 @pytest.mark.parametrize("kind", ["kmdkl", "dkl", "gpr"])
 def test_shipped_model_fast_path_equals_gpytorch(track, kind):
-    (model, normalization, spec), metadata = KINDS[kind].family().load(KINDS[kind], config_path("models", kind))
+    (model, normalization, spec), metadata = family_of(KINDS[kind]).load(KINDS[kind], config_path("models", kind))
     assert metadata["data"]["track"] == track.name and spec == FeatureSpec()
     windows = np.stack([interaction_features(track, h.ov_frenet, h.ev_frenet)
                         for h in (straight_history(track, s) for s in np.linspace(0.0, track.length, 40))])

@@ -17,7 +17,8 @@ from kmdkl_racing.paths import config_path
 from kmdkl_racing.prediction.predictor_config import load_predictor_config
 from kmdkl_racing.prediction.registry import create_predictor
 from kmdkl_racing.prediction.storage import METADATA_FILE, WEIGHTS_FILE
-from kmdkl_racing.prediction.training import _EarlyStopping, independent_nll, train_model
+from kmdkl_racing.prediction.fitting import _EarlyStopping, independent_nll
+from kmdkl_racing.prediction.training import train_model
 from kmdkl_racing.prediction.training_data import load_training_data, load_windows, split_indices
 
 

@@ -9,9 +9,9 @@ points and Cholesky variational distribution) on the encoder's latent, and a
 k_y of its training losses (`losses.py`).
 
 Everything needed to rebuild a model lives in its `settings.GPArchitecture` (saved beside
-the weights); the kind's `kinds.GPVariant` picks the encoder and the metric kernels. The
-inducing-point jitter is fixed in the architecture so that float32 and float64 copies of a
-model, and the fast predictive of `fast.py`, compute the same thing.
+the weights); the kind's `kinds.GPVariant`, given by the caller, picks the encoder and the
+metric kernels. The inducing-point jitter is fixed in the architecture so that float32 and
+float64 copies of a model, and the fast predictive of `fast.py`, compute the same thing.
 """
 from typing import Optional
 
@@ -21,7 +21,7 @@ from torch import nn
 
 from .encoder import CurrentFeatures, MultiScaleCausalEncoder
 from .features import NUM_FEATURES, NUM_TARGETS
-from .kinds import KINDS
+from .kinds import GPVariant
 from .settings import GPArchitecture
 
 
@@ -44,15 +44,14 @@ class IndependentVariationalGP(gpytorch.models.ApproximateGP):
 
 
 class GPDynamicsModel(nn.Module):
-    """Normalised windows -> GP over the normalised one-step delta (kinds: kmdkl, dkl, gpr)."""
+    """Normalised windows -> GP over the normalised one-step delta, of the kind whose `variant`
+    it is (`kinds.KINDS[name].variant` of kmdkl, dkl or gpr)."""
 
-    def __init__(self, kind: str, architecture: GPArchitecture, initial_inducing: Optional[torch.Tensor] = None):
+    def __init__(self, variant: GPVariant, architecture: GPArchitecture,
+                 initial_inducing: Optional[torch.Tensor] = None):
         super().__init__()
-        variant = KINDS[kind].variant if kind in KINDS else None
-        if variant is None:
-            raise ValueError("unknown GP model kind %r; expected one of %s"
-                             % (kind, [name for name, spec in KINDS.items() if spec.variant]))
-        self.kind = kind
+        if not isinstance(variant, GPVariant):
+            raise ValueError("a GP model is built from its kind's GPVariant, got %r" % (variant,))
         self.variant = variant
         self.architecture = architecture
         if variant.window_encoder:

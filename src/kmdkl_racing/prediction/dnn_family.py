@@ -11,12 +11,12 @@ import torch
 from ..errors import InputError
 from .dnn import DNNPredictor, MultiPathDNN, gaussian_nll_loss
 from .features import NUM_TARGETS
+from .fitting import Fit, fit, physical_metrics
 from .kinds import ModelFamily, TrainedModel
 from .loading import build_network, read_description
 from .normalization import Normalization
 from .settings import DNNArchitecture
 from .storage import apply_state, load_model_files
-from .training import Fit, fit, physical_metrics
 
 
 class DNNFamily(ModelFamily):

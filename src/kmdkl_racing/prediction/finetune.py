@@ -49,6 +49,7 @@ from ..errors import InputError
 from ..track import Track
 from .base import InteractionHistory
 from .cards import dataset_sources, model_id
+from .families import family_of
 from .kinds import TrainedModel, learned_kind
 from .predictor_config import PredictorConfig, load_predictor_config, predictor_options, training_settings
 from .settings import GPTrainingSettings, LearningRates
@@ -190,7 +191,7 @@ def finetune_model(parent_dir, data_dirs: Sequence, out_dir, track: Track, confi
         raise InputError("--out %s is the parent model's directory: write the fine-tuned model elsewhere" % out_dir)
     parent = read_metadata(parent_dir)
     kind = learned_kind(parent["kind"])
-    family = kind.family()
+    family = family_of(kind)
     config = config if config is not None else load_predictor_config()
     overrides = dict(overrides or {})
     if "max_minutes" in overrides:

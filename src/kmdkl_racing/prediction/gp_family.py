@@ -17,6 +17,7 @@ import torch
 
 from .dkl import GPDynamicsModel
 from .features import NUM_TARGETS
+from .fitting import Fit, fit, independent_nll, physical_metrics
 from .kinds import ModelFamily, TrainedModel
 from .loading import build_network, read_description
 from .losses import distance_matching_loss, sensitivity_loss
@@ -24,7 +25,6 @@ from .normalization import Normalization
 from .rollout import SampledRolloutPredictor
 from .settings import GPArchitecture
 from .storage import apply_state, load_model_files
-from .training import Fit, fit, independent_nll, physical_metrics
 
 EVALUATION_BATCH = 4096
 
@@ -52,7 +52,7 @@ class GPFamily(ModelFamily):
         z = torch.as_tensor(normalization.windows(data.z), dtype=torch.float32)
         y = torch.as_tensor(normalization.targets(data.y), dtype=torch.float32)
         if start is None:
-            model = GPDynamicsModel(kind.name, settings.architecture)
+            model = GPDynamicsModel(kind.variant, settings.architecture)
             count = model.architecture.inducing_points
             model.initialise_inducing(z[rng.choice(train, count, replace=len(train) < count)])
         else:  # the parent's encoder, inducing points, variational distribution and likelihood
@@ -101,7 +101,7 @@ class GPFamily(ModelFamily):
         metadata, state = load_model_files(directory, kind.name)
         normalization, spec = read_description(directory, metadata, (NUM_TARGETS,))
         model = build_network(directory, metadata, GPArchitecture,
-                              lambda architecture: GPDynamicsModel(kind.name, architecture))
+                              lambda architecture: GPDynamicsModel(kind.variant, architecture))
         apply_state(model, state, directory)
         return TrainedModel(model.eval(), normalization, spec), metadata
 

@@ -1,14 +1,15 @@
 """The learned predictor kinds, registered by name: one `PredictorKind` spec per kind.
 
 A spec names the kind's training settings (a dataclass of `settings.py`, read from
-`training.<name>` of config/predictor.yaml) and its `ModelFamily`: the code that trains,
-loads and runs its networks, shared by the kinds of one family (the one-step GP models
-rolled out by Algorithm 1; the multi-step DNN). Training (`training.py`), loading
-(`loading.py`), the model files (`storage.py`) and the registry (`registry.py`) ask the spec
-instead of testing the kind's name.
+`training.<name>` of config/predictor.yaml), its family (the code that trains, loads and runs
+its networks, shared by the kinds of one family: the one-step GP models rolled out by
+Algorithm 1; the multi-step DNN) and, for a GP kind, its `GPVariant`. Training, loading, the
+model files and the registry ask the spec instead of testing the kind's name.
 
-Kept free of torch, so that the registry, the config reader and the CLI can name the kinds
-without loading it: a family's module is imported when the family is first asked for.
+A leaf: the specs name their family by a key, and `families.py` binds the keys to the
+families' modules, so nothing here imports a family (or torch), and the registry, the config
+reader and the CLI name the kinds without loading them. `ModelFamily` is the interface those
+modules implement.
 """
 import abc
 from dataclasses import dataclass
@@ -70,26 +71,16 @@ class PredictorKind:
 
     name: str
     settings: type                       # the dataclass of training.<name> (with training.common)
-    family: Callable[[], ModelFamily]    # imports the family's module (torch) when called
+    family: str                          # its family's key in `families.FAMILIES` ("gp", "dnn")
     variant: Optional[GPVariant] = None  # the GP family's per-kind choices
-
-
-def _gp_family() -> ModelFamily:
-    from .gp_family import GP_FAMILY
-    return GP_FAMILY
-
-
-def _dnn_family() -> ModelFamily:
-    from .dnn_family import DNN_FAMILY
-    return DNN_FAMILY
 
 
 # in the order the CLI lists them
 KINDS: Dict[str, PredictorKind] = {kind.name: kind for kind in (
-    PredictorKind("kmdkl", GPTrainingSettings, _gp_family, GPVariant(window_encoder=True, metric_losses=True)),
-    PredictorKind("dkl", GPTrainingSettings, _gp_family, GPVariant(window_encoder=True, metric_losses=False)),
-    PredictorKind("gpr", GPTrainingSettings, _gp_family, GPVariant(window_encoder=False, metric_losses=False)),
-    PredictorKind("dnn", DNNTrainingSettings, _dnn_family),
+    PredictorKind("kmdkl", GPTrainingSettings, "gp", GPVariant(window_encoder=True, metric_losses=True)),
+    PredictorKind("dkl", GPTrainingSettings, "gp", GPVariant(window_encoder=True, metric_losses=False)),
+    PredictorKind("gpr", GPTrainingSettings, "gp", GPVariant(window_encoder=False, metric_losses=False)),
+    PredictorKind("dnn", DNNTrainingSettings, "dnn"),
 )}
 MODEL_KINDS = tuple(KINDS)
 

@@ -1,21 +1,14 @@
-"""Rebuilding trained models from their model directories (`storage.py`) and wrapping them as predictors.
-
-`learned_predictor` serves every learned kind through its family (`kinds.py`); the helpers
-below are what the families' loaders share, each turning a bad model.json into a
-ModelFileError that names the file.
+"""Rebuilding trained models from their model directories (`storage.py`): what the families'
+loaders share (`gp_family.py`, `dnn_family.py`), each turning a bad model.json into a
+ModelFileError that names the file, and the offline calibration a model.json holds.
 """
 from typing import Callable, Optional, Tuple
 
 from ..config_files import dataclass_from_dict
 from ..errors import InputError
-from ..track import Track
-from .base import Predictor
 from .calibration import OfflineCalibration
-from .cards import model_id
 from .features import NUM_FEATURES, FeatureSpec
-from .kinds import learned_kind
 from .normalization import Normalization
-from .settings import LearnedOptions
 from .storage import CALIBRATION_KEY, METADATA_FILE, ModelFileError
 
 
@@ -57,17 +50,3 @@ def offline_calibration(directory, metadata: dict, horizon: int) -> Optional[Off
     except ValueError as error:
         raise ModelFileError("%s/%s: %s" % (directory, METADATA_FILE, error)) from error
 
-
-def learned_predictor(kind: str, track: Track, options: LearnedOptions) -> Predictor:
-    """The predictor of the trained model in options.model_dir, with its model.json's offline
-    calibration (`Predictor.offline_calibration`, None without one) and its id (`model_id`)."""
-    predictor_kind = learned_kind(kind)
-    family = predictor_kind.family()
-    model, metadata = family.load(predictor_kind, options.model_dir)
-    try:
-        predictor = family.predictor(predictor_kind, track, model, options)
-    except ValueError as error:  # the model's step or horizon does not fit the options
-        raise ModelFileError("the model in %s cannot serve this predictor: %s" % (options.model_dir, error)) from error
-    predictor.offline_calibration = offline_calibration(options.model_dir, metadata, predictor.horizon)
-    predictor.model_id = model_id(metadata)
-    return predictor

@@ -34,7 +34,7 @@ def _fixed_circle(predictor_class) -> Callable[[Track, dict], Predictor]:
 
 def _learned(kind: str) -> Callable[[Track, dict], Predictor]:
     def factory(track: Track, options: dict) -> Predictor:
-        from .loading import learned_predictor  # torch and gpytorch load only when a learned model is asked for
+        from .families import learned_predictor  # torch and gpytorch load only when a learned model is asked for
 
         options = predictor_options(kind, overrides=options)
         predictor = learned_predictor(kind, track, options)

@@ -4,10 +4,9 @@ the command line is `apps.train`).
 CPU only and seeded. The windows of all datasets are pooled (no policy labels) and split
 at random into train / validation / test (whole races by default, `training.common.split_by`);
 the normalisation is fitted on the training split. What differs per kind (the network, its
-losses and optimiser, the validation NLL) is its family's (`kinds.py`: `gp_family`,
-`dnn_family`); this module holds what they share. Each epoch of `fit` ends with the
-validation NLL; training stops after `patience` epochs without improvement, at `max_epochs`
-or at `max_minutes`, and the best epoch's state (a deep copy) is what gets saved
+losses and optimiser, the validation NLL) is its family's (`families.py`: `gp_family`,
+`dnn_family`), which trains it on the epoch loop they share (`fitting.fit`: early stopping,
+the best epoch's state kept); this module scores what it returns and saves it
 (`storage.py`), with the test metrics: one-step MSE and NLL per output in physical units,
 and the last-step errors of full N-step predictions on test windows (the EV's recorded
 future standing in for its plan), both scored by `kmdkl_racing.metrics`. Then the offline
@@ -18,19 +17,16 @@ Last the model card (`cards.py`: the data's sources, the package, the validation
 probe window) goes into model.json beside them (`save_trained`).
 
 A fine-tune (`finetune.py`) runs the same epoch loop from an existing model: its family's
-`train` is given the parent (`start`), and `fit` scores the parent first (epoch 0), so the
-saved state is never worse on the validation split than the one it started from.
+`train` is given the parent (`start`), and `fitting.fit` scores the parent first (epoch 0), so
+the saved state is never worse on the validation split than the one it started from.
 """
-import copy
-import math
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Callable, NamedTuple, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from .. import metrics
 from ..data.dataset import dataset_hash
@@ -38,9 +34,10 @@ from ..track import Track
 from .base import InteractionHistory, Predictor
 from .calibration import OfflineCalibration, fit_offline, raw_scores
 from .cards import PROBE_KEY, dataset_sources, package_info, probe_window
-from .features import FeatureSpec, TARGET_NAMES
+from .families import family_of
+from .features import FeatureSpec
+from .fitting import Fit
 from .kinds import PredictorKind, TrainedModel, learned_kind
-from .normalization import Normalization
 from .predictor_config import PredictorConfig, load_predictor_config, predictor_options, training_settings
 from .settings import TrainingSettings
 from .storage import CALIBRATION_KEY, read_metadata, save_model
@@ -50,15 +47,6 @@ from .training_data import TrainingData, load_training_data, split_indices
 # always used (the saved models' JSON holds them), well below the evaluation's
 # metrics.COVARIANCE_FLOOR, which would lift the NLL of the narrow ellipses of good models
 HORIZON_COVARIANCE_FLOOR = 1e-9
-
-
-class Fit(NamedTuple):
-    """What a family's trainer returns: the best network (eval mode) and how training went."""
-
-    network: torch.nn.Module
-    normalization: Normalization
-    summary: dict       # `_EarlyStopping.restore`'s epochs, best epoch, validation NLL history
-    one_step: dict      # `physical_metrics` of the one-step prediction on the test split
 
 
 def train_model(kind: str, data_dirs: Sequence, out_dir, track: Track, config: Optional[PredictorConfig] = None,
@@ -79,7 +67,7 @@ def train_model(kind: str, data_dirs: Sequence, out_dir, track: Track, config: O
 
 def _train_and_save(kind: PredictorKind, data_dirs: Sequence, out_dir, track: Track, config: PredictorConfig,
                     settings: TrainingSettings, progress: bool) -> dict:
-    family = kind.family()
+    family = family_of(kind)
     options = predictor_options(kind.name, config)
     torch.manual_seed(settings.seed)
     rng = np.random.default_rng(settings.seed)
@@ -103,7 +91,7 @@ def save_trained(kind: PredictorKind, fit: Fit, spec: FeatureSpec, data: Trainin
     """Score a fitted network (test metrics, validation metrics, the offline calibration on
     validation windows, the probe window), write its model directory with the model card
     (`cards.py`) and return the metadata."""
-    family = kind.family()
+    family = family_of(kind)
     model = TrainedModel(fit.network, fit.normalization, spec)
     seeded = replace(options, seed=settings.seed)
     evaluation = _evaluation_indices(data, split[2], settings.evaluation_windows, rng)
@@ -143,105 +131,6 @@ def _probe(predictor: Predictor, data: TrainingData, candidates: np.ndarray) -> 
                                  ev_plan=data.ev_future[index, :predictor.horizon])
     predictor.reset()
     return probe_window(history, predictor.dt, predictor.predict(history).xy_mean[-1])
-
-
-class _EarlyStopping:
-    """Keeps a deep copy of the best state; says when `patience` epochs brought no improvement."""
-
-    def __init__(self, patience: int, deadline: float):
-        self.patience = int(patience)
-        self.deadline = deadline
-        self.best = math.inf
-        self.best_epoch = -1
-        self.best_state = None
-        self.epochs = 0
-        self.stopped_by = "max_epochs"
-        self.history = []
-        self.start_validation = None
-
-    def start(self, module: torch.nn.Module, validation: float) -> None:
-        """Record the state training starts from (a fine-tune's parent) as epoch 0: it is kept
-        unless an epoch does better."""
-        if math.isfinite(validation):
-            self.best, self.best_epoch = validation, 0
-            self.best_state = copy.deepcopy(module.state_dict())
-        self.start_validation = validation
-
-    def update(self, module: torch.nn.Module, train_loss: float, validation: float) -> bool:
-        """Record an epoch; True when training should stop."""
-        self.history.append([round(train_loss, 5), round(validation, 5)])
-        self.epochs += 1
-        if validation < self.best - 1e-4:
-            self.best, self.best_epoch = validation, self.epochs
-            self.best_state = copy.deepcopy(module.state_dict())
-        if self.epochs - self.best_epoch >= self.patience:
-            self.stopped_by = "patience"
-            return True
-        if time.monotonic() > self.deadline:
-            self.stopped_by = "max_minutes"
-            return True
-        return False
-
-    def restore(self, module: torch.nn.Module) -> dict:
-        if self.best_state is None:
-            raise RuntimeError("training diverged: no epoch gave a finite validation NLL")
-        module.load_state_dict(self.best_state)
-        summary = {"epochs_run": self.epochs, "best_epoch": self.best_epoch, "best_validation_nll": round(self.best, 5),
-                   "stopped_by": self.stopped_by, "history": self.history}
-        if self.start_validation is not None:
-            summary["start_validation_nll"] = round(float(self.start_validation), 5)
-        return summary
-
-
-def _batches(indices: np.ndarray, size: int, rng) -> list:
-    order = rng.permutation(indices)
-    return [batch for batch in np.array_split(order, max(1, int(math.ceil(len(order) / size)))) if len(batch) >= 2]
-
-
-def fit(model: torch.nn.Module, optimizer, train: np.ndarray, settings: TrainingSettings, rng,
-        batch_loss: Callable[[np.ndarray], torch.Tensor], validation_nll: Callable[[], float],
-        desc: str, progress: bool, score_start: bool = False) -> dict:
-    """The epoch loop every trainer shares: shuffled mini-batches, validation NLL after each epoch,
-    early stopping; leaves the best state loaded and the model in eval mode; returns the summary.
-    `score_start` (a fine-tune): the validation NLL of the state it starts from is epoch 0."""
-    stopping = _EarlyStopping(settings.patience, time.monotonic() + 60.0 * settings.max_minutes)
-    if score_start:
-        stopping.start(model, validation_nll())
-    epochs = tqdm(range(settings.max_epochs), desc=desc, unit="epoch", disable=not progress)
-    for _ in epochs:
-        model.train()
-        total, batches = 0.0, _batches(train, settings.batch_size, rng)
-        for batch in batches:
-            optimizer.zero_grad()
-            loss = batch_loss(batch)
-            loss.backward()
-            optimizer.step()
-            total += loss.item()
-        validation = validation_nll()
-        epochs.set_postfix(loss="%.3f" % (total / len(batches)), val_nll="%.4f" % validation)
-        if stopping.update(model, total / len(batches), validation):
-            break
-    epochs.close()
-    summary = stopping.restore(model)
-    model.eval()
-    return summary
-
-
-def independent_nll(mean: np.ndarray, variance: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """NLL of each output under its own 1-D Gaussian (..., outputs), with no variance floor:
-    the one-step deltas' variances are far below the evaluation's."""
-    return metrics.gaussian_nll(mean[..., None], variance[..., None, None], target[..., None], floor=0.0)
-
-
-def physical_metrics(mean, variance, target, y_mean, y_std) -> dict:
-    """Per-output MSE and NLL in physical units from a normalised Gaussian prediction."""
-    physical_mean = mean * y_std + y_mean
-    physical_variance = variance * y_std ** 2
-    mse = ((physical_mean - target) ** 2).mean(axis=0)
-    nll = independent_nll(physical_mean, physical_variance, target).mean(axis=0)
-    return {"windows": int(len(target)),
-            "mse": {name: float(value) for name, value in zip(TARGET_NAMES, mse)},
-            "nll": {name: float(value) for name, value in zip(TARGET_NAMES, nll)}}
 
 
 def _evaluation_indices(data: TrainingData, test: np.ndarray, count: int, rng) -> np.ndarray:
