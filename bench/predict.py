@@ -33,12 +33,13 @@ from kmdkl_racing.prediction.calibration import OnlineRecalibrator
 from kmdkl_racing.prediction.dkl import GPDynamicsModel
 from kmdkl_racing.prediction.features import FeatureSpec
 from kmdkl_racing.prediction.kinds import KINDS
+from kmdkl_racing.prediction.loading import offline_calibration
 from kmdkl_racing.prediction.normalization import Normalization
 from kmdkl_racing.prediction.predictor_config import calibration_settings, predictor_options, training_settings
 from kmdkl_racing.prediction.settings import LearnedOptions
 from kmdkl_racing.prediction.registry import create_predictor
 from kmdkl_racing.prediction.rollout import SampledRolloutPredictor, constant_speed_plan
-from kmdkl_racing.prediction.storage import METADATA_FILE
+from kmdkl_racing.prediction.storage import METADATA_FILE, read_metadata
 from kmdkl_racing.timing import summary_ms
 from kmdkl_racing.track import Track
 
@@ -70,11 +71,11 @@ def untrained_predictor(track: Track, options: LearnedOptions) -> SampledRollout
                                    options.horizon, options.dt, options.sample_noise)
 
 
-def recalibrator_cost(predictor, options, cases, calls: int):
-    """Wall and CPU summaries of the recalibrator's work per prediction: calibrate() on a
-    prediction, then observe() twice (20 Hz OV states), the OV moving as predicted at step 1."""
-    recalibrator = OnlineRecalibrator(calibration_settings(options), predictor.horizon,
-                                      getattr(predictor, "offline_calibration", None))
+def recalibrator_cost(predictor, options, offline, cases, calls: int):
+    """Wall and CPU summaries of the recalibrator's work per prediction, starting from the model's
+    offline calibration `offline` (None: scale 1): calibrate() on a prediction, then observe()
+    twice (20 Hz OV states), the OV moving as predicted at step 1."""
+    recalibrator = OnlineRecalibrator(calibration_settings(options), predictor.horizon, offline)
     predictions = [predictor.predict(history) for history in cases[:20]]
     steps = []
     for index in range(calls):
@@ -117,8 +118,10 @@ def main(argv=None) -> int:
     track = Track.from_yaml(default_track_path())
     options = predictor_options("kmdkl", overrides={"model_dir": args.model_dir} if args.model_dir else None)
     trained = (Path(options.model_dir) / METADATA_FILE).is_file()
-    predictor = (create_predictor("kmdkl", track, {"model_dir": options.model_dir, "calibration": "none"}) if trained
+    predictor = (create_predictor("kmdkl", track, replace(options, calibration="none")) if trained
                  else untrained_predictor(track, options))
+    offline = (offline_calibration(options.model_dir, read_metadata(options.model_dir), options.horizon) if trained
+               else None)
     cases = histories(track, 50, predictor.history_length)
     draws = np.random.default_rng(0).standard_normal((predictor.horizon, predictor.samples, 4))
 
@@ -130,16 +133,16 @@ def main(argv=None) -> int:
     naive, _ = timed(lambda history: predictor.sample(history, draws, path="per_sample"), cases[:args.naive_calls])
     per_samples = {}
     for count in [int(value) for value in args.samples.split(",") if value.strip()]:
-        overrides = {"model_dir": options.model_dir, "samples": count, "calibration": "none"}
-        sized = (create_predictor("kmdkl", track, overrides) if trained
-                 else untrained_predictor(track, predictor_options("kmdkl", overrides=overrides)))
+        sized_options = replace(options, samples=count, calibration="none")
+        sized = (create_predictor("kmdkl", track, sized_options) if trained
+                 else untrained_predictor(track, sized_options))
         for history in cases[:10]:
             sized.predict(history)
         sized_wall, sized_cpu = timed(sized.predict, calls[:max(args.calls // 3, 20)])
         per_samples[count] = {"p50_ms": sized_wall["p50"], "p99_ms": sized_wall["p99"], "cpu_p50_ms": sized_cpu["p50"]}
-    recal_wall, recal_cpu = recalibrator_cost(predictor, options, cases, args.calls + 50)
-    local_wall, _ = recalibrator_cost(predictor, replace(options, calibration_local_window=LOCAL_WINDOW_S), cases,
-                                      args.calls + 50)
+    recal_wall, recal_cpu = recalibrator_cost(predictor, options, offline, cases, args.calls + 50)
+    local_wall, _ = recalibrator_cost(predictor, replace(options, calibration_local_window=LOCAL_WINDOW_S), offline,
+                                      cases, args.calls + 50)
 
     figures = {
         "p50_ms": wall["p50"], "p99_ms": wall["p99"], "max_ms": wall["max"],

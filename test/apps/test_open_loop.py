@@ -5,27 +5,23 @@ import numpy as np
 from kmdkl_racing.apps.open_loop import prediction_ticks, replay
 from kmdkl_racing.apps.race import Racer
 from kmdkl_racing.session.config import RaceConfig
-from kmdkl_racing.prediction.base import Predictor
+from kmdkl_racing.prediction.calibrated import CalibratedPredictor
 from kmdkl_racing.prediction.registry import create_predictor
 
 
-class Recording(Predictor):
-    """Delegates to `inner` and keeps every distribution it returned and every observed stamp."""
+class Recording(CalibratedPredictor):
+    """The recalibrated predictor `calibrated`, keeping every distribution it returned and every observed stamp."""
 
-    def __init__(self, inner):
-        super().__init__(inner.track, inner.horizon, inner.dt)
-        self.inner, self.predictions, self.observed = inner, [], []
-
-    @property
-    def history_length(self):
-        return self.inner.history_length
+    def __init__(self, calibrated):
+        super().__init__(calibrated.inner, calibrated.recalibrator)
+        self.predictions, self.observed = [], []
 
     def observe(self, stamp, xy):
         self.observed.append(stamp)
-        return self.inner.observe(stamp, xy)
+        return super().observe(stamp, xy)
 
     def predict(self, history):
-        distribution = self.inner.predict(history)
+        distribution = super().predict(history)
         self.predictions.append(distribution)
         return distribution
 

@@ -10,9 +10,10 @@ the EV had then: in a realistic log its own estimate and the OV's state as recei
 previous control tick as `ev_plan`, the OV's own plan as `ov_plan` (both made `plan_dt`
 apart). Predictions whose horizon runs past the end of the race are not made. The scores are against
 the OV's true states: Frenet longitudinal/lateral errors of the mean at every step, the 2-D
-NLL and whether the actual (x, y) lies inside the 1- and 2-sigma ellipses. As in the race, the
-predictor `observe`s the OV's state as the EV had it at every log row up to the prediction, so
-a recalibrated predictor scores its matured predictions and adapts its scales in the replay too.
+NLL and whether the actual (x, y) lies inside the 1- and 2-sigma ellipses. As in the race, a
+recalibrated predictor (`prediction.calibrated.CalibratedPredictor`) `observe`s the OV's state as
+the EV had it at every log row up to the prediction, so it scores its matured predictions and
+adapts its scales in the replay too.
 """
 from dataclasses import dataclass
 from typing import Dict
@@ -21,6 +22,7 @@ import numpy as np
 
 from .. import metrics
 from ..prediction.base import InteractionHistory
+from ..prediction.calibrated import CalibratedPredictor
 from ..track import Track
 from ..trajectory import align_plan
 from ..vehicle_state import EV, OV
@@ -72,9 +74,10 @@ def replay(track: Track, log: Dict[str, np.ndarray], predictor, rows: np.ndarray
     seen_stamps = log["ov_recv_stamp"] if "ov_recv_stamp" in log else t
     stamps = seen_stamps[rows]
     observed, next_row = -np.inf, 0
+    recalibrated = isinstance(predictor, CalibratedPredictor)  # only a recalibrated predictor takes positions
     for row, stamp in zip(rows, stamps):
-        for seen in range(next_row, row + 1):  # what the EV learnt of the OV up to this tick, as in the race
-            if np.isfinite(seen_stamps[seen]) and seen_stamps[seen] > observed:
+        for seen in range(next_row, row + 1) if recalibrated else ():  # what the EV learnt of the OV up to
+            if np.isfinite(seen_stamps[seen]) and seen_stamps[seen] > observed:  # this tick, as in the race
                 predictor.observe(float(seen_stamps[seen]), ov_state_view[seen, :2])
                 observed = float(seen_stamps[seen])
         next_row = row + 1

@@ -3,10 +3,14 @@
 A predictor gets an `InteractionHistory` (the last M Frenet states of both cars, the OV's
 current Cartesian state, the EV's planned future) and returns a `TrajectoryDistribution`
 over steps 1..N: per-step mean and covariance in Frenet and Cartesian coordinates.
+
+The interface is `predict`, `history_length`, `ready` and `reset`. Recalibration is not part of
+it: a recalibrated predictor is a `calibrated.CalibratedPredictor` around one of these, which
+also takes the OV's observed positions (`observe`) and reports its state.
 """
 import abc
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Optional
 
 import numpy as np
 
@@ -40,9 +44,6 @@ class Predictor(abc.ABC):
     """Predicts the OV's trajectory distribution from the interaction history."""
 
     name = "predictor"
-    #: `calibration.OfflineCalibration` of a trained model's covariances (from its model.json),
-    #: where a recalibrator starts; None: none (scale 1)
-    offline_calibration = None
     #: the id of a trained model's files (`cards.model_id`), None for a predictor without one
     model_id = None
 
@@ -66,16 +67,6 @@ class Predictor(abc.ABC):
     @abc.abstractmethod
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
         """The distribution at steps 1..N; `computation_time` is filled in by the caller's clock."""
-
-    def observe(self, stamp: float, xy: Sequence[float]) -> int:
-        """The OV's position (x, y) at `stamp`, as the EV learnt it, for predictors that score
-        their earlier predictions against it (`calibrated.CalibratedPredictor`); returns how many
-        prediction steps it scored (here none)."""
-        return 0
-
-    def calibration_status(self) -> Optional[dict]:
-        """The recalibrator's state (`calibration.OnlineRecalibrator.status`), None when not recalibrated."""
-        return None
 
 
 class LearnedPredictor(Predictor):

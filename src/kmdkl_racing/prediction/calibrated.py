@@ -1,17 +1,20 @@
 """A predictor with recalibrated covariances: any `Predictor` wrapped with an
 `calibration.OnlineRecalibrator` (the registry wraps every predictor whose `calibration`
-option is not "none").
+option is not "none", `recalibrated`).
 
+Recalibration is this wrapper's, not the predictor interface's: `base.Predictor` predicts,
+and a `CalibratedPredictor` also takes the OV's positions as the EV learnt them
+(`observe(stamp, xy)`), which score the matured steps of its earlier predictions, and reports
+the recalibrator's state (`calibration_status`). Whoever feeds positions (the guard of
+`online.py`, the open-loop replay) asks `isinstance(predictor, CalibratedPredictor)`.
 `predict` returns the wrapped predictor's distribution with its covariances scaled per step
-(and the scales, the OOD score and flag); `observe(stamp, xy)` feeds the OV's position as the
-EV learnt it, which scores the matured steps of earlier predictions; `reset(seed)` (a new
-race) restarts both. Attributes the wrapper does not have (a model, its sample count, ...) are
-the wrapped predictor's.
+(and the scales, the OOD score and flag); `reset(seed)` (a new race) restarts both. Attributes
+the wrapper does not have (a model, its sample count, ...) are the wrapped predictor's.
 """
 from typing import Optional, Sequence
 
 from .base import InteractionHistory, Predictor
-from .calibration import OnlineRecalibrator
+from .calibration import CalibrationSettings, OfflineCalibration, OnlineRecalibrator
 from ..trajectory import TrajectoryDistribution
 
 
@@ -46,10 +49,22 @@ class CalibratedPredictor(Predictor):
         self.recalibrator.reset()
 
     def observe(self, stamp: float, xy: Sequence[float]) -> int:
+        """The OV's position (x, y) at `stamp`, as the EV learnt it: scores the steps of earlier
+        predictions that it matured; returns how many."""
         return self.recalibrator.observe(stamp, xy)
 
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
         return self.recalibrator.calibrate(self.inner.predict(history))
 
-    def calibration_status(self) -> Optional[dict]:
+    def calibration_status(self) -> dict:
+        """The recalibrator's state (`calibration.OnlineRecalibrator.status`)."""
         return self.recalibrator.status()
+
+
+def recalibrated(predictor: Predictor, settings: CalibrationSettings,
+                 offline: Optional[OfflineCalibration] = None) -> Predictor:
+    """`predictor` recalibrated by `settings` from the offline calibration of its model
+    (`offline`, None: scale 1); `predictor` itself when the mode is "none"."""
+    if settings.mode == "none":
+        return predictor
+    return CalibratedPredictor(predictor, OnlineRecalibrator(settings, predictor.horizon, offline))

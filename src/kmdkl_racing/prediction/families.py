@@ -10,10 +10,11 @@ model directory (`learned_predictor`).
 So a family module never looks a kind up by name and no module below imports one above: the
 registry imports this module only when a learned predictor is asked for (torch loads then).
 """
-from typing import Dict
+from typing import Dict, NamedTuple, Optional
 
 from ..track import Track
 from .base import Predictor
+from .calibration import OfflineCalibration
 from .cards import model_id
 from .dnn_family import DNN_FAMILY
 from .gp_family import GP_FAMILY
@@ -30,9 +31,16 @@ def family_of(kind: PredictorKind) -> ModelFamily:
     return FAMILIES[kind.family]
 
 
-def learned_predictor(kind: str, track: Track, options: LearnedOptions) -> Predictor:
-    """The predictor of the trained model in options.model_dir, with its model.json's offline
-    calibration (`Predictor.offline_calibration`, None without one) and its id (`model_id`)."""
+class LoadedPredictor(NamedTuple):
+    """A trained model directory's predictor and what its model.json says of its covariances."""
+
+    predictor: Predictor
+    offline_calibration: Optional[OfflineCalibration]   # where a recalibrator starts; None: none (scale 1)
+
+
+def learned_predictor(kind: str, track: Track, options: LearnedOptions) -> LoadedPredictor:
+    """The predictor of the trained model in options.model_dir (with its id, `model_id`) and its
+    model.json's offline calibration (None without one)."""
     predictor_kind = learned_kind(kind)
     family = family_of(predictor_kind)
     model, metadata = family.load(predictor_kind, options.model_dir)
@@ -40,6 +48,5 @@ def learned_predictor(kind: str, track: Track, options: LearnedOptions) -> Predi
         predictor = family.predictor(predictor_kind, track, model, options)
     except ValueError as error:  # the model's step or horizon does not fit the options
         raise ModelFileError("the model in %s cannot serve this predictor: %s" % (options.model_dir, error)) from error
-    predictor.offline_calibration = offline_calibration(options.model_dir, metadata, predictor.horizon)
     predictor.model_id = model_id(metadata)
-    return predictor
+    return LoadedPredictor(predictor, offline_calibration(options.model_dir, metadata, predictor.horizon))

@@ -4,8 +4,8 @@ The ROS predictor node and the headless race both feed states as they arrive; th
 keeps the last M Frenet states of both cars one predictor step apart, and the guard runs the
 configured predictor, falling back to CAV (and saying why) while the history is too short,
 when an input is stale or when the model raises or returns non-finite numbers. A recalibrated
-predictor (`calibrated.py`) is fed the OV's positions through `observe`; CAV's stand-in
-predictions are neither recalibrated nor scored.
+predictor (`calibrated.CalibratedPredictor`) is fed the OV's positions through the guard's
+`observe`; CAV's stand-in predictions are neither recalibrated nor scored.
 
 `load_guarded` builds the guard by name for a node: an unknown name is an InputError (the node
 refuses to start: `predictor:=typo` must not race on CAV), a model that does not load gives a
@@ -19,7 +19,7 @@ before the newest one by more than `restart_after` (the clock jumped back) resta
 import logging
 import time
 from collections import deque
-from typing import Optional, Tuple
+from typing import Optional, Tuple, Union
 
 import numpy as np
 
@@ -27,6 +27,8 @@ from ..errors import InputError
 from ..track import Track
 from ..trajectory import TrajectoryDistribution
 from .base import InteractionHistory, Predictor
+from .calibrated import CalibratedPredictor
+from .settings import PredictorOptions
 
 LOG = logging.getLogger(__name__)
 
@@ -116,10 +118,16 @@ class GuardedPredictor:
 
     def observe(self, stamp: float, xy) -> int:
         """The OV's position at `stamp`, for a recalibrated predictor to score its earlier
-        predictions with (`base.Predictor.observe`); CAV's stand-in predictions are not scored."""
+        predictions with (`calibrated.CalibratedPredictor.observe`); returns the steps scored (0
+        for a predictor that is not recalibrated). CAV's stand-in predictions are not scored."""
+        if not isinstance(self.predictor, CalibratedPredictor):
+            return 0
         return self.predictor.observe(stamp, xy)
 
     def calibration_status(self) -> Optional[dict]:
+        """The recalibrator's state, None when the predictor is not recalibrated."""
+        if not isinstance(self.predictor, CalibratedPredictor):
+            return None
         return self.predictor.calibration_status()
 
     def _fallback(self, history: InteractionHistory, reason: str, started: float
@@ -162,9 +170,10 @@ def check_predictor_name(name: str) -> None:
         raise InputError("unknown predictor %r; choose one of %s" % (name, ", ".join(predictor_names())))
 
 
-def load_guarded(name: str, track: Track, options: Optional[dict] = None) -> GuardedPredictor:
-    """The guard of predictor `name` (see the module docstring): unknown names raise InputError,
-    a model that does not load (a bad or missing model file) gives a CAV guard that says so."""
+def load_guarded(name: str, track: Track, options: Union[None, dict, PredictorOptions] = None) -> GuardedPredictor:
+    """The guard of predictor `name` built from `options` (`registry.create_predictor`'s; see the
+    module docstring): unknown names raise InputError, a model that does not load (a bad or
+    missing model file) gives a CAV guard that says so."""
     from .registry import create_predictor
 
     check_predictor_name(name)
