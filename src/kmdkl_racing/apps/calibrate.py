@@ -33,7 +33,7 @@ def calibrate_model(model_dir, data_dirs, track: Track, windows=None, seed: int 
     """Fit and write the offline calibration of the model in `model_dir`; returns (calibration, source)."""
     from ..data.dataset import dataset_hash
     from ..prediction.features import FeatureSpec
-    from ..prediction.predictor_config import training_settings
+    from ..prediction.predictor_config import load_predictor_config, predictor_options, training_settings
     from ..prediction.registry import create_predictor
     from ..prediction.storage import CALIBRATION_KEY, read_metadata, update_metadata
     from ..prediction.training import offline_calibration_of
@@ -41,8 +41,10 @@ def calibrate_model(model_dir, data_dirs, track: Track, windows=None, seed: int 
 
     metadata = read_metadata(model_dir)
     kind = metadata["kind"]
-    predictor = create_predictor(kind, track, {"model_dir": str(model_dir), "calibration": "none", "seed": seed})
-    windows = windows if windows is not None else training_settings(kind).calibration_windows
+    config = load_predictor_config()
+    options = predictor_options(kind, config, {"model_dir": str(model_dir), "calibration": "none", "seed": seed})
+    predictor = create_predictor(kind, track, options)
+    windows = windows if windows is not None else training_settings(kind, config).calibration_windows
     if windows < 1:
         raise InputError("--windows must be at least 1, got %d" % windows)
     data_dirs = [Path(d) for d in data_dirs]
