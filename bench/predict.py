@@ -14,7 +14,9 @@ It also times the prediction for each sample count of --samples (Algorithm 1's Q
 50, 100), and what the online recalibrator (`prediction.calibration`) adds to a prediction:
 scaling its covariances and keeping it, plus scoring the matured steps of the two OV states
 that arrive per prediction at 20 Hz (target, issue 17: <= 0.5 ms), without and with its local
-inflation.
+inflation; and the prediction with the in-race adaptation on (`adaptation: last_layer`,
+`prediction.adaptation`: one matured step learnt, the rollout corrected), timed alternately with
+the plain prediction on the same histories so that its share is a difference within one run.
 
     python bench/predict.py [--calls 300] [--naive-calls 3] [--model-dir DIR] [--samples 25,50,100] [--json]
 """
@@ -28,6 +30,7 @@ import numpy as np
 import torch
 
 from kmdkl_racing.paths import default_track_path
+from kmdkl_racing.prediction.adaptation import make_adapter
 from kmdkl_racing.prediction.base import InteractionHistory
 from kmdkl_racing.prediction.calibration import OnlineRecalibrator
 from kmdkl_racing.prediction.dkl import GPDynamicsModel
@@ -67,8 +70,9 @@ def untrained_predictor(track: Track, options: LearnedOptions) -> SampledRollout
     model.train()
     model(torch.randn(2, model.history_length, 10))  # initialises the variational distribution
     normalization = Normalization(np.zeros(10), np.ones(10), np.array([0.15, 0.0, 0.0, 0.0]), np.full(4, 0.01))
+    adapter = make_adapter(options.adaptation, model.encoder.latent_dim, 4, options.adaptation_settings(), options.dt)
     return SampledRolloutPredictor(track, model, normalization, FeatureSpec(), "kmdkl", options.samples,
-                                   options.horizon, options.dt, options.sample_noise)
+                                   options.horizon, options.dt, options.sample_noise, adapter=adapter)
 
 
 def recalibrator_cost(predictor, options, offline, cases, calls: int):
@@ -92,6 +96,31 @@ def recalibrator_cost(predictor, options, offline, cases, calls: int):
     for item in steps[:50]:  # warm up, and fill the pending predictions
         step(item)
     return timed(step, steps[50:])
+
+
+def adaptation_cost(track, options, trained, cases, calls):
+    """Wall summaries of the prediction with the in-race adaptation on and of the plain one, timed
+    alternately call by call on the same histories (each stamp new, so every call learns a step)."""
+    adapted_options = replace(options, calibration="none", adaptation="last_layer")
+    plain_options = replace(options, calibration="none")
+    if trained:
+        adapted, plain = create_predictor("kmdkl", track, adapted_options), create_predictor("kmdkl", track, plain_options)
+    else:
+        adapted, plain = untrained_predictor(track, adapted_options), untrained_predictor(track, plain_options)
+    history_length = adapted.history_length
+    stepped = [replace(history, stamp=0.1 * index) for index, history in
+               enumerate(cases[index % len(cases)] for index in range(len(calls) + 20))]
+    stepped = [history for history in stepped if len(history.ov_frenet) >= history_length]
+    for history in stepped[:20]:
+        adapted.predict(history)
+        plain.predict(history)
+    walls = {"adapted": [], "plain": []}
+    for history in stepped[20:]:
+        for name, predictor in (("adapted", adapted), ("plain", plain)):
+            start = time.perf_counter()
+            predictor.predict(history)
+            walls[name].append(time.perf_counter() - start)
+    return summary_ms(walls["adapted"]), summary_ms(walls["plain"])
 
 
 def timed(function, arguments):
@@ -140,6 +169,7 @@ def main(argv=None) -> int:
             sized.predict(history)
         sized_wall, sized_cpu = timed(sized.predict, calls[:max(args.calls // 3, 20)])
         per_samples[count] = {"p50_ms": sized_wall["p50"], "p99_ms": sized_wall["p99"], "cpu_p50_ms": sized_cpu["p50"]}
+    adapted_wall, plain_wall = adaptation_cost(track, options, trained, cases, calls)
     recal_wall, recal_cpu = recalibrator_cost(predictor, options, offline, cases, args.calls + 50)
     local_wall, _ = recalibrator_cost(predictor, replace(options, calibration_local_window=LOCAL_WINDOW_S), offline,
                                       cases, args.calls + 50)
@@ -156,8 +186,12 @@ def main(argv=None) -> int:
         "recalibrator_p50_ms": recal_wall["p50"], "recalibrator_p99_ms": recal_wall["p99"],
         "recalibrator_cpu_p50_ms": recal_cpu["p50"],
         "recalibrator_local_p50_ms": local_wall["p50"], "recalibrator_local_p99_ms": local_wall["p99"],
+        "adapted_p50_ms": adapted_wall["p50"], "adapted_p99_ms": adapted_wall["p99"],
+        "adapted_plain_p50_ms": plain_wall["p50"], "adapted_plain_p99_ms": plain_wall["p99"],
     }
     figures["meets_targets"] = all(figures[key] <= limit for key, limit in TARGETS_MS.items())
+    figures["adapted_meets_targets"] = (figures["adapted_p50_ms"] <= TARGETS_MS["p50_ms"]
+                                        and figures["adapted_p99_ms"] <= TARGETS_MS["p99_ms"])
     figures["recalibrator_meets_target"] = max(figures["recalibrator_p50_ms"],
                                                figures["recalibrator_local_p50_ms"]) <= RECALIBRATOR_TARGET_MS
     if args.json:
@@ -179,6 +213,11 @@ def main(argv=None) -> int:
              RECALIBRATOR_TARGET_MS, "met" if figures["recalibrator_meets_target"] else "NOT met"))
     print("    with local inflation (%.1f s window)  wall p50 %6.3f ms  p99 %6.3f ms"
           % (LOCAL_WINDOW_S, figures["recalibrator_local_p50_ms"], figures["recalibrator_local_p99_ms"]))
+    print("  adaptation on wall p50 %6.2f ms  p99 %6.2f ms, the plain prediction alternately p50 %6.2f ms  p99 %6.2f ms:"
+          " its share p50 %+.2f ms; %s"
+          % (figures["adapted_p50_ms"], figures["adapted_p99_ms"], figures["adapted_plain_p50_ms"],
+             figures["adapted_plain_p99_ms"], figures["adapted_p50_ms"] - figures["adapted_plain_p50_ms"],
+             "targets met" if figures["adapted_meets_targets"] else "targets NOT met"))
     return 0
 
 

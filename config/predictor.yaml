@@ -32,6 +32,16 @@ common:
   ood_alarm: hysteresis  # the OOD flag: hysteresis (ood_thresholds) or conformal (raised while the score is
                          # above the model's conformal threshold, kmdkl-racing calibrate-ood: false alarms
                          # on races like its calibration races at most its alpha)
+  # In-race adaptation of the one-step GP models (prediction/adaptation.py) from the OV's matured
+  # one-step deltas during the race (restarted per race and on a clock jump back): scale learns a
+  # variance scale per output (and per context, adaptation_band); last_layer also a Bayesian linear
+  # correction of the one-step mean on [latent, 1]; none: off
+  adaptation: none
+  adaptation_prior: 0.3            # prior standard deviation of the correction's weights (normalised units)
+  adaptation_memory: 10.0          # s, time constant of the forgetting towards the prior
+  adaptation_inflation_count: 20.0 # pseudo-observations at variance scale 1 the scale starts from
+  adaptation_band: [0.0, 2.0]      # m: predictions made with 0 <= s_ov - s_ev <= 2 (the passing band) have
+                                   # a variance scale of their own; null: one scale for all
 
 predictors:
   cav: {calibration: none}    # the paper's fixed circle (calibration: online recalibrates it too)
@@ -68,6 +78,8 @@ training:
       jitter: 1.0e-4       # added to K_ZZ; fixed so float32 and float64 agree
       output_lengthscale_bounds: [0.01, 1.0]   # k_y's lengthscale interval (normalised y);
                            # unbounded, L_dist is minimised by l_y, l_phi -> infinity
+      spectral_coefficient: null   # c of the distance-aware encoder (spectral normalisation + orthogonal
+                                   # residual, prediction/encoder.py); null: the plain encoder
     learning_rates: {encoder: 0.003, gp: 0.01, variational: 0.01, likelihood: 0.01, metric: 0.01}
     encoder_weight_decay: 1.0e-4
     losses:

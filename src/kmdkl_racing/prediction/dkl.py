@@ -56,7 +56,8 @@ class GPDynamicsModel(nn.Module):
         self.architecture = architecture
         if variant.window_encoder:
             self.encoder = MultiScaleCausalEncoder(NUM_FEATURES, architecture.channels, architecture.latent_dim,
-                                                   architecture.kernel_sizes, architecture.history)
+                                                   architecture.kernel_sizes, architecture.history,
+                                                   architecture.spectral_coefficient)
         else:
             self.encoder = CurrentFeatures(NUM_FEATURES)
         latent_dim = self.encoder.latent_dim

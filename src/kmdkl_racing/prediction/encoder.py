@@ -9,22 +9,72 @@ linear map of the hidden features of the last max(kernel_sizes) steps: the convo
 evaluated at that step only (`MultiScaleCausalEncoder._last_step_map`), and Algorithm 1 uses
 the same map to encode a growing rollout one new step at a time instead of re-running the
 whole window. With M = 10 and kernels up to 9 the oldest step of the window is not seen.
+
+**Distance-aware variant** (`spectral_coefficient` set; after DUE, van Amersfoort et al. 2021,
+and SNGP, Liu et al. 2020). A GP on a learned latent can only grow its variance for behaviour it
+never saw if that behaviour lands far from the training latents; an unconstrained encoder may
+map it right onto them (feature collapse) and the GP is then confidently wrong. So: the per-step
+block's two layers and the convolutions are spectrally normalised (soft: W / max(1, sigma(W) / c),
+sigma by power iteration), bounding how much the encoder can stretch its input, and the
+residual projection is semi-orthogonal (an isometry of the 10 features into the channels), so
+that h(z) = f(z) + Q z with Lip(f) <= 1.13 c^2 keeps ||h(a) - h(b)|| >= (1 - 1.13 c^2) ||a - b||:
+different interaction states stay apart in the per-step features. The final 9 x C -> L map cannot
+keep every distance (it reduces dimension), but it is Lipschitz-bounded too. In eval mode the
+stored power-iteration vectors are used, so a trained model is deterministic and the fast
+predictive (`fast.py`) reads the normalised weights as plain matrices.
 """
-from typing import Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.nn.utils import parametrize
+from torch.nn.utils.parametrizations import orthogonal
+
+
+class SoftSpectralNorm(nn.Module):
+    """Parametrization W -> W / max(1, sigma(W) / coefficient), sigma by one power iteration per
+    training forward pass (the vectors kept as buffers: eval mode reuses them)."""
+
+    def __init__(self, weight: torch.Tensor, coefficient: float):
+        super().__init__()
+        if not coefficient > 0.0:
+            raise ValueError("spectral coefficient must be > 0, got %r" % coefficient)
+        self.coefficient = float(coefficient)
+        matrix = weight.detach().reshape(weight.shape[0], -1)
+        generator = torch.Generator().manual_seed(0)
+        u = torch.randn(matrix.shape[0], generator=generator, dtype=matrix.dtype)
+        self.register_buffer("u", F.normalize(u, dim=0))
+        self.register_buffer("v", F.normalize(matrix.T @ self.u, dim=0))
+
+    def forward(self, weight: torch.Tensor) -> torch.Tensor:
+        matrix = weight.reshape(weight.shape[0], -1)
+        if self.training:
+            with torch.no_grad():
+                self.v.copy_(F.normalize(matrix.T @ self.u, dim=0))
+                self.u.copy_(F.normalize(matrix @ self.v, dim=0))
+        sigma = torch.dot(self.u.to(matrix.dtype), matrix @ self.v.to(matrix.dtype))
+        return weight / torch.clamp(sigma / self.coefficient, min=1.0)
+
+
+def spectrally_normalised(module: nn.Module, coefficient: Optional[float]) -> nn.Module:
+    """`module` with its weight softly spectrally normalised at `coefficient` (None: as it is)."""
+    if coefficient is not None:
+        parametrize.register_parametrization(module, "weight", SoftSpectralNorm(module.weight, coefficient))
+    return module
 
 
 class PerStepBlock(nn.Module):
-    """The causal block of kernel size 1: two position-wise layers with GELU and a residual projection."""
+    """The causal block of kernel size 1: two position-wise layers with GELU and a residual projection
+    (distance-aware: the layers spectrally normalised, the projection semi-orthogonal)."""
 
-    def __init__(self, num_features: int, channels: int):
+    def __init__(self, num_features: int, channels: int, spectral_coefficient: Optional[float] = None):
         super().__init__()
-        self.first = nn.Linear(num_features, channels)
-        self.second = nn.Linear(channels, channels)
+        self.first = spectrally_normalised(nn.Linear(num_features, channels), spectral_coefficient)
+        self.second = spectrally_normalised(nn.Linear(channels, channels), spectral_coefficient)
         self.residual = nn.Linear(num_features, channels)
+        if spectral_coefficient is not None:
+            orthogonal(self.residual)
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         """(..., num_features) -> (..., channels)."""
@@ -35,7 +85,8 @@ class MultiScaleCausalEncoder(nn.Module):
     """(B, M, num_features) windows -> (B, latent_dim) latent policies."""
 
     def __init__(self, num_features: int = 10, channels: int = 50, latent_dim: int = 11,
-                 kernel_sizes: Sequence[int] = (3, 5, 7, 9), history: int = 10):
+                 kernel_sizes: Sequence[int] = (3, 5, 7, 9), history: int = 10,
+                 spectral_coefficient: Optional[float] = None):
         super().__init__()
         self.kernel_sizes = tuple(int(k) for k in kernel_sizes)
         if not self.kernel_sizes or min(self.kernel_sizes) < 1:
@@ -46,8 +97,10 @@ class MultiScaleCausalEncoder(nn.Module):
         self.history = int(history)
         self.channels = int(channels)
         self.latent_dim = int(latent_dim)
-        self.block = PerStepBlock(num_features, channels)
-        self.convs = nn.ModuleList(nn.Conv1d(channels, latent_dim, k) for k in self.kernel_sizes)
+        self.spectral_coefficient = spectral_coefficient
+        self.block = PerStepBlock(num_features, channels, spectral_coefficient)
+        self.convs = nn.ModuleList(spectrally_normalised(nn.Conv1d(channels, latent_dim, k), spectral_coefficient)
+                                   for k in self.kernel_sizes)
 
     @property
     def receptive_field(self) -> int:

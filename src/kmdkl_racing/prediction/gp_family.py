@@ -15,6 +15,7 @@ import gpytorch
 import numpy as np
 import torch
 
+from .adaptation import make_adapter
 from .dkl import GPDynamicsModel
 from .features import NUM_TARGETS
 from .fitting import Fit, fit, independent_nll, physical_metrics
@@ -23,7 +24,7 @@ from .loading import build_network, read_description
 from .losses import distance_matching_loss, sensitivity_loss
 from .normalization import Normalization
 from .rollout import SampledRolloutPredictor
-from .settings import GPArchitecture
+from .settings import GP_ARCHITECTURE_ADDED, GPArchitecture
 from .storage import apply_state, load_model_files
 
 EVALUATION_BATCH = 4096
@@ -101,14 +102,16 @@ class GPFamily(ModelFamily):
         metadata, state = load_model_files(directory, kind.name)
         normalization, spec = read_description(directory, metadata, (NUM_TARGETS,))
         model = build_network(directory, metadata, GPArchitecture,
-                              lambda architecture: GPDynamicsModel(kind.variant, architecture))
+                              lambda architecture: GPDynamicsModel(kind.variant, architecture), GP_ARCHITECTURE_ADDED)
         apply_state(model, state, directory)
         return TrainedModel(model.eval(), normalization, spec), metadata
 
     def predictor(self, kind, track, model, options) -> SampledRolloutPredictor:
+        adapter = make_adapter(options.adaptation, model.network.encoder.latent_dim, NUM_TARGETS,
+                               options.adaptation_settings(), options.dt)
         return SampledRolloutPredictor(track, model.network, model.normalization, model.spec, kind.name,
                                        options.samples, options.horizon, options.dt, options.sample_noise,
-                                       options.seed)
+                                       options.seed, adapter)
 
     def rollout_metrics(self, kind, track, model, options, evaluate):
         metrics = {}

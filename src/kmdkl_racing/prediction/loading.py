@@ -25,12 +25,16 @@ def read_description(directory, metadata: dict, target_shape) -> Tuple[Normaliza
     return normalization, spec
 
 
-def build_network(directory, metadata: dict, architecture_class: type, build: Callable):
-    """build(architecture) with model.json's architecture read as `architecture_class`."""
+def build_network(directory, metadata: dict, architecture_class: type, build: Callable,
+                  added: Optional[dict] = None):
+    """build(architecture) with model.json's architecture read as `architecture_class`; `added`:
+    keys the class gained after models were written, with the values that mean "as before"."""
     where = "%s/%s" % (directory, METADATA_FILE)
+    stored = metadata.get("architecture")
+    if isinstance(stored, dict) and added:
+        stored = {**added, **stored}
     try:
-        architecture = dataclass_from_dict(architecture_class, metadata.get("architecture"), "%s: architecture" % where,
-                                           required=True)
+        architecture = dataclass_from_dict(architecture_class, stored, "%s: architecture" % where, required=True)
     except InputError as error:
         raise ModelFileError(str(error)) from error
     try:

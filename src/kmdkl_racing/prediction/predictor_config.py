@@ -19,7 +19,7 @@ from ..errors import InputError
 from ..paths import config_path
 from .calibration import CalibrationSettings
 from .kinds import KINDS, MODEL_KINDS
-from .settings import LearnedOptions, PredictorOptions, TrainingSettings
+from .settings import ADAPTATION_MODES, AdaptationSettings, LearnedOptions, PredictorOptions, TrainingSettings
 
 SECTIONS = ("common", "predictors", "training")
 BASELINES = ("cav", "nmpc")  # the predictors without a model file (built in registry.py)
@@ -65,6 +65,7 @@ def load_predictor_config(path=None) -> PredictorConfig:
         kind = LearnedOptions if name in KINDS else PredictorOptions
         options[name] = dataclass_from_dict(kind, {**common, **section}, where, required=True)
         calibration_settings(options[name], where)
+        adaptation_settings(options[name], where)
     training_sections = _mapping(document.get("training"), "%s: training" % path, ("common",) + MODEL_KINDS)
     training_common = _mapping(training_sections.get("common"), "%s: training.common" % path)
     training = {}
@@ -96,6 +97,18 @@ def calibration_settings(options: PredictorOptions, where: str = "predictor opti
     return settings
 
 
+def adaptation_settings(options: PredictorOptions, where: str = "predictor options") -> AdaptationSettings:
+    """The in-race adaptation settings of a predictor's options; an unknown mode or a value it
+    cannot run with is an InputError naming `where`."""
+    settings = options.adaptation_settings()
+    problems = settings.problems()
+    if options.adaptation not in ADAPTATION_MODES:
+        problems.insert(0, "adaptation must be one of %s, got %r" % (", ".join(ADAPTATION_MODES), options.adaptation))
+    if problems:
+        raise InputError("%s: %s" % (where, "; ".join(problems)))
+    return settings
+
+
 def predictor_options(name: str, config: Optional[PredictorConfig] = None,
                       overrides: Optional[dict] = None) -> PredictorOptions:
     """The options of predictor `name` (`common` + `predictors.<name>`), then `overrides` given in code."""
@@ -106,6 +119,7 @@ def predictor_options(name: str, config: Optional[PredictorConfig] = None,
     options = _overridden(config.options[name], overrides, where)
     if overrides:
         calibration_settings(options, where)
+        adaptation_settings(options, where)
     return options
 
 

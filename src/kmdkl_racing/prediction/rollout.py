@@ -28,7 +28,8 @@ from ..trajectory import TrajectoryDistribution
 from .base import InteractionHistory, LearnedPredictor, distribution_from_samples
 from .dkl import GPDynamicsModel
 from .fast import DTYPE, FastPredictive
-from .features import NUM_TARGETS, FeatureSpec, apply_targets, interaction_features
+from .adaptation import StepAdapter
+from .features import NUM_TARGETS, FeatureSpec, apply_targets, interaction_features, one_step_targets
 from .normalization import Normalization
 
 LOG = logging.getLogger(__name__)
@@ -57,13 +58,15 @@ class _FastEngine:
         self.step = 0
 
     def predict(self, with_noise: bool):
+        """(latent, mean, variance) of every sample's one-step predictive, torch (B, .)."""
         window = self.buffer[:, self.step:self.step + self.span]
         if self.step == 0:  # every sample still has the same window: evaluate it once
             window = window[:1]
-        mean, variance = self.fast.predict(self.fast.latent(window))
+        latent = self.fast.latent(window)
+        mean, variance = self.fast.predict(latent)
         if with_noise:
             variance = variance + self.fast.noise
-        return mean.numpy(), variance.numpy()
+        return latent, mean, variance
 
     def push(self, z: np.ndarray) -> None:
         self.buffer[:, self.span + self.step] = self.fast.hidden(torch.from_numpy(np.ascontiguousarray(z, dtype=float)))
@@ -87,7 +90,8 @@ class _GPyTorchEngine:
     def predict(self, with_noise: bool):
         with torch.no_grad():
             distribution = self.model.predictive(self.windows) if with_noise else self.model(self.windows)
-            return distribution.mean.double().numpy(), distribution.variance.double().numpy()
+            return (self.model.encoder(self.windows).double(), distribution.mean.double(),
+                    distribution.variance.double())
 
     def push(self, z: np.ndarray) -> None:
         new = torch.as_tensor(self.normalization.windows(z), dtype=self.dtype).unsqueeze(1)
@@ -99,14 +103,33 @@ class SampledRolloutPredictor(LearnedPredictor):
 
     def __init__(self, track: Track, model: GPDynamicsModel, normalization: Normalization, spec: FeatureSpec,
                  name: str, samples: int = 25, horizon: int = 12, dt: float = 0.1, sample_noise: bool = True,
-                 seed: Optional[int] = 0):
+                 seed: Optional[int] = 0, adapter: Optional[StepAdapter] = None):
         self.name = name
         super().__init__(track, model, normalization, spec, samples, horizon, dt, seed)
         self.sample_noise = bool(sample_noise)
         self._engine = _FastEngine(FastPredictive(self.model, normalization), self.samples, self.horizon)
+        self.adapter = adapter
         self._warned_no_plan = False
 
+    @property
+    def history_length(self) -> int:
+        """The model's window, and with adaptation one step more: the step it learns from."""
+        own = self.model.history_length
+        return own if self.adapter is None else max(own, self._engine.span + 1)
+
+    def reset(self, seed: Optional[int] = None) -> None:
+        super().reset(seed)
+        if self.adapter is not None:
+            self.adapter.reset()
+
+    def adaptation_status(self) -> Optional[dict]:
+        """The in-race adaptation's state (`adaptation.StepAdapter.status`), None when off."""
+        return None if self.adapter is None else self.adapter.status()
+
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
+        if self.adapter is not None:
+            with torch.inference_mode():
+                self._learn_last_step(history)
         noise = self.rng.standard_normal((self.horizon, self.samples, NUM_TARGETS))
         samples = self.sample(history, noise)
         return distribution_from_samples(self.track, self.name, history.stamp, self.dt, samples)
@@ -135,6 +158,25 @@ class SampledRolloutPredictor(LearnedPredictor):
         with torch.inference_mode():
             return self._rollout(self._engine, ov_now, z_history, plan, standard_normal)
 
+    def _learn_last_step(self, history: InteractionHistory) -> bool:
+        """Feed the adapter the OV's last step of `history`: the window that ended one step ago,
+        the model's predictive there and the normalised delta the OV then made."""
+        span = self._engine.span
+        ov = np.asarray(history.ov_frenet, dtype=float)
+        ev = np.asarray(history.ev_frenet, dtype=float)
+        if len(ov) < span + 1 or len(ev) < span + 1:
+            return False
+        fast = self._engine.fast
+        z = interaction_features(self.track, ov[-span - 1:-1], ev[-span - 1:-1], self.spec.lookahead)
+        latent = fast.latent(fast.hidden(torch.from_numpy(np.ascontiguousarray(z))).unsqueeze(0))
+        mean, variance = fast.predict(latent)
+        if self.sample_noise:
+            variance = variance + fast.noise
+        delta = one_step_targets(self.track, ov[-2], ov[-1])
+        observed = torch.from_numpy((delta - self.normalization.y_mean) / self.normalization.y_std)
+        context = self.adapter.context(float(self.track.gap(ov[-2, 0], ev[-2, 0])))
+        return self.adapter.learn(history.stamp, latent[0], mean[0], variance[0], observed, context)
+
     def _inputs(self, history: InteractionHistory):
         ov, ev, z_history = self._recent(history)
         if history.ev_plan is None:
@@ -154,8 +196,13 @@ class SampledRolloutPredictor(LearnedPredictor):
         state = np.tile(ov_now, (count, 1))
         trajectories = np.empty((count, self.horizon, 4))
         engine.start(z_history)
+        # the context of the prediction: z's first feature is the gap s_ov - s_ev now
+        context = self.adapter.context(float(z_history[-1, 0])) if self.adapter is not None else 0
         for step in range(self.horizon):
-            mean, variance = engine.predict(self.sample_noise)
+            latent, mean, variance = engine.predict(self.sample_noise)
+            if self.adapter is not None:
+                mean, variance = self.adapter.adjust(latent, mean, variance, context)
+            mean, variance = mean.numpy(), variance.numpy()
             delta = (mean + np.sqrt(variance) * standard_normal[step]) * y_std + y_mean
             state = apply_targets(self.track, state, delta)
             trajectories[:, step] = state

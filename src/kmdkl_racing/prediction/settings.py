@@ -27,6 +27,43 @@ class PredictorOptions:
     ood_window: float                         # s of matured scores the OOD score looks at
     ood_thresholds: Tuple[float, float]       # [raise, clear] of the OOD flag
     ood_alarm: str                            # "hysteresis" (ood_thresholds) or "conformal" (the model's threshold)
+    adaptation: str                           # "none", "scale" or "last_layer": in-race adaptation (`adaptation.py`)
+    adaptation_prior: float                   # prior standard deviation of the correction's weights
+    adaptation_memory: float                  # s, time constant of its forgetting towards the prior
+    adaptation_inflation_count: float         # pseudo-observations at variance scale 1 it starts from
+    adaptation_band: Optional[Tuple[float, float]]  # m, [low, high] of s_ov - s_ev with a scale of its own; null: one
+
+    def adaptation_settings(self) -> "AdaptationSettings":
+        """The `adaptation_*` options as the adapter takes them."""
+        return AdaptationSettings(self.adaptation_prior, self.adaptation_memory, self.adaptation_inflation_count,
+                                  self.adaptation_band, ADAPTATION_RESTART_AFTER)
+
+
+ADAPTATION_MODES = ("none", "scale", "last_layer")  # predictor option `adaptation`
+ADAPTATION_RESTART_AFTER = 0.5  # s: a clock jump back this far restarts it, as the history buffer (`online.py`)
+
+
+@dataclass(frozen=True)
+class AdaptationSettings:
+    """The predictor options `adaptation*` (config/predictor.yaml)."""
+
+    prior: float            # prior standard deviation of the correction's weights (normalised output units)
+    memory: float           # s, time constant of the forgetting towards the prior
+    inflation_count: float  # pseudo-observations at kappa = 1 the variance scale starts from
+    band: Optional[Tuple[float, float]]  # m, the gap s_ov - s_ev with a variance scale of its own (None: one scale)
+    restart_after: float    # s, a history stamp this far before the newest one restarts it
+
+    def problems(self):
+        found = []
+        if not self.prior > 0.0:
+            found.append("adaptation_prior must be > 0, got %r" % self.prior)
+        if not self.memory > 0.0:
+            found.append("adaptation_memory must be > 0 s, got %r" % self.memory)
+        if not self.inflation_count > 0.0:
+            found.append("adaptation_inflation_count must be > 0, got %r" % self.inflation_count)
+        if self.band is not None and not (len(self.band) == 2 and self.band[0] < self.band[1]):
+            found.append("adaptation_band must be [low, high] with low < high, got %r" % (self.band,))
+        return found
 
 
 @dataclass(frozen=True)
@@ -64,6 +101,11 @@ class GPArchitecture:
     nu: float                     # Matern smoothness of the GP and of k_phi, k_y
     jitter: float                 # added to K_ZZ
     output_lengthscale_bounds: Optional[Tuple[float, float]]   # k_y's lengthscale interval; null: unbounded
+    spectral_coefficient: Optional[float]   # c of the distance-aware encoder (`encoder.py`); null: plain
+
+
+# architecture keys added after models were written, with the value that builds those models as they were
+GP_ARCHITECTURE_ADDED = {"spectral_coefficient": None}
 
 
 @dataclass(frozen=True)
