@@ -80,6 +80,7 @@ nav:
       - State estimation: design/estimation.md
       - Opponent prediction: design/prediction.md
       - Calibration: design/calibration.md
+      - Opponents never seen: design/unseen.md
       - Timing and real time: design/realtime.md
   - The experiment:
       - Reproducing it: experiment/reproduce.md
@@ -117,6 +118,7 @@ nav:
           - experiment.yaml: reference/config/experiment.md
           - experiment_calibration.yaml: reference/config/experiment_calibration.md
           - experiment_ood.yaml: reference/config/experiment_ood.md
+          - experiment_unseen_ablation.yaml: reference/config/experiment_unseen_ablation.md
           - mpcc_ego.yaml: reference/config/mpcc_ego.md
           - mpcc_opponent_aggressive.yaml: reference/config/mpcc_opponent_aggressive.md
           - mpcc_opponent_cooperative.yaml: reference/config/mpcc_opponent_cooperative.md
