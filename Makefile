@@ -27,7 +27,7 @@ BUILD_INPUTS := CMakeLists.txt package.xml setup.py $(wildcard msg/*.msg cfg/*.c
 SYSTEM_ACKERMANN := $(firstword $(wildcard /usr/share/ackermann_msgs/package.xml /opt/ros/*/share/ackermann_msgs/package.xml))
 PY_SOURCES := src scripts test bench tools bin/kmdkl-racing .ci/absent_modules.py
 
-.PHONY: all setup build test lint unit docs docs-check car-env car-wheels demo models bench clean
+.PHONY: all setup build test test-rostests test-unit test-car-env lint unit docs docs-check car-env car-wheels demo models bench clean
 
 all: build
 
@@ -63,8 +63,16 @@ lint: build
 	$(ENV) vermin --target=3.8- --violations --no-tips --eval-annotations --backport dataclasses $(PY_SOURCES)
 	$(ENV) catkin_lint --offline --strict -W1 --ignore missing_python_setup_dep $(ROOT)
 
+# pytest on two workers (pytest-xdist): a module's tests on one worker, the whole-stack rostests one at
+# a time, the longest work first (test/conftest.py says how).
+PYTEST_XDIST := -n 2 --dist loadgroup --no-loadscope-reorder
+# What runs beside the rostests (the ROS-free lanes of `make test`) runs niced: the rostests' nodes run
+# at real time and get the CPU they need first; the rest takes what they leave.
+BATCH := nice -n 10
+
+# Every unit test and rostest, on two workers.
 unit: build
-	$(ENV) python -m pytest
+	$(ENV) python -m pytest $(PYTEST_XDIST)
 
 # The documentation site (docs/, mkdocs.yml): the generated reference pages written again from the code
 # (tools/docs_pages.py), then built with --strict (a broken link, a missing page or a docstring the API
@@ -87,7 +95,26 @@ car-env: $(STAMPS)/apt
 car-wheels:
 	.ci/car-env wheels
 
-test: lint docs-check unit car-env
+# `make test`: three lanes at once (make -j4, each lane's output printed when the lane ends):
+#   test-rostests  every rostest (pytest -m ros, two workers: the whole-stack ones one at a time, the
+#                  single-node and one-car ones beside them), at normal priority: they run at real time;
+#   test-unit      lint and the docs check, then (niced) every other test (pytest -m "not ros", two
+#                  workers);
+#   test-car-env   `make car-env`, its tests niced: the ROS-free tests again under the cars' pins (its
+#                  venvs are built while the main venv and the workspace are).
+# The same tests, checks and pins as `make unit` then `make car-env`; nothing is left out. Timings:
+# docs/getting-started.md ("make test").
+test:
+	@$(MAKE) --no-print-directory -j4 --output-sync=target test-rostests test-unit test-car-env
+
+test-rostests: build
+	$(ENV) python -m pytest -m ros $(PYTEST_XDIST)
+
+test-unit: lint docs-check
+	$(ENV) $(BATCH) python -m pytest -m "not ros" $(PYTEST_XDIST)
+
+test-car-env: $(STAMPS)/apt
+	CAR_TEST_NICE=10 .ci/car-env test
 
 demo: build
 	$(ENV) kmdkl-racing demo --out $(ROOT)/out/demo

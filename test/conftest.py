@@ -32,3 +32,47 @@ def old_prediction_class():
     classes = genpy_dynamic.generate_dynamic("kmdkl_racing/TrajectoryPrediction",
                                              own.split("# Calibration")[0] + "\n" + "=" * 80 + "\n" + dependencies)
     return classes["kmdkl_racing/TrajectoryPrediction"]
+
+
+
+# Under pytest-xdist (`make test` and `make unit`: `-n 2 --dist loadgroup --no-loadscope-reorder`):
+# - a module's tests stay on one worker (an xdist_group per module), so that its module-scoped
+#   fixtures (trained models, compiled solvers, generated races) are computed once, as in a serial run;
+# - the rostests that launch the whole stack (group STACK_GROUP, marked in test/rostest/) run one at a
+#   time: each needs more than one of the machine's two cores at real time; every other rostest (a
+#   node or one car, with its own master on a free port and its own ROS_HOME) is a unit of its own;
+# - on xdist's workers the whole-stack rostests come first, then the other rostests, then the modules
+#   holding a slow test, so that the longest work starts at once and the workers end together (the
+#   same order on every worker, as xdist requires). A serial run keeps pytest's order; no test
+#   depends on the order.
+ROSTEST_DIR = "test/rostest/"
+STACK_GROUP = "ros_stack"
+
+
+def _group(item):
+    mark = item.get_closest_marker("xdist_group")
+    if mark is None:
+        return None
+    return mark.args[0] if mark.args else mark.kwargs.get("name", "default")
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    import os
+
+    module = {item: item.nodeid.split("::", 1)[0] for item in items}
+    slow_modules = {module[item] for item in items if item.get_closest_marker("slow") is not None}
+    for item in items:
+        if _group(item) is None and not module[item].startswith(ROSTEST_DIR):
+            item.add_marker(pytest.mark.xdist_group(module[item]))
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+
+    def rank(item):
+        if _group(item) == STACK_GROUP:
+            return 0
+        if module[item].startswith(ROSTEST_DIR):
+            return 1
+        return 2 if module[item] in slow_modules else 3
+
+    items[:] = sorted(items, key=rank)  # stable: pytest's order within a rank

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pytest
 
+from test_rostests import STACK
+
 STARTUP_S = 400.0    # wall s: solver and model loading on a loaded machine
 RACE_ON_S = 20.0     # wall s of racing without a master (10 s of sim time at half real time)
 STOP_S = 40.0        # wall s for the EV to stop once its opponent inputs are gone
@@ -84,6 +86,9 @@ def stop(process, sig=signal.SIGINT, timeout=30.0):
     except subprocess.TimeoutExpired:
         os.killpg(process.pid, signal.SIGKILL)
         process.wait(10.0)
+
+
+pytestmark = STACK  # the whole stack (dead_master.launch includes sim_race.launch): one at a time
 
 
 @pytest.mark.ros

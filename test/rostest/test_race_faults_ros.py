@@ -6,7 +6,7 @@ import pytest
 
 from kmdkl_racing.control import cache
 from kmdkl_racing.paths import config_path
-from test_rostests import run_rostest
+from test_rostests import STACK, run_rostest
 
 
 def corrupt_cache_copy(target):
@@ -22,6 +22,9 @@ def corrupt_cache_copy(target):
     target.mkdir(exist_ok=True)
     target.chmod(0o700)
     return damaged
+
+
+pytestmark = STACK  # the whole stack: one at a time (test_rostests.py)
 
 
 @pytest.mark.ros

@@ -1,7 +1,9 @@
 """Runs every rostest launch file in test/rostest/ through `rostest`, one pytest case each.
 
 The rostests need the catkin workspace and env.sh (as `make test` provides); each one is a
-separate roslaunch with its own master, so they run one after the other.
+separate roslaunch with its own master (rostest starts it on a free port) and its own ROS_HOME and
+logs, so two can run at once under pytest-xdist; those that launch the whole stack are in one
+xdist_group (STACK, see test/conftest.py) and run one at a time.
 """
 import os
 import shutil
@@ -15,6 +17,15 @@ RUN_ELSEWHERE = {"sim_race.test": "test_sim_race_ros.py, which also extracts the
                  "race_bad_start.test": "test_race_faults_ros.py, which corrupts a copy of the solver cache"}
 ROSTESTS = sorted(path.name for path in TEST_DIR.glob("*.test") if path.name not in RUN_ELSEWHERE)
 TIMEOUT_S = 300
+# the rostests that launch the whole stack (sim_race.launch: both cars' estimators and MPCCs, the
+# predictor, the simulator): each needs more than one of the two cores at real time, so one at a time
+STACK = pytest.mark.xdist_group("ros_stack")
+
+
+def whole_stack(launch_file) -> bool:
+    return "sim_race.launch" in (TEST_DIR / launch_file).read_text()
+
+
 # rostests that take longer (race_flood: a baseline and eight 10 s floods after the stack starts)
 TIMEOUTS = {"race_flood.test": 600}
 
@@ -39,6 +50,7 @@ def run_rostest(launch_file, directory, *launch_args, timeout=TIMEOUT_S, env=Non
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("launch_file", ROSTESTS)
+@pytest.mark.parametrize("launch_file", [pytest.param(name, marks=STACK) if whole_stack(name) else name
+                                         for name in ROSTESTS])
 def test_rostest(launch_file, tmp_path):
     run_rostest(launch_file, tmp_path, timeout=TIMEOUTS.get(launch_file, TIMEOUT_S))

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from bag_helpers import extract_both_ways, run_without_ros
-from test_rostests import run_rostest
+from test_rostests import STACK, run_rostest
 
 # what record.launch must have caught to replay the estimator, the predictor and the MPCC
 REPLAY_TOPICS = ["/ego/tracked_pose", "/ego/imu", "/ego/wheel_odom", "/opp/tracked_pose", "/opp/imu", "/opp/wheel_odom",
@@ -14,6 +14,9 @@ REPLAY_TOPICS = ["/ego/tracked_pose", "/ego/imu", "/ego/wheel_odom", "/opp/track
                  "/ego/vesc/high_level/ackermann_cmd_mux/input/nav_0", "/opp/vesc/high_level/ackermann_cmd_mux/input/nav_0",
                  "/tf", "/tf_static", "/diagnostics", "/rosout", "/ego/mpcc/parameter_updates",
                  "/ego/predictor/parameter_updates", "/sim/ego/ground_truth", "/sim/opp/ground_truth"]
+
+
+pytestmark = STACK  # the whole stack: one at a time (test_rostests.py)
 
 
 @pytest.mark.ros
