@@ -1,6 +1,7 @@
 """The protocol's races on a Dask cluster: a real scheduler and two workers on localhost give the same
 results.json as local worker processes, also when a worker dies mid-run; an unreachable scheduler is
 a clear error within 10 s."""
+import importlib
 import json
 import socket
 import threading
@@ -43,6 +44,9 @@ def _free_port() -> int:
 def test_an_unreachable_scheduler_is_a_clear_error_within_10_s(monkeypatch):
     assert parallel.CONNECT_TIMEOUT_S < 10.0
     monkeypatch.setattr(parallel, "CONNECT_TIMEOUT_S", 2.0)
+    # distributed imported before the clock starts (connect imports it at its first call): the bound
+    # is on reaching no scheduler, not on an import that a niced or loaded worker makes slow
+    importlib.import_module("distributed")
     started = time.monotonic()
     with pytest.raises(InputError, match="cannot reach the Dask scheduler at tcp://127.0.0.1:%d" % 1):
         parallel.connect("tcp://127.0.0.1:1")

@@ -49,6 +49,11 @@ class AnyCarName(unittest.TestCase):
         self.assertTrue(wait_until(lambda: laps.items, LAP_S), "no lap timed; lap counts seen: %s"
                         % sorted({m.lap for _, m in truth.since(0.0)}))
         record = laps.items[0][1]
+        # the lap is timed from the estimate, which can reach this node before the simulator's ground
+        # truth of the same moment does (a loaded machine: the second crossing was then missing): wait
+        # for the truth to pass the lap's stamp
+        passed = record.header.stamp.to_sec() + 0.5
+        wait_until(lambda: truth.since(passed), 30.0)
         crossings = []
         previous = None
         for _, message in truth.since(0.0):  # the simulator counts laps from the start: find the lap line by s
