@@ -25,6 +25,7 @@ obstacle:
   enabled: true
   k_sigma: 2.0          # standard deviations of the predicted OV position added to the ellipse
   disks: 4              # the EV as four disks along its heading
+  max_obstacles: 3      # K: the most other cars (the nearest) whose ellipses a solve avoids
   extra_margin: 0.02    # m added to the nominal semi-axes
   activation_distance: 4.0  # m, constraints only where the OV is this close to the plan
   slack_linear: 2000.0

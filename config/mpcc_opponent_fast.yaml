@@ -26,6 +26,7 @@ obstacle:
   enabled: true         # avoid the EV (collision constraints)
   k_sigma: 0.0          # the EV's plan is deterministic
   disks: 4
+  max_obstacles: 3
   extra_margin: 0.02
   activation_distance: 4.0
   slack_linear: 2000.0

@@ -60,6 +60,7 @@ def test_policies_follow_the_design():
     (lambda d: d.update(horizon=12.5), "horizon must be an integer"),
     (lambda d: d.update(progress_rate_max=1.0), "progress_rate_max"),
     (lambda d: d["obstacle"].pop("k_sigma"), "obstacle: missing key(s) ['k_sigma']"),
+    (lambda d: d["obstacle"].update(max_obstacles=0), "obstacle.max_obstacles must be positive"),
     (lambda d: d["solver"].update(warm_start_mu=0.0), "solver.warm_start_mu must be positive"),
     (lambda d: d["track_bounds"].update(hard_margin=0.2), "track_bounds.hard_margin must be null or in [0"),
     (lambda d: d["track_bounds"].update(hard_margin=-0.01), "track_bounds.hard_margin must be null or in [0"),

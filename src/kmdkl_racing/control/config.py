@@ -74,11 +74,17 @@ class ObstacleConfig:
     Constraints are applied only while the other car is within `activation_distance` of
     this car's planned position at that stage. `enabled: false` drops them (the passive
     OV ignores the EV).
+
+    max_obstacles (K): the most other cars' ellipses a solve constrains against, the nearest
+    ones (`controller.nearest_obstacles`). A controller is compiled with min(K, the number of
+    other cars its caller races) slots (`controller.obstacle_slots`), so a race against one
+    opponent has the one-ellipse problem whatever K is.
     """
 
     enabled: bool
     k_sigma: float
     disks: int
+    max_obstacles: int
     extra_margin: float
     activation_distance: float
     slack_linear: float        # cost per m of collision slack (an exact L1 penalty) ...
@@ -341,6 +347,7 @@ class MPCCConfig:
             fail("solver.backend must be one of %s, got %r" % (BACKENDS, self.solver.backend))
         positive = {"horizon": self.horizon, "dt": self.dt, "substeps": self.substeps,
                     "speed_limit": self.speed_limit, "obstacle.disks": self.obstacle.disks,
+                    "obstacle.max_obstacles": self.obstacle.max_obstacles,
                     "solver.tol": self.solver.tol,
                     "solver.objective_scale": self.solver.objective_scale,
                     "solver.constraint_tolerance": self.solver.constraint_tolerance,

@@ -15,7 +15,7 @@ import copy
 import logging
 import time
 from dataclasses import dataclass
-from typing import Dict, Optional, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from ..trajectory import TrajectoryDistribution, align_plan
 from ..track import Track, wrap_angle
 from ..vehicle import NU, NX, VehicleParams
 from .config import MPCCConfig, ObstacleConfig
-from .problem import MPCCProblem, nominal_semi_axes
+from .problem import MPCCProblem, nominal_semi_axes, slot_name
 from .solver import build_solvers
 
 LOG = logging.getLogger(__name__)
@@ -41,6 +41,10 @@ BRAKING_SHARE = 0.8            # of the maximum deceleration assumed when relaxi
 JUMP_DISTANCE = 1.0            # m between the car and its last plan beyond which the plan is dropped
 HARD_BOUND_RECOVERY = 0.5      # m/s at which a plan starting beyond the hard track line must come back
 HARD_BOUND_HOLD = 2             # stages a plan starting beyond the hard track line may stay there (time to steer)
+# The ellipse of an obstacle slot no car fills: inactive (its rows read -1 - xi <= 0 whatever its
+# position), and far from any track as well, so that it could not constrain a plan even if it were active.
+PARKED_ELLIPSE = {"obstacle_x": 1.0e4, "obstacle_y": 1.0e4, "obstacle_cos": 1.0, "obstacle_sin": 0.0,
+                  "obstacle_inv_a2": 1.0, "obstacle_inv_b2": 1.0, "obstacle_active": 0.0}
 
 # What became of a solve (MPCCResult.outcome): the first two are used (status "ok"), the rest
 # answered with the fallback. converged: the back end converged and its answer passed the
@@ -177,15 +181,33 @@ class _StageGroups:
         return shifted
 
 
-class MPCCController:
-    """MPCC of one car (the EV, or the OV under a policy: `config`); see the module docstring."""
+Others = Union[None, TrajectoryDistribution, Sequence[TrajectoryDistribution]]
 
-    def __init__(self, track: Track, vehicle_params: VehicleParams, config: MPCCConfig):
+
+def obstacle_slots(config: MPCCConfig, opponents: int) -> int:
+    """How many ellipses a controller for at most `opponents` other cars constrains against:
+    `obstacle.max_obstacles` at most, and no more slots than cars (a slot costs rows every solve)."""
+    if int(opponents) < 1:
+        raise InputError("MPCC %s: a controller is built for at least one other car, got %r" % (config.name, opponents))
+    return min(int(opponents), config.obstacle.max_obstacles)
+
+
+class MPCCController:
+    """MPCC of one car (the EV, or the OV under a policy: `config`); see the module docstring.
+
+    `opponents` is the most other cars a solve will be given: the problem is compiled with
+    `obstacle_slots(config, opponents)` ellipses, so the default, one, is the one-opponent
+    problem whatever `obstacle.max_obstacles` says.
+    """
+
+    def __init__(self, track: Track, vehicle_params: VehicleParams, config: MPCCConfig, opponents: int = 1):
         self.track = track
         self.params = vehicle_params
         self._check_reach(config)
+        self.opponents = int(opponents)
+        self.obstacle_slots = obstacle_slots(config, self.opponents)
         self.problem = MPCCProblem(track, vehicle_params, config.horizon, config.dt, config.substeps,
-                                   config.obstacle.disks)
+                                   config.obstacle.disks, self.obstacle_slots)
         self._warm_solver, self._cold_solver = build_solvers(self.problem, config.solver)
         self._use_config(config)
         self._variable_groups = _StageGroups(self.problem.variable_table)
@@ -201,9 +223,10 @@ class MPCCController:
     @config.setter
     def config(self, config: MPCCConfig) -> None:
         """Swap in new numbers (weights, limits, k_sigma, policy terms) at run time; a change
-        of structure (horizon, dt, substeps, disks) or of the solver's settings needs a new
-        controller."""
+        of structure (horizon, dt, substeps, disks, the number of obstacle slots) or of the
+        solver's settings needs a new controller."""
         if (config.structure_key() != self._config.structure_key()
+                or obstacle_slots(config, self.opponents) != self.obstacle_slots
                 or config.solver.solver_settings() != self._config.solver.solver_settings()):
             raise InputError("MPCC %s: a different structure or solver setting needs a new MPCCController"
                              % config.name)
@@ -240,9 +263,10 @@ class MPCCController:
         self._previous: Optional[_Previous] = None
         self._u_prev = np.zeros(NU)
 
-    def solve(self, state, opponent: Optional[TrajectoryDistribution] = None, stamp: float = 0.0,
+    def solve(self, state, opponent: Others = None, stamp: float = 0.0,
               speed_limit: Optional[float] = None) -> MPCCResult:
-        """Plan from `state` (6,) at time `stamp` (s) given the other car's distribution.
+        """Plan from `state` (6,) at time `stamp` (s) given the other car's distribution, or a
+        sequence of other cars' (the `obstacle_slots` nearest are avoided: `nearest_obstacles`).
 
         `speed_limit` (m/s) lowers the config's for this solve only (a variable bound: nothing is
         recompiled); the degraded modes use it. Never raises: any failure (solver, bad input,
@@ -263,7 +287,8 @@ class MPCCController:
         if not np.all(np.isfinite(state)) or np.any(np.abs(state) > MAX_MAGNITUDE):  # no car's: the plan would be NaN
             return self._fallback(None, stamp, started,
                                   "state is not finite (or beyond %g): %s" % (MAX_MAGNITUDE, state))
-        if opponent is not None and not _finite_distribution(opponent):
+        others = _as_list(opponent)
+        if not all(_finite_distribution(other) for other in others):
             return self._fallback(state, stamp, started, "the other car's distribution is not finite")
         if self._previous is not None:
             # estimators wrap the heading into [-pi, pi): keep it continuous with the previous
@@ -271,7 +296,7 @@ class MPCCController:
             state = state.copy()
             state[2] = self._previous.state[2] + wrap_angle(state[2] - self._previous.state[2])
         try:
-            return self._solve(state, opponent, float(stamp), started, speed_limit)
+            return self._solve(state, others, float(stamp), started, speed_limit)
         except Exception as error:  # the control loop must get a command whatever went wrong
             LOG.exception("MPCC solve raised; using the fallback")
             return self._fallback(state, stamp, started, "internal error: %r" % error)
@@ -292,10 +317,11 @@ class MPCCController:
                           reason, time.perf_counter() - started, 0, float(stamp), self.config.dt, "fallback")
 
     # ------------------------------------------------------------------ the solve
-    def _solve(self, state: np.ndarray, opponent, stamp: float, started: float, speed_limit=None) -> MPCCResult:
+    def _solve(self, state: np.ndarray, others: List[TrajectoryDistribution], stamp: float, started: float,
+               speed_limit=None) -> MPCCResult:
         config = self.config
         guess, s0, e_lat0 = self._initial_guess(state, stamp)
-        parameters = self._parameters(state, s0, guess.w, opponent, stamp)
+        parameters = self._parameters(state, s0, guess.w, others, stamp)
         if guess.lam_x is None:
             self._initial_slacks(guess.w, parameters)
         if config.solver.force_failure:
@@ -455,12 +481,14 @@ class MPCCController:
         """Slacks that make the guess satisfy the soft constraints (an interior starting point)."""
         problem = self.problem
         w[problem.index["track_slack"]] = 0.0
-        w[problem.index["obstacle_slack"]] = 0.0
+        for slack in problem.obstacle_slacks:
+            w[problem.index[slack]] = 0.0
         g = np.asarray(problem.constraints(w, parameters)).ravel()
         track = g[problem.constraint_table[:, problem.slots("track")]]
-        obstacle = g[problem.constraint_table[:, problem.slots("obstacle")]]
         w[problem.index["track_slack"]] = np.maximum(np.maximum(track[:, 0], -track[:, 1]), 0.0)
-        w[problem.index["obstacle_slack"]] = np.maximum(np.max(obstacle, axis=1), 0.0)
+        for slot, slack in enumerate(problem.obstacle_slacks):
+            obstacle = g[problem.constraint_table[:, problem.obstacle_columns(slot)]]
+            w[problem.index[slack]] = np.maximum(np.max(obstacle, axis=1), 0.0)
 
     # ------------------------------------------------------------------ parameters and bounds
     def _base_bounds(self):
@@ -468,8 +496,8 @@ class MPCCController:
         lower = np.full(problem.n_variables, -np.inf)
         upper = np.full(problem.n_variables, np.inf)
         limits = {"force": (-vehicle.max_force, vehicle.max_force), "steering": (-vehicle.max_steering, vehicle.max_steering),
-                  "progress_rate": (0.0, config.progress_rate_max), "track_slack": (0.0, np.inf),
-                  "obstacle_slack": (0.0, np.inf)}
+                  "progress_rate": (0.0, config.progress_rate_max), "track_slack": (0.0, np.inf)}
+        limits.update((slack, (0.0, np.inf)) for slack in problem.obstacle_slacks)
         for name, (low, high) in limits.items():
             index = problem.index[name][problem.index[name] >= 0]
             lower[index], upper[index] = low, high
@@ -504,7 +532,8 @@ class MPCCController:
             upper[self.problem.index["v_lon"][1:]] = np.maximum(limit, ramp)
         return self._lbx, upper
 
-    def _parameters(self, state: np.ndarray, s0: float, w: np.ndarray, opponent, stamp: float) -> np.ndarray:
+    def _parameters(self, state: np.ndarray, s0: float, w: np.ndarray, others: List[TrajectoryDistribution],
+                    stamp: float) -> np.ndarray:
         problem, config = self.problem, self.config
         layout = problem.parameters
         values = np.zeros(layout.size)
@@ -513,37 +542,52 @@ class MPCCController:
         values[layout["u_prev"]] = self._u_prev
         values[layout["weights"]] = self._weights
         values[layout["bound"]] = self.track.width / 2.0 - config.track_bounds.margin
-        for name, stages in self._opponent_stages(w, opponent, stamp).items():
+        for name, stages in self._opponent_stages(w, others, stamp).items():
             values[layout[name]] = np.concatenate([[stages[0]], stages])
         return values
 
-    def _opponent_stages(self, w: np.ndarray, opponent, stamp: float) -> Dict[str, np.ndarray]:
-        """Per-stage (1..N) parameters of the collision constraints and the blocking term."""
+    def _opponent_stages(self, w: np.ndarray, others: List[TrajectoryDistribution],
+                         stamp: float) -> Dict[str, np.ndarray]:
+        """Per-stage (1..N) parameters of the collision constraints and the blocking term.
+
+        The blocking term follows, at each stage, the nearest car behind within
+        `blocking.range` (with one other car: that car, where it is behind).
+        """
         n, config, problem = self.config.horizon, self.config, self.problem
-        stages = {"block_weight": np.zeros(n), "block_e_lat": np.zeros(n), "obstacle_x": np.zeros(n),
-                  "obstacle_y": np.zeros(n), "obstacle_cos": np.ones(n), "obstacle_sin": np.zeros(n),
-                  "obstacle_inv_a2": np.ones(n), "obstacle_inv_b2": np.ones(n),
-                  "obstacle_active": np.zeros(n)}
-        if opponent is None:
+        stages = {"block_weight": np.zeros(n), "block_e_lat": np.zeros(n)}
+        for slot in range(problem.obstacle_slots):
+            stages.update((slot_name(name, slot), np.full(n, value)) for name, value in PARKED_ELLIPSE.items())
+        if not others:
             return stages
-        other = opponent_at_stages(self.track, opponent, stamp, config.dt, n)
+        views = [opponent_at_stages(self.track, other, stamp, config.dt, n) for other in others]
         positions = w[problem.state_index[1:, :2]]
         own_progress = self.track.wrap(w[problem.index["progress"][1:]])
         if config.blocking.weight != 0.0:
-            gap = self.track.gap(own_progress, other["s"])
-            behind = (gap >= 0.0) & (gap <= config.blocking.range)
+            gaps = np.array([self.track.gap(own_progress, view["s"]) for view in views])
+            behind_each = (gaps >= 0.0) & (gaps <= config.blocking.range)
+            nearest = np.argmin(np.where(behind_each, gaps, np.inf), axis=0)
+            stage = np.arange(n)
+            gap, behind = gaps[nearest, stage], behind_each[nearest, stage]
             weight = config.solver.objective_scale * config.blocking.weight
             stages["block_weight"] = np.where(behind, weight / (1.0 + gap) ** 2, 0.0)
-            stages["block_e_lat"] = other["e_lat"]
+            stages["block_e_lat"] = np.array([view["e_lat"] for view in views])[nearest, stage]
         if config.obstacle.enabled:
-            a, b = ellipse_semi_axes(self.params, config.obstacle, problem.disk_radius, other["var_along"],
-                                     other["var_across"])
-            distance = np.hypot(positions[:, 0] - other["x"], positions[:, 1] - other["y"])
-            stages.update(obstacle_x=other["x"], obstacle_y=other["y"], obstacle_cos=np.cos(other["psi"]),
-                          obstacle_sin=np.sin(other["psi"]), obstacle_inv_a2=1.0 / a ** 2,
-                          obstacle_inv_b2=1.0 / b ** 2,
-                          obstacle_active=(distance <= config.obstacle.activation_distance).astype(float))
+            ellipses, distances = zip(*(self._ellipse_stages(view, positions) for view in views))
+            for slot, chosen in enumerate(nearest_obstacles(np.array(distances), problem.obstacle_slots)):
+                stages.update((slot_name(name, slot), values) for name, values in ellipses[chosen].items())
         return stages
+
+    def _ellipse_stages(self, other: Dict[str, np.ndarray], positions: np.ndarray):
+        """(the per-stage ellipse parameters of the other car `other` (`opponent_at_stages`), its
+        distance from the planned `positions` (N x 2) at each stage)."""
+        obstacle = self.config.obstacle
+        a, b = ellipse_semi_axes(self.params, obstacle, self.problem.disk_radius, other["var_along"],
+                                 other["var_across"])
+        distance = np.hypot(positions[:, 0] - other["x"], positions[:, 1] - other["y"])
+        ellipse = dict(obstacle_x=other["x"], obstacle_y=other["y"], obstacle_cos=np.cos(other["psi"]),
+                       obstacle_sin=np.sin(other["psi"]), obstacle_inv_a2=1.0 / a ** 2, obstacle_inv_b2=1.0 / b ** 2,
+                       obstacle_active=(distance <= obstacle.activation_distance).astype(float))
+        return ellipse, distance
 
     # ------------------------------------------------------------------ results
     def _result(self, state, w, status, message, started, iterations, stamp, outcome) -> MPCCResult:
@@ -593,8 +637,6 @@ _BOUND_GROUPS = (("force bound", "force", slice(None), "both"), ("steering bound
                  ("track slack >= 0", "track_slack", slice(None), "lower"),
                  ("obstacle slack >= 0", "obstacle_slack", slice(None), "lower"))
 _ROW_GROUPS = (("dynamics", "gap"), ("initial state", "initial"))
-# soft rows: (group, constraint kind, slack); each row holds for a slack at least its row value + slack
-_SOFT_GROUPS = (("hard track line", "track", "track_slack"), ("collision rows", "obstacle", "obstacle_slack"))
 
 
 class _Checks:
@@ -607,13 +649,15 @@ class _Checks:
     bound, which must be within its upper bound. A slack prices a plan, the car does not drive it:
     a re-simulated plan whose returned slack understates its rows is still the plan of a feasible
     iterate unless no slack within its bounds would do, i.e. unless its CG is beyond the hard
-    track line (the collision slack has no upper bound: those constraints are soft)."""
+    track line (the collision slacks have no upper bound: those constraints are soft). Each
+    obstacle slot's rows are judged at its own slack; "obstacle slack >= 0" covers every slot's."""
 
     def __init__(self, problem: MPCCProblem):
         self.groups = list(VIOLATION_UNITS)
         parts = {"lower": [], "upper": [], "rows": []}  # per part: (group number, indices), in gather order
         for group, name, stages, side in _BOUND_GROUPS:
-            index = problem.index[name][stages]
+            names = problem.obstacle_slacks if name == "obstacle_slack" else (name,)
+            index = np.concatenate([problem.index[own][stages] for own in names])
             for part in ("lower", "upper"):
                 if side in ("both", part):
                     parts[part].append((self.groups.index(group), index[index >= 0]))
@@ -625,14 +669,13 @@ class _Checks:
         self.segment_group = np.array([number for number, _ in segments])
         self.starts = np.cumsum([0] + [index.size for _, index in segments[:-1]])
         self.lbg, self.ubg = problem.lbg[self.rows], problem.ubg[self.rows]
-        # track rows [e_c - sigma - b <= 0, e_c + sigma + b >= 0]: as "<= 0" rows, the second negated
-        self.soft = []
-        for group, kind, slack in _SOFT_GROUPS:
-            rows = problem.constraint_table[:, problem.slots(kind)]
-            sign = np.ones(rows.shape[1])
-            if kind == "track":
-                sign[1] = -1.0
-            self.soft.append((group, rows, sign, problem.index[slack]))
+        # soft rows (group, rows, sign, slack): each row times its sign holds for a slack at least
+        # that value + the slack; track rows [e_c - sigma - b <= 0, e_c + sigma + b >= 0]: the second negated
+        self.soft = [("hard track line", problem.constraint_table[:, problem.slots("track")], np.array([1.0, -1.0]),
+                      problem.index["track_slack"])]
+        for slot, slack in enumerate(problem.obstacle_slacks):
+            self.soft.append(("collision rows", problem.constraint_table[:, problem.obstacle_columns(slot)],
+                              np.ones(problem.disks), problem.index[slack]))
 
     def sizes(self, w: np.ndarray, g: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> Dict[str, float]:
         """The largest violation in each group (0 where none)."""
@@ -644,8 +687,32 @@ class _Checks:
         sizes = dict(zip(self.groups, largest.tolist()))
         for group, soft_rows, sign, slack in self.soft:
             needed = np.maximum(np.max(g[soft_rows] * sign, axis=1) + w[slack], lbx[slack])
-            sizes[group] = float(max(0.0, np.max(needed - ubx[slack])))
+            sizes[group] = max(sizes[group], float(max(0.0, np.max(needed - ubx[slack]))))
         return sizes
+
+
+def _as_list(others: Others) -> List[TrajectoryDistribution]:
+    """The other cars a solve is given, as a list (none, one distribution, or a sequence of them)."""
+    if others is None:
+        return []
+    if isinstance(others, TrajectoryDistribution):
+        return [others]
+    return list(others)
+
+
+def nearest_obstacles(distances: np.ndarray, slots: int) -> np.ndarray:
+    """The indices of the (at most) `slots` cars nearest to the plan, in the callers' order.
+
+    `distances` (cars x stages) is each car's Euclidean distance from the planned position at
+    each stage, the measure the activation test uses, and a car's is its smallest: the ellipse
+    constraints are Euclidean, so the cars that can bind the plan are the ones that come closest
+    to it (distance along the track ignores lateral offsets and ranks a car just across a hairpin,
+    metres of track away but close in the plane, as far). Ties go to the earlier car. The chosen cars keep their order in the caller's
+    list, so that a car keeps its slot (and its shifted multipliers) from one solve to the next
+    as long as the same cars are chosen.
+    """
+    closest = distances.min(axis=1)
+    return np.sort(np.argsort(closest, kind="stable")[:slots])
 
 
 def _finite_distribution(distribution: TrajectoryDistribution) -> bool:

@@ -7,10 +7,15 @@ decision vector:
     u_k = [F_k, delta_k, v_k]   (k < N)  +  [sigma_k, xi_k]
 
 X_k is the car's state, s_k its progress, v_k the progress rate, sigma_k and xi_k the
-slacks of the track bounds and the collision constraints at stage k. Carrying the
-previous input in the state makes the input-rate cost stage-local: the Hessian of the
-Lagrangian is block diagonal per stage and the constraint Jacobian has the banded
-optimal-control pattern, which a structure-exploiting solver (fatrop) reads off the
+slacks of the track bounds and the collision constraints at stage k. A problem built with
+several obstacle slots (`obstacle_slots`, one ellipse each: other cars) has one collision
+slack per slot, xi_k^j, appended after xi_k = xi_k^0, each priced like xi_k: a slack shared
+by the slots would let an overlap with one car that cannot be avoided (one already beside
+this car) loosen every other car's constraint by as much.
+
+Carrying the previous input in the state makes the input-rate cost stage-local: the
+Hessian of the Lagrangian is block diagonal per stage and the constraint Jacobian has the
+banded optimal-control pattern, which a structure-exploiting solver (fatrop) reads off the
 sparsity and which keeps Ipopt's sparse factorisation cheap.
 
 Constraints, in order, for k = 0..N-1 then the terminal stage:
@@ -20,9 +25,10 @@ Constraints, in order, for k = 0..N-1 then the terminal stage:
   * track bounds  e_c - sigma <= b  and  e_c + sigma >= -b  (b = W/2 - margin),
     collision  active_k (2 - q_i) - 1 - xi <= 0  for every disk i (1 - q_i <= xi where
     active_k = 1, a constraint that never binds where 0), q_i the squared normalised
-    distance of disk centre i from the other car's inflated ellipse. At stage 0 these
-    only bind the slacks (X_0 is fixed); they are there so that stage 0 is a stage like
-    any other and the generated code holds one copy of the RK4 derivatives.
+    distance of disk centre i from the other car's inflated ellipse; with several slots,
+    these rows for slot 0, then for slot 1 (its ellipse, flag and slack xi^1), and so on. At
+    stage 0 these only bind the slacks (X_0 is fixed); they are there so that stage 0 is a
+    stage like any other and the generated code holds one copy of the RK4 derivatives.
 The contouring error e_c is the signed lateral offset from the centreline point at s_k
 (positive to the left, like the track's e_lat), the lag error e_l the offset along its
 tangent; with s_k a decision variable they approximate the projection (Liniger et al.).
@@ -51,8 +57,9 @@ INPUT_PART = ("force", "steering", "progress_rate")
 SLACK_PART = ("track_slack", "obstacle_slack")
 NS = len(STATE_PART)
 VARIABLE_NAMES = STATE_PART + INPUT_PART + SLACK_PART
-STAGE_PARAMETERS = ("block_weight", "block_e_lat", "obstacle_x", "obstacle_y", "obstacle_cos",
-                    "obstacle_sin", "obstacle_inv_a2", "obstacle_inv_b2", "obstacle_active")
+OBSTACLE_PARAMETERS = ("obstacle_x", "obstacle_y", "obstacle_cos", "obstacle_sin", "obstacle_inv_a2",
+                       "obstacle_inv_b2", "obstacle_active")
+STAGE_PARAMETERS = ("block_weight", "block_e_lat") + OBSTACLE_PARAMETERS
 STAGE_KINDS = ("middle", "last")
 CENTRELINE_SPACING = 0.025  # m between the knots of the centreline spline
 
@@ -76,9 +83,27 @@ def stage_kind(k: int, horizon: int) -> str:
     return "last" if k == horizon else "middle"
 
 
-def stage_variable_names(kind: str) -> Tuple[str, ...]:
+def slot_name(name: str, slot: int) -> str:
+    """The name of obstacle parameter or slack `name` in slot `slot`: slot 0 keeps the one-obstacle
+    problem's names, so that a one-slot problem is the problem built before slots existed."""
+    return name if slot == 0 else "%s_%d" % (name, slot)
+
+
+def extra_slacks(obstacle_slots: int) -> Tuple[str, ...]:
+    """The collision slacks of slots 1.., after the one-obstacle problem's two slacks."""
+    return tuple(slot_name("obstacle_slack", slot) for slot in range(1, obstacle_slots))
+
+
+def stage_variable_names(kind: str, obstacle_slots: int = 1) -> Tuple[str, ...]:
     """The decision variables of a stage of `kind`, in order."""
-    return {"middle": STATE_PART + INPUT_PART + SLACK_PART, "last": STATE_PART + SLACK_PART}[kind]
+    own = {"middle": STATE_PART + INPUT_PART + SLACK_PART, "last": STATE_PART + SLACK_PART}[kind]
+    return own + extra_slacks(obstacle_slots)
+
+
+def stage_parameter_names(obstacle_slots: int = 1) -> Tuple[str, ...]:
+    """The per-stage parameters, in order: the one-obstacle problem's, then slot 1's ellipse, ..."""
+    return STAGE_PARAMETERS + tuple(slot_name(name, slot) for slot in range(1, obstacle_slots)
+                                    for name in OBSTACLE_PARAMETERS)
 
 
 def disk_offsets(params: VehicleParams, disks: int) -> Tuple[np.ndarray, float]:
@@ -105,21 +130,31 @@ class MPCCProblem:
     `name` at every stage (-1 where the stage has none); `variable_table` and
     `constraint_table` (stages x slots, -1 where absent) the same for all of w and g,
     which is how primal and dual guesses are shifted stage by stage.
+
+    `obstacle_slots` ellipses (other cars) are constrained against, each with its own
+    parameters, flag and slack (`obstacle_slacks`); the default, one, is the one-obstacle
+    problem, expression for expression.
     """
 
     def __init__(self, track: Track, params: VehicleParams, horizon: int, dt: float, substeps: int,
-                 disks: int):
+                 disks: int, obstacle_slots: int = 1):
+        if int(obstacle_slots) < 1:
+            raise ValueError("MPCCProblem: obstacle_slots must be at least 1, got %r" % obstacle_slots)
         self.track = track
         self.params = params
         self.horizon = int(horizon)
         self.dt = float(dt)
         self.disks = int(disks)
+        self.obstacle_slots = int(obstacle_slots)
+        self.obstacle_slacks = ("obstacle_slack",) + extra_slacks(self.obstacle_slots)
+        self.stage_parameters = stage_parameter_names(self.obstacle_slots)
+        self.variable_names = VARIABLE_NAMES + extra_slacks(self.obstacle_slots)
         self.model = VehicleModel(params, dt=dt, substeps=substeps)
         self.disk_offsets, self.disk_radius = disk_offsets(params, self.disks)
         self.centreline = track.casadi_centreline(CENTRELINE_SPACING)
         n = self.horizon
         self.parameters = Layout([("x0", NX), ("s0", 1), ("u_prev", NU), ("weights", len(WEIGHT_NAMES)),
-                                  ("bound", 1)] + [(name, n + 1) for name in STAGE_PARAMETERS])
+                                  ("bound", 1)] + [(name, n + 1) for name in self.stage_parameters])
         self._build_layout()
         self._stage = {kind: self._stage_functions(kind) for kind in STAGE_KINDS}
         self._build()
@@ -127,23 +162,23 @@ class MPCCProblem:
     # ------------------------------------------------------------------ layout
     def _build_layout(self) -> None:
         n = self.horizon
-        self.index = {name: np.full(n + 1, -1, dtype=int) for name in VARIABLE_NAMES}
+        self.index = {name: np.full(n + 1, -1, dtype=int) for name in self.variable_names}
         self.stage_start = np.zeros(n + 1, dtype=int)
         self.stage_size = np.zeros(n + 1, dtype=int)
         count = 0
         for k in range(n + 1):
-            names = stage_variable_names(stage_kind(k, n))
+            names = stage_variable_names(stage_kind(k, n), self.obstacle_slots)
             self.stage_start[k], self.stage_size[k] = count, len(names)
             for name in names:
                 self.index[name][k] = count
                 count += 1
         self.n_variables = count
-        self.variable_table = np.stack([self.index[name] for name in VARIABLE_NAMES], axis=1)
+        self.variable_table = np.stack([self.index[name] for name in self.variable_names], axis=1)
         self.state_index = np.stack([self.index[name] for name in STATE_PART[:NX]], axis=1)
         self.input_index = np.stack([self.index[name][:n] for name in ("force", "steering")], axis=1)
 
         kinds: List[str] = []
-        sizes = {"gap": NS, "initial": NS, "track": 2, "obstacle": self.disks}
+        sizes = {"gap": NS, "initial": NS, "track": 2, "obstacle": self.disks * self.obstacle_slots}
         self._slot_offset = dict(zip(sizes, np.cumsum([0] + list(sizes.values()))[:-1]))
         self._slot_size = sizes
         self.constraint_table = np.full((n + 1, sum(sizes.values())), -1, dtype=int)
@@ -162,6 +197,11 @@ class MPCCProblem:
         start = self._slot_offset[kind]
         return slice(start, start + self._slot_size[kind])
 
+    def obstacle_columns(self, slot: int) -> slice:
+        """The columns of `constraint_table` that hold the collision rows of obstacle slot `slot`."""
+        start = self._slot_offset["obstacle"] + slot * self.disks
+        return slice(start, start + self.disks)
+
     # ------------------------------------------------------------------ stage functions
     def _stage_expressions(self, kind: str, z, q):
         """(next state part, constraint rows, cost) of one stage of `kind` (SX expressions)."""
@@ -178,30 +218,37 @@ class MPCCProblem:
                      + weights["force_rate"] * change[0] ** 2 + weights["steering_rate"] * change[1] ** 2
                      - weights["progress"] * dt * rate)
 
-        track_slack, obstacle_slack = z[-2], z[-1]
+        names = stage_variable_names(kind, self.obstacle_slots)
+        track_slack = z[names.index("track_slack")]
+        obstacle_slacks = [z[names.index(name)] for name in self.obstacle_slacks]
         bound = q[len(WEIGHT_NAMES)]
-        here = dict(zip(STAGE_PARAMETERS, ca.vertsplit(q[len(WEIGHT_NAMES) + 1:])))
+        here = dict(zip(self.stage_parameters, ca.vertsplit(q[len(WEIGHT_NAMES) + 1:])))
         x_ref, y_ref, cos_h, sin_h = ca.vertsplit(self.centreline(x[NX]))
         dx, dy = x[0] - x_ref, x[1] - y_ref
         contouring = -sin_h * dx + cos_h * dy
         lag = cos_h * dx + sin_h * dy
         rows = [contouring - track_slack - bound, contouring + track_slack + bound]
         cos_psi, sin_psi = ca.cos(x[2]), ca.sin(x[2])
-        for offset in self.disk_offsets:
-            ddx = x[0] + offset * cos_psi - here["obstacle_x"]
-            ddy = x[1] + offset * sin_psi - here["obstacle_y"]
-            along = here["obstacle_cos"] * ddx + here["obstacle_sin"] * ddy
-            across = -here["obstacle_sin"] * ddx + here["obstacle_cos"] * ddy
-            distance = along ** 2 * here["obstacle_inv_a2"] + across ** 2 * here["obstacle_inv_b2"]
-            # an inactive row reads -1 - xi <= 0: strictly satisfied, so it does not
-            # duplicate the bound xi >= 0 (degenerate multipliers stall the dual iterates)
-            rows.append(here["obstacle_active"] * (2.0 - distance) - 1.0 - obstacle_slack)
+        for slot, obstacle_slack in enumerate(obstacle_slacks):
+            ellipse = {name: here[slot_name(name, slot)] for name in OBSTACLE_PARAMETERS}
+            for offset in self.disk_offsets:
+                ddx = x[0] + offset * cos_psi - ellipse["obstacle_x"]
+                ddy = x[1] + offset * sin_psi - ellipse["obstacle_y"]
+                along = ellipse["obstacle_cos"] * ddx + ellipse["obstacle_sin"] * ddy
+                across = -ellipse["obstacle_sin"] * ddx + ellipse["obstacle_cos"] * ddy
+                distance = along ** 2 * ellipse["obstacle_inv_a2"] + across ** 2 * ellipse["obstacle_inv_b2"]
+                # an inactive row reads -1 - xi <= 0: strictly satisfied, so it does not
+                # duplicate the bound xi >= 0 (degenerate multipliers stall the dual iterates)
+                rows.append(ellipse["obstacle_active"] * (2.0 - distance) - 1.0 - obstacle_slack)
         cost += (weights["contouring"] * contouring ** 2 + weights["lag"] * lag ** 2
                  + here["block_weight"] * (contouring - here["block_e_lat"]) ** 2
                  + weights["track_slack_linear"] * track_slack
                  + weights["track_slack_quadratic"] * track_slack ** 2
-                 + weights["obstacle_slack_linear"] * obstacle_slack
-                 + weights["obstacle_slack_quadratic"] * obstacle_slack ** 2)
+                 + weights["obstacle_slack_linear"] * obstacle_slacks[0]
+                 + weights["obstacle_slack_quadratic"] * obstacle_slacks[0] ** 2)
+        for obstacle_slack in obstacle_slacks[1:]:  # every slot's slack at slot 0's price
+            cost += (weights["obstacle_slack_linear"] * obstacle_slack
+                     + weights["obstacle_slack_quadratic"] * obstacle_slack ** 2)
         return next_state, ca.vertcat(*rows), cost
 
     def _stage_functions(self, kind: str) -> Dict[str, ca.Function]:
@@ -210,8 +257,8 @@ class MPCCProblem:
         The stage Lagrangian is lam_f cost - lam_next' next + lam_rows' rows: the gap
         closing rows x_{k+1} - next are linear in x_{k+1}, so all curvature is in z_k.
         """
-        z = ca.SX.sym("z", len(stage_variable_names(kind)))
-        q = ca.SX.sym("q", len(WEIGHT_NAMES) + 1 + len(STAGE_PARAMETERS))
+        z = ca.SX.sym("z", len(stage_variable_names(kind, self.obstacle_slots)))
+        q = ca.SX.sym("q", len(WEIGHT_NAMES) + 1 + len(self.stage_parameters))
         next_state, rows, cost = self._stage_expressions(kind, z, q)
         lam_f = ca.SX.sym("lam_f")
         lam_next = ca.SX.sym("lam_next", next_state.numel())
@@ -229,7 +276,7 @@ class MPCCProblem:
     # ------------------------------------------------------------------ the NLP
     def _stage_parameters(self, p, k: int):
         par = self.parameters
-        return ca.vertcat(p[par["weights"]], p[par["bound"]], *[p[par[name]][k] for name in STAGE_PARAMETERS])
+        return ca.vertcat(p[par["weights"]], p[par["bound"]], *[p[par[name]][k] for name in self.stage_parameters])
 
     def _build(self) -> None:
         n = self.horizon

@@ -107,6 +107,7 @@ def structure_description(problem: MPCCProblem, config: SolverConfig) -> Dict:
         "dt": problem.dt,
         "substeps": problem.model.substeps,
         "disks": problem.disks,
+        "obstacle_slots": problem.obstacle_slots,
         "vehicle": problem.params.to_dict(),
         "track": {"width": problem.track.width,
                   "segments": [[seg.length, seg.curvature, seg.x0, seg.y0, seg.heading0]
