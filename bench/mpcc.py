@@ -19,12 +19,16 @@ the same seeds, so both see the same load: the table shows both and the candidat
 problem (same state, other car's distribution, stamp and initial guess; to tolerance 1e-6 within 200
 iterations) and prints how far the candidate's commands and plans are from it
 (the solve times are those of the candidate alone; the load is higher, so time such runs apart).
+Then the candidate EV's solve time per number of obstacle slots K = 1, 2, 3 (`obstacle_scene`): a
+controller built for K other cars laps past K slow cars (--slot-steps solves each), K = 1 being the
+one-opponent problem the races use; the issue-28 target is p99 <= 8 ms at K = 3.
 
     python bench/mpcc.py                 # the shipped MPCC beside the Ipopt reference
     python bench/mpcc.py --json          # one JSON object: p50_ms, p99_ms, max_ms, success_rate, ...
     python bench/mpcc.py --set solver.warm_start_mu=1e-3 --set solver.limits.ipopt.max_iter=20 --backend ipopt
     python bench/mpcc.py --backend fatrop --steps 600 --profile realistic
     python bench/mpcc.py --agreement     # and how far its plans are from converged ones
+    python bench/mpcc.py --slot-steps 0  # without the per-K solve times
 """
 import argparse
 import json
@@ -47,13 +51,20 @@ from kmdkl_racing.paths import config_path, default_track_path
 from kmdkl_racing.apps.race import Racer
 from kmdkl_racing.session.config import RaceConfig
 from kmdkl_racing.track import Track
-from kmdkl_racing.vehicle import VehicleParams
+from kmdkl_racing.trajectory import TrajectoryDistribution
+from kmdkl_racing.vehicle import VehicleModel, VehicleParams
 
 RACE_SECONDS = 20.0  # s of simulated race per seed (400 control ticks at 20 Hz)
 REFERENCE = ("ipopt", [])  # backend and settings of the Ipopt reference (limits: the YAMLs' solver.limits.ipopt)
 CONVERGED_ITERATIONS = 200  # the agreement reference: Ipopt run to its tolerance
 CONVERGED_WALL_TIME = 1.0   # s
 CONVERGED_TOLERANCE = 1.0e-6  # and no "acceptable" early stop
+SLOT_COUNTS = (1, 2, 3)  # K of the per-K solve times
+# (s at time 0 in m ahead of the EV, e_lat m, speed m/s) of the slow cars of the per-K scene: car j
+# is in the scenes of K > j, each across the EV's path so that its ellipse binds when the EV passes
+SCENE_CARS = ((1.0, 0.1, 0.5), (1.8, -0.2, 0.5), (2.6, 0.15, 0.5))
+SCENE_START = -2.0  # s (wrapped) of the EV at the start: the home straight
+SCENE_DT = 0.05     # s, the race loop's 20 Hz
 
 
 class Agreement:
@@ -108,6 +119,41 @@ def _watch(agreement: Agreement) -> None:
         return result
 
     MPCCController.solve = solve_and_compare
+
+
+def _scene_prediction(track: Track, car, stamp: float, horizon: int, dt: float) -> TrajectoryDistribution:
+    """The exact prediction of a scene car (constant speed and offset along the centreline)."""
+    ahead, e_lat, speed = car
+    s = track.wrap(SCENE_START + ahead + speed * (stamp + dt * np.arange(1, horizon + 1)))
+    x, y, psi = track.to_cartesian(s, np.full(horizon, e_lat), np.zeros(horizon))
+    frenet = np.column_stack([s, np.full(horizon, e_lat), np.zeros(horizon), np.full(horizon, speed)])
+    return TrajectoryDistribution("scene", stamp, dt, frenet, np.zeros((horizon, 4, 4)), np.column_stack([x, y]),
+                                  psi, np.zeros((horizon, 2, 2)))
+
+
+def obstacle_scene(track: Track, params: VehicleParams, config: MPCCConfig, slots: int, steps: int) -> dict:
+    """The solve times of an EV controller built for `slots` other cars (`slots` obstacle slots)
+    lapping for `steps` control periods past the first `slots` of SCENE_CARS (which it laps again
+    and again), stepped with the vehicle model (the cars do not collide); with the share of the
+    solves with an ellipse live (a car within the activation distance of the EV)."""
+    controller = MPCCController(track, params, config, opponents=slots)
+    model = VehicleModel(params, dt=SCENE_DT, substeps=2)
+    x, y, psi = track.to_cartesian(track.wrap(SCENE_START), 0.0, 0.0)
+    state = np.array([float(x), float(y), float(psi), 0.0, 0.0, 0.0])
+    cars = SCENE_CARS[:slots]
+    seconds, ok, live = [], [], []
+    for tick in range(steps):
+        stamp = tick * SCENE_DT
+        others = [_scene_prediction(track, car, stamp, config.horizon, config.dt) for car in cars]
+        result = controller.solve(state, others, stamp=stamp)
+        seconds.append(result.solve_time)
+        ok.append(result.ok)
+        positions = [track.to_cartesian(track.wrap(SCENE_START + ahead + speed * stamp), e_lat, 0.0)[:2]
+                     for ahead, e_lat, speed in cars]
+        live.append(min(float(np.hypot(x - state[0], y - state[1])) for x, y in positions)
+                    <= config.obstacle.activation_distance)
+        state = model.step(state, result.command)
+    return dict(_percentiles(seconds, ok), slots=controller.obstacle_slots, ellipse_active_share=float(np.mean(live)))
 
 
 def _percentiles(seconds, ok):
@@ -197,6 +243,9 @@ def run(args) -> dict:
             for label in variants:  # the same seed back to back: both under the same load
                 _race_figures(racer, args, seed, *files[label], figures[label])
             seed += 1
+        ego_candidate = MPCCConfig.from_yaml(files["candidate"][0])
+        per_slots = {str(slots): obstacle_scene(track, params, ego_candidate, slots, args.slot_steps)
+                     for slots in (SLOT_COUNTS if args.slot_steps > 0 else ())}
     reports = {}
     for label, (_, changes) in variants.items():
         data = figures[label]
@@ -207,7 +256,7 @@ def run(args) -> dict:
                        "build_or_load_s": data["build_s"], "races": data["races"]})
         reports[label] = report
     report = dict(reports["candidate"], policy=args.policy, predictor="cav", profile=args.profile,
-                  load_average=list(os.getloadavg()), machine={"cpus": os.cpu_count()})
+                  load_average=list(os.getloadavg()), machine={"cpus": os.cpu_count()}, obstacle_slots=per_slots)
     if agreement is not None:
         report["agreement"] = agreement.report()
     reference = reports["reference"]
@@ -218,6 +267,7 @@ def run(args) -> dict:
 
 TARGETS = (("p50_ms", 4.0), ("p99_ms", 12.0), ("max_ms", 20.0))  # issue 15, EV solves
 TARGET_SUCCESS = 0.995
+TARGET_SLOTS_P99 = (3, 8.0)  # issue 28: K = 3 obstacles, p99 ms
 
 
 def _rows(name: str, report: dict):
@@ -255,6 +305,18 @@ def print_table(report: dict) -> None:
                                                ">=" if report["success_rate"] >= TARGET_SUCCESS else "<",
                                                100.0 * TARGET_SUCCESS))
     print("  targets (EV): " + ", ".join(verdict))
+    if report["obstacle_slots"]:
+        print("  EV solve time per number of obstacle slots K (%s backend; K slow cars lapped, no race):"
+              % report["backend"])
+        print("    %-3s %8s %8s %8s %8s %9s %6s" % ("K", "solves", "p50 ms", "p99 ms", "max ms", "success", "live"))
+        for figures in report["obstacle_slots"].values():
+            print("    %-3d %8d %8.1f %8.1f %8.1f %8.1f%% %5.0f%%" % (
+                figures["slots"], figures["n"], figures["p50_ms"], figures["p99_ms"], figures["max_ms"],
+                100.0 * figures["success_rate"], 100.0 * figures["ellipse_active_share"]))
+        slots, limit = TARGET_SLOTS_P99
+        if str(slots) in report["obstacle_slots"]:
+            p99 = report["obstacle_slots"][str(slots)]["p99_ms"]
+            print("  target (EV, K = %d): p99 %.1f %s %.0f" % (slots, p99, "<=" if p99 <= limit else ">", limit))
     if "agreement" in report:
         agreement = report["agreement"]
         print("  agreement with a converged Ipopt solve of the same problem (%d EV solves, %d skipped: "
@@ -278,10 +340,14 @@ def main(argv=None) -> int:
     parser.add_argument("--profile", default="ideal", help="simulation profile of the races (default ideal)")
     parser.add_argument("--agreement", action="store_true",
                         help="compare each candidate EV solve with a converged Ipopt solve of the same problem")
+    parser.add_argument("--slot-steps", type=int, default=400,
+                        help="EV solves per number of obstacle slots K = 1, 2, 3 (default 400; 0: none)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     args = parser.parse_args(argv)
     if args.steps < 1:
         parser.error("--steps must be positive")
+    if args.slot_steps < 0:
+        parser.error("--slot-steps must not be negative")
     if any("=" not in item for item in args.set):
         parser.error("--set takes KEY=VALUE, e.g. solver.limits.sqp.max_iter=3")
     try:
