@@ -23,7 +23,8 @@ COMMANDS = {
     "extract-bag": ("kmdkl_racing.apps.extract_bag", "turn recorded rosbags into a training dataset"),
     "replay-estimator": ("kmdkl_racing.apps.replay_bag", "run a car's state estimator again on a bag's raw sensors "
                          "and compare it with what the car estimated"),
-    "race": ("kmdkl_racing.apps.race_command", "run one simulated head-to-head race (result.json, log.npz, race.png)"),
+    "race": ("kmdkl_racing.apps.race_command",
+             "run one simulated race against one or more OVs (result.json, log.npz, race.png)"),
     "finetune": ("kmdkl_racing.apps.finetune", "continue training a model on new datasets (warm start, time cap)"),
     "gate": ("kmdkl_racing.apps.gate", "replay a candidate and a baseline model on held-out logs: pass or fail"),
     "generate": ("kmdkl_racing.apps.generate", "generate a training dataset from simulated races"),

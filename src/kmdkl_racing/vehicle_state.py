@@ -20,6 +20,12 @@ from .track import Track
 EV, OV = "ev", "ov"
 
 
+def opponent_names(count: int) -> Tuple[str, ...]:
+    """The names of a race's `count` OVs in grid order: `ov` for the first (so a one-opponent race
+    keeps its keys), then `ov2`, `ov3`, ... (the prefixes of their log keys)."""
+    return tuple(OV if index == 0 else "%s%d" % (OV, index + 1) for index in range(int(count)))
+
+
 @dataclass
 class CarState:
     """[x, y, psi, v_lon, v_lat, w_z] with covariance, Frenet pose and lap count of one car at `stamp`."""

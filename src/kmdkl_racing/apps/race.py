@@ -2,7 +2,9 @@
 session (`session.race.RaceSession`), whose docstring says how a race runs.
 
 One Racer per process: a parallel runner makes one in each worker so that the MPCC solvers are
-compiled or loaded, and the predictors' models read, once per process, not once per race.
+compiled or loaded, and the predictors' models read, once per process, not once per race. A race
+with several OVs has a controller per car with an obstacle slot per other car (at most K) and a
+predictor per OV (each recalibrates on its own), kept apart from the head-to-head race's.
 """
 import json
 from dataclasses import replace
@@ -19,7 +21,7 @@ from ..session.config import RaceConfig
 from ..session.race import CarParts, LoopSettings, RaceOutcome, RaceSession
 from ..track import Track
 from ..vehicle import VehicleParams
-from ..vehicle_state import EV, OV
+from ..vehicle_state import EV, opponent_names
 
 
 class Racer:
@@ -58,11 +60,14 @@ class Racer:
         return self._get(("nominal", str(path.resolve()), config.backend, config.solver_time_limit), nominal)
 
     def _car(self, config: RaceConfig, name: str, role: str, path: Path, read) -> CarParts:
-        """The parts of car `name` from the MPCC file at `path`, which `read()` checks and reads."""
+        """The parts of car `name` from the MPCC file at `path`, which `read()` checks and reads, for a
+        race of `config.policies` OVs (a controller for as many other cars)."""
         track = self.track(config)
-        key = ("mpcc", name, self._track_path(config), str(path.resolve()), config.backend, config.solver_time_limit)
+        others = len(config.policies)
+        key = ("mpcc", name, self._track_path(config), str(path.resolve()), config.backend, config.solver_time_limit,
+               others)
         config_of_file = self._nominal(config, path, read)
-        controller = self._get(key, lambda: MPCCController(track, self._params(), config_of_file))
+        controller = self._get(key, lambda: MPCCController(track, self._params(), config_of_file, opponents=others))
         return CarParts(name, role, controller, config_of_file)
 
     def _switch_configs(self, config: RaceConfig, ov: CarParts) -> Dict[str, MPCCConfig]:
@@ -78,22 +83,26 @@ class Racer:
             configs[switch.policy] = mpcc
         return configs
 
-    def _predictor(self, config: RaceConfig) -> GuardedPredictor:
+    def _predictor(self, config: RaceConfig, opponent: int = 0) -> GuardedPredictor:
+        """The EV's predictor of OV number `opponent` (each OV its own, with its own recalibration)."""
         track = self.track(config)
         options = json.dumps(config.predictor_options, sort_keys=True, default=str)
-        return self._get(("predictor", self._track_path(config), config.predictor, options), lambda: GuardedPredictor(
-            create_predictor(config.predictor, track, config.predictor_options), track))
+        key = ("predictor", self._track_path(config), config.predictor, options) + ((opponent,) if opponent else ())
+        return self._get(key, lambda: GuardedPredictor(create_predictor(config.predictor, track,
+                                                                        config.predictor_options), track))
 
     def session(self, config: RaceConfig) -> RaceSession:
         """A session of `config`'s race on this Racer's parts (not yet reset)."""
         config.validate()
         track = self.track(config)
         ego_path = config_path(config.ego_mpcc)
-        cars = [self._car(config, EV, "ego", ego_path, lambda: MPCCConfig.from_yaml(ego_path)),
-                self._car(config, OV, "opponent", policy_file(config.policy), lambda: load_policy(config.policy))]
+        cars = [self._car(config, EV, "ego", ego_path, lambda: MPCCConfig.from_yaml(ego_path))]
+        for name, policy in zip(opponent_names(len(config.policies)), config.policies):
+            cars.append(self._car(config, name, "opponent", policy_file(policy), lambda p=policy: load_policy(p)))
         cars[1].switches = self._switch_configs(config, cars[1])
         cav = self._get(("ov_view", self._track_path(config)), lambda: create_predictor("cav", track, {}))
-        return RaceSession(config, track, self._params(), cars, self._predictor(config), cav,
+        predictors = [self._predictor(config, index) for index in range(len(config.policies))]
+        return RaceSession(config, track, self._params(), cars, predictors, cav,
                            self._get(("loop settings",), LoopSettings.from_nodes_yaml))
 
     def run(self, config: RaceConfig) -> RaceOutcome:

@@ -1,11 +1,13 @@
-"""`kmdkl-racing race`: one head-to-head race, written as DIR/result.json, DIR/log.npz and DIR/race.png."""
+"""`kmdkl-racing race`: one race, written as DIR/result.json, DIR/log.npz and DIR/race.png: head to head
+(`--policy`), or against several OVs (`--opponents aggressive,passive,FILE.yaml`: cars ov, ov2, ...)."""
 from dataclasses import fields
 from pathlib import Path
+from typing import Tuple
 
 import numpy as np
 
 from ..control.config import BACKENDS
-from ..control.policies import absolute_policy, shipped_policies
+from ..control.policies import absolute_policy, load_policy, shipped_policies
 from ..errors import InputError
 from ..track import Track
 from ..session.config import OODReaction, PolicySwitch, RaceConfig
@@ -14,11 +16,43 @@ from .race import Racer
 
 RESULT_FILE, LOG_FILE, PLOT_FILE = "result.json", "log.npz", "race.png"
 POLICY_HELP = "OV policy: %s, or a policy YAML file" % ", ".join(shipped_policies())
-CHOICES = {f.name: f.default for f in fields(RaceConfig) if f.name in ("policy", "predictor", "seed")}
+CHOICES = {f.name: f.default for f in fields(RaceConfig) if f.name in ("policy", "predictor", "seed",
+                                                                       "prediction_radius")}
+
+
+def parse_opponents(text: str) -> Tuple[str, ...]:
+    """The policies of `--opponents` (comma-separated names or files, each made absolute); InputError
+    for an empty entry or list, or an unknown policy."""
+    parts = [part.strip() for part in str(text).split(",")]
+    if not parts or any(not part for part in parts):
+        raise InputError("--opponents is a comma-separated list of policies (e.g. aggressive,passive,FILE.yaml), "
+                         "got %r" % (text,))
+    for part in parts:
+        load_policy(part)
+    return tuple(absolute_policy(part) for part in parts)
+
+
+def opponent_choices(args) -> dict:
+    """The RaceConfig choices of the OVs: `--policy` (one OV) or `--opponents` (several); both is an InputError."""
+    policy, opponents = getattr(args, "policy", None), getattr(args, "opponents", None)
+    if policy is not None and opponents is not None:
+        raise InputError("--policy and --opponents both given: --policy is the one-opponent race, --opponents "
+                         "lists every OV's policy (its first is the first OV's)")
+    if opponents is not None:
+        choices = {"opponents": parse_opponents(opponents)}
+        choices["policy"] = choices["opponents"][0]
+        return choices
+    return {"policy": absolute_policy(CHOICES["policy"] if policy is None else policy)}
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--policy", default=CHOICES["policy"], help=POLICY_HELP + " (default: %(default)s)")
+    parser.add_argument("--policy", help=POLICY_HELP + " (default: %s)" % CHOICES["policy"])
+    parser.add_argument("--opponents", metavar="POLICY,POLICY,...",
+                        help="race several OVs, in grid order (cars ov, ov2, ov3, ...): comma-separated policies, "
+                             "each a shipped name or a policy YAML file; not with --policy")
+    parser.add_argument("--prediction-radius", type=float,
+                        help="with several OVs, the EV predicts those within this many metres along the track "
+                             "(default: %g)" % CHOICES["prediction_radius"])
     parser.add_argument("--predictor", default=CHOICES["predictor"],
                         help="the EV's predictor (see prediction.registry; default: %(default)s)")
     parser.add_argument("--model-dir", help="directory of a learned predictor's model")
@@ -49,7 +83,9 @@ def add_arguments(parser) -> None:
 
 def config_from_args(args, predictor: str) -> RaceConfig:
     """The RaceConfig of the race/generate command line (every flag validated) with the EV's `predictor`."""
-    overrides = {"policy": absolute_policy(args.policy), "seed": args.seed, "predictor": predictor}
+    overrides = dict(opponent_choices(args), seed=args.seed, predictor=predictor)
+    if getattr(args, "prediction_radius", None) is not None:
+        overrides["prediction_radius"] = args.prediction_radius
     options = {}
     if getattr(args, "model_dir", None):
         options["model_dir"] = args.model_dir

@@ -29,6 +29,13 @@ or when that state was already older than `late_input` at the solve. Above
 `overrun_share` of the last `overrun_window` cycles, the speed limit falls linearly down to
 `overrun_speed_factor` of itself (all cycles late), and the diagnostics say so (WARN).
 
+Several other cars (`ControlSupervisor(opponents=...)`, the multi-opponent race): one watch per
+car, each as above; the MPCC gets the list of their distributions, the speed limit is the lowest
+any of them sets, the level the highest, the planned stop is due when any watch's is, and the
+mode reported is the most degraded view (fresh, stand-in, ghost, unseen in that order).
+`watch_only` narrows the cars taken into account (the EV plans against the OVs it predicts,
+those within its prediction radius) while every watch keeps taking its inputs.
+
 Clock jumps. `restart(jump, now)` forgets the inputs, runs and overruns, and the diagnostics say
 "clock jumped" (WARN) for JUMP_REPORT s of the new clock.
 
@@ -37,8 +44,8 @@ so it keeps steering through a curve) and, once slower than `crawl_speed` + `CRA
 safe stop that holds the car. A safe stop commands braking with the steering held.
 """
 import math
-from dataclasses import dataclass
-from typing import Any, Optional, Tuple
+from dataclasses import dataclass, replace
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -54,6 +61,7 @@ CRAWL_MARGIN = 0.1                 # m/s above crawl_speed at which a planned st
 JUMP_REPORT = 1.0                  # s a clock jump stays in the diagnostics
 
 FRESH, STAND_IN, GHOST, UNSEEN = "prediction", "stand-in", "ghost", "unseen"
+DEGRADATION = (FRESH, STAND_IN, GHOST, UNSEEN)  # the view kinds, least degraded first
 
 
 @dataclass(frozen=True)
@@ -250,25 +258,40 @@ class Decision:
     """What the control loop does this tick."""
 
     action: str                          # "solve", or "safe_stop" (nothing to solve from)
-    opponent: Optional[TrajectoryDistribution]
+    opponent: Any                        # the distribution planned against (several cars: a list of them)
     speed_limit: float                   # m/s for this solve
     level: int
     message: str
     hold: Optional[str] = None           # solve, but command the safe stop: "failure run" or "stopped"
 
 
+def _most_degraded(views: List[Tuple[Optional[str], ObstacleView]]) -> Optional[ObstacleView]:
+    """The view of several cars' that the mode reports: the most degraded one, stopping when any does."""
+    if not views:
+        return None
+    worst = max((view for _, view in views), key=lambda view: DEGRADATION.index(view.kind))
+    return replace(worst, stop=any(view.stop for _, view in views))
+
+
 class ControlSupervisor:
-    """The degraded modes of one car's control loop (module docstring): the opponent watch, the
-    failure run, the overruns, the own state's age, the planned and the safe stop."""
+    """The degraded modes of one car's control loop (module docstring): the opponent watches, the
+    failure run, the overruns, the own state's age, the planned and the safe stop.
+
+    `opponents`: the names of the other cars, one watch each (none or one name: the one watch of a
+    head-to-head race, `opponent`, which takes every input)."""
 
     def __init__(self, config: DegradedConfig, track: Track, horizon: int, dt: float, period: float,
-                 state_timeout: float, uses_opponent: bool = True):
+                 state_timeout: float, uses_opponent: bool = True, opponents: Sequence[str] = ()):
         self.config = config
         self.track = track
         self.period = float(period)
         self.state_timeout = float(state_timeout)
         self.uses_opponent = bool(uses_opponent)
-        self.opponent = OpponentWatch(config, track, horizon, dt)
+        names: List[Optional[str]] = list(opponents) if len(opponents) > 1 else [next(iter(opponents), None)]
+        self.watches: Dict[Optional[str], OpponentWatch] = {name: OpponentWatch(config, track, horizon, dt)
+                                                            for name in names}
+        self.opponent = self.watches[names[0]]  # the first (in a head-to-head race the only) watch
+        self.watched: Optional[set] = None      # the cars taken into account (None: every one)
         self.overruns = OverrunMonitor(period, config.overrun_window)
         self.failures_in_a_row = 0
         self.good_in_a_row = 0
@@ -289,10 +312,36 @@ class ControlSupervisor:
         if jump is not None and now is not None:
             self.clock_jumps += 1
             self._jump = (float(jump), float(now))
-        self.opponent.restart()
+        for watch in self.watches.values():
+            watch.restart()
         self.overruns.clear()
         self.failures_in_a_row = self.good_in_a_row = 0
         self.failed = self.stopping = False
+
+    def watch(self, car: Optional[str] = None) -> OpponentWatch:
+        """The watch of the other car `car` (with one watch, that one whatever `car` says)."""
+        if len(self.watches) == 1:
+            return self.opponent
+        if car not in self.watches:
+            raise InputError("no watch of car %r; the other cars are %s" % (car, ", ".join(map(str, self.watches))))
+        return self.watches[car]
+
+    def watch_only(self, cars: Optional[Iterable[str]]) -> None:
+        """Take only `cars` into account from the next decision (None: every other car again)."""
+        self.watched = None if cars is None else set(cars)
+
+    def refused(self) -> Dict[str, int]:
+        """The inputs refused by every watch, by reason."""
+        counts: Dict[str, int] = {}
+        for watch in self.watches.values():
+            for reason, count in watch.refused.items():
+                counts[reason] = counts.get(reason, 0) + count
+        return counts
+
+    def _views(self, now: float, own_xy, k_sigma: float) -> List[Tuple[Optional[str], ObstacleView]]:
+        """(car, view) of every watch taken into account at `now`."""
+        return [(car, watch.view(now, own_xy, k_sigma)) for car, watch in self.watches.items()
+                if self.watched is None or car in self.watched]
 
     def speed_factor(self) -> float:
         """The overrun slow-down: 1 up to overrun_share of late cycles, down to overrun_speed_factor at all."""
@@ -319,16 +368,22 @@ class ControlSupervisor:
         opponent = None
         stopping = False
         if self.uses_opponent:
-            view = self.view = self.opponent.view(now, own.state[:2], k_sigma)
-            opponent = view.distribution
-            level = max(level, view.level)
-            if view.kind != FRESH:
-                notes.append(view.message)
-                if view.kind == UNSEEN or self._near(own, view.distribution):
-                    limit = min(limit, c.near_speed)
-            if view.stop:
-                limit = min(limit, c.crawl_speed)
-                stopping = True
+            views = self._views(now, own.state[:2], k_sigma)
+            self.view = _most_degraded(views)
+            several = len(self.watches) > 1
+            if several:
+                opponent = [view.distribution for _, view in views if view.distribution is not None]
+            elif views:
+                opponent = views[0][1].distribution
+            for car, view in views:
+                level = max(level, view.level)
+                if view.kind != FRESH:
+                    notes.append("%s: %s" % (car, view.message) if several else view.message)
+                    if view.kind == UNSEEN or self._near(own, view.distribution):
+                        limit = min(limit, c.near_speed)
+                if view.stop:
+                    limit = min(limit, c.crawl_speed)
+                    stopping = True
         if stopping and not self.stopping:
             self.planned_stops += 1
         self.stopping = stopping

@@ -4,7 +4,10 @@ choices) and its seeded starting grid (`starting_states`).
 Start (seeded by `RaceConfig.seed`, independent of policy and predictor, so every predictor
 meets the same grids): the OV anywhere on the lap, the EV a random centreline gap behind it,
 each at its own random lateral offset, aligned with the track, moving at a random moderate
-speed with the yaw rate of its path; grids whose footprints overlap are redrawn.
+speed with the yaw rate of its path; grids whose footprints overlap are redrawn. With several
+OVs (`RaceConfig.opponents`) each further OV starts a random gap ahead of the one before, drawn
+after the first two cars' numbers, so a one-opponent grid is the one it always was: the EV
+starts last.
 
 End: after the EV has completed `laps` laps, at the first major collision (when
 `stop_on_major`), or at the time limit (`laps * time_limit_per_lap` simulated seconds, or
@@ -12,7 +15,7 @@ End: after the EV has completed `laps` laps, at the first major collision (when
 """
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -26,10 +29,13 @@ from ..sim.collision import footprint_contact
 from ..sim.world import WorldConfig
 from ..track import Track
 from ..vehicle import VehicleParams
-from ..vehicle_state import EV, OV
+from ..vehicle_state import EV, opponent_names
 from .profiles import SimulationProfile, profile_named, profiles_from_dict
 
 MAX_START_DRAWS = 100
+DEFAULT_PREDICTION_RADIUS = 6.0  # m along the track (a third of the shipped 18 m lap)
+
+
 @dataclass(frozen=True)
 class StartConfig:
     """Ranges [low, high] of the uniformly drawn starting grid (config/sim.yaml `start`, every key required)."""
@@ -157,7 +163,15 @@ class RaceConfig(RaceSettings):
     cap for short runs; None: no cap), track_path (None: the shipped track), predictor_options
     (e.g. {"calibration": "none"}), ood_reaction (`OODReaction`; default: none), backend (both cars'
     MPCC solver back end, `control.config.BACKENDS`; None: their MPCC files' own), switches (the
-    OV's policy switches, `PolicySwitch`, in time order; none by default).
+    OV's policy switches, `PolicySwitch`, in time order; none by default; with several OVs the
+    first one's).
+
+    More than one OV: `opponents` gives every OV's policy in grid order (empty: the one OV of
+    `policy`; when given, `policy` is its first, which `from_yaml` fills in). The OVs are named
+    `vehicle_state.opponent_names`: `ov`, `ov2`, `ov3`, ... The EV predicts an OV only while it is
+    within `prediction_radius` m along the track (ahead or behind, by the EV's own estimate and the
+    OV's newest received state; default DEFAULT_PREDICTION_RADIUS); its MPCC plans against those
+    predictions. A race with one OV predicts it wherever it is, as the head-to-head race always has.
     """
 
     world: WorldConfig
@@ -172,6 +186,8 @@ class RaceConfig(RaceSettings):
     ood_reaction: OODReaction = field(default_factory=OODReaction)
     backend: Optional[str] = None
     switches: Tuple[PolicySwitch, ...] = ()
+    opponents: Tuple[str, ...] = ()
+    prediction_radius: float = DEFAULT_PREDICTION_RADIUS
 
     @classmethod
     def from_yaml(cls, path=None, **choices) -> "RaceConfig":
@@ -185,13 +201,23 @@ class RaceConfig(RaceSettings):
         values = dict({f.name: getattr(sim.race, f.name) for f in fields(RaceSettings)}, world=sim.world,
                       start=sim.start)
         values.update(choices)
+        if values.get("opponents"):
+            values["opponents"] = tuple(values["opponents"])
+            values.setdefault("policy", values["opponents"][0])
         config = cls(simulation=profile_named(profiles, values["profile"], path), **values)
         config.validate()
         return config
 
     def validate(self) -> None:
         """Raise InputError for settings no race can run with (a bad policy file included)."""
-        load_policy(self.policy)
+        for policy in self.policies:
+            load_policy(policy)
+        if self.opponents and self.opponents[0] != self.policy:
+            raise InputError("policy %r is not the first of the opponents %s: give the OVs' policies once, in "
+                             "opponents" % (self.policy, ", ".join(self.opponents)))
+        radius = self.prediction_radius
+        if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not radius > 0.0:
+            raise InputError("prediction_radius must be a positive number of metres, got %r" % (radius,))
         if self.predictor not in predictor_names():
             raise InputError("unknown predictor %r; choose one of %s" % (self.predictor, ", ".join(predictor_names())))
         if self.laps < 1:
@@ -219,6 +245,11 @@ class RaceConfig(RaceSettings):
                                                               self.prediction_rate, self.world.dt))
 
     @property
+    def policies(self) -> Tuple[str, ...]:
+        """Every OV's policy, in grid order."""
+        return tuple(self.opponents) or (self.policy,)
+
+    @property
     def time_limit(self) -> float:
         """Simulated seconds after which the race stops: laps x time_limit_per_lap, or max_duration if sooner."""
         limit = self.laps * self.time_limit_per_lap
@@ -236,23 +267,32 @@ class RaceConfig(RaceSettings):
         return asdict(self)
 
 
-def starting_states(track: Track, start: StartConfig, rng: np.random.Generator,
-                    params: VehicleParams) -> Tuple[Dict[str, np.ndarray], Dict[str, float]]:
-    """A random grid: car states and unwrapped progress (the EV's is behind the OV's)."""
+def starting_states(track: Track, start: StartConfig, rng: np.random.Generator, params: VehicleParams,
+                    opponents: int = 1) -> Tuple[Dict[str, np.ndarray], Dict[str, float]]:
+    """A random grid of the EV and `opponents` OVs: car states and unwrapped progress (the EV's
+    behind the first OV's, each further OV ahead of the one before)."""
+    names: List[str] = [EV, *opponent_names(opponents)]
     for _ in range(MAX_START_DRAWS):
         s_ov = rng.uniform(0.0, track.length)
         gap = rng.uniform(*start.gap)
-        lateral = rng.uniform(*start.lateral, size=2)
-        speed = rng.uniform(*start.speed, size=2)
-        progress = {EV: s_ov - gap, OV: s_ov}
+        lateral = list(rng.uniform(*start.lateral, size=2))
+        speed = list(rng.uniform(*start.speed, size=2))
+        progress = {EV: s_ov - gap, names[1]: s_ov}
+        for ahead, name in zip(names[1:], names[2:]):
+            progress[name] = progress[ahead] + rng.uniform(*start.gap)
+            lateral.append(rng.uniform(*start.lateral))
+            speed.append(rng.uniform(*start.speed))
+        if progress[names[-1]] - progress[EV] >= track.length - start.gap[0]:
+            continue
         states = {}
-        for index, name in enumerate((EV, OV)):
+        for index, name in enumerate(names):
             s = track.wrap(progress[name])
             x, y, psi = track.to_cartesian(s, lateral[index], 0.0)
             curvature = float(track.curvature(s))
             yaw_rate = speed[index] * curvature / (1.0 - curvature * lateral[index])
             states[name] = np.array([float(x), float(y), float(psi), speed[index], 0.0, yaw_rate])
-        if footprint_contact(states[EV], states[OV], params.length, params.width) is None:
+        if all(footprint_contact(states[a], states[b], params.length, params.width) is None
+               for i, a in enumerate(names) for b in names[i + 1:]):
             return states, progress
     raise InputError("no starting grid without overlapping cars in %d draws; widen start.gap" % MAX_START_DRAWS)
 

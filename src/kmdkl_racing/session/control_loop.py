@@ -14,12 +14,16 @@ opponent input yet: speed limited), `stand_in` (CAV from the opponent's state), 
 known obstacle, growing with its age), `stopped` (the planned stop: braking to a crawl, then
 held), `safe_stop` (no usable own state, a failure run, a non-finite command). The outcome of
 every solve is counted in `solver_counts` (`control.SOLVER_OUTCOMES`; result.json `solver`).
+
+Several other cars (`opponents`, the multi-opponent race): each input names its car (`car`), the
+supervisor keeps a watch per car and the MPCC plans against all of them
+(`control.degraded.ControlSupervisor`); with one other car the names are not needed.
 """
 import math
 import threading
 from collections import deque
 from dataclasses import dataclass
-from typing import Callable, Deque, Dict, Optional, Tuple
+from typing import Callable, Deque, Dict, Iterable, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -88,17 +92,17 @@ class CarControlLoop:
     add inputs while its timer ticks (the solve itself runs outside the lock)."""
 
     def __init__(self, controller: MPCCController, degraded: DegradedConfig, period: float, state_timeout: float,
-                 safe_stop_force: float, cav=None):
+                 safe_stop_force: float, cav=None, opponents: Sequence[str] = ()):
         self.controller = controller
         self.safe_stop_force = float(safe_stop_force)
         self.cav = cav
         config = controller.config
         self.supervisor = ControlSupervisor(degraded, controller.track, config.horizon, config.dt, period,
-                                            state_timeout, uses_opponent(controller))
+                                            state_timeout, uses_opponent(controller), opponents)
         self.lock = threading.Lock()
         self.steering = 0.0               # of the last command: a safe stop holds it
         self.own: Optional[CarState] = None
-        self.viewed: Optional[float] = None  # stamp of the newest state turned into a CAV view
+        self.viewed: Dict[Optional[str], float] = {}  # other car -> stamp of its newest state turned into a CAV view
         self.mode_counts: Dict[str, int] = dict.fromkeys(MODES, 0)
         self.solver_counts: Dict[str, int] = dict.fromkeys(SOLVER_OUTCOMES, 0)
         self.last: Optional[LoopStep] = None
@@ -119,26 +123,32 @@ class CarControlLoop:
             self.supervisor.restart(jump, now)
             self.controller.reset()
             self.own = None
-            self.viewed = None
+            self.viewed = {}
 
     # ------------------------------------------------------------------ inputs
-    def add_prediction(self, prediction: TrajectoryDistribution, now: float) -> Optional[str]:
-        """The opponent's prediction (or plan); the reason when the supervisor refuses it."""
+    def add_prediction(self, prediction: TrajectoryDistribution, now: float, car: Optional[str] = None
+                       ) -> Optional[str]:
+        """The prediction (or plan) of the other car `car`; the reason when the supervisor refuses it."""
         with self.lock:
-            return self.supervisor.opponent.add_prediction(prediction, now)
+            return self.supervisor.watch(car).add_prediction(prediction, now)
 
-    def add_state(self, state: CarState, now: float) -> Optional[str]:
-        """The opponent's checked state; the reason when the supervisor refuses it."""
+    def add_state(self, state: CarState, now: float, car: Optional[str] = None) -> Optional[str]:
+        """The checked state of the other car `car`; the reason when the supervisor refuses it."""
         with self.lock:
-            return self.supervisor.opponent.add_state(state, now)
+            return self.supervisor.watch(car).add_state(state, now)
 
-    def view_state(self, state: Optional[CarState], now: float) -> Optional[str]:
-        """For a car that knows the other only by its exchanged state: a new `state` becomes both the
-        opponent's state and its prediction (CAV from it); the reason when either is refused."""
-        if state is None or (self.viewed is not None and state.stamp <= self.viewed):
+    def view_state(self, state: Optional[CarState], now: float, car: Optional[str] = None) -> Optional[str]:
+        """For a car that knows the other car `car` only by its exchanged state: a new `state` becomes
+        both its state and its prediction (CAV from it); the reason when either is refused."""
+        if state is None or (car in self.viewed and state.stamp <= self.viewed[car]):
             return None
-        self.viewed = state.stamp
-        return self.add_state(state, now) or self.add_prediction(cav_view(self.cav, state), now)
+        self.viewed[car] = state.stamp
+        return self.add_state(state, now, car) or self.add_prediction(cav_view(self.cav, state), now, car)
+
+    def watch_only(self, cars: Optional[Iterable[str]]) -> None:
+        """Plan against only the other cars `cars` from the next tick (None: every one again)."""
+        with self.lock:
+            self.supervisor.watch_only(cars)
 
     # ------------------------------------------------------------------ the period
     def tick(self, now: float, own: Optional[CarState], sent_at: Callable[[MPCCResult], float]) -> LoopStep:
@@ -188,6 +198,6 @@ class CarControlLoop:
         supervisor = self.supervisor
         return {"supervisor": dict(self.mode_counts, failure_runs=supervisor.failure_runs,
                                    planned_stops=supervisor.planned_stops,
-                                   refused_inputs=dict(supervisor.opponent.refused)),
+                                   refused_inputs=supervisor.refused()),
                 "solver": dict(self.solver_counts, backend=self.controller.config.solver.backend,
                                solves=self.solves)}

@@ -138,11 +138,14 @@ def drawn_link(profile: SimulationProfile, seed: int, car_id: str) -> Optional[D
     return DelayedLink(profile.exchange, stream_rng(seed, LINK_STREAM, zlib.crc32(car_id.encode())))
 
 
-def drawn_driver(profile: SimulationProfile, policy, seed: int):
-    """(MPCC config, drawn values) of the opponent's driver in race `seed` (the policy's own
-    config and {} without the driver part), as the headless race and mpcc_node draw it."""
+def drawn_driver(profile: SimulationProfile, policy, seed: int, opponent: int = 0):
+    """(MPCC config, drawn values) of the driver of OV number `opponent` (0: the first, the only one
+    of a head-to-head race) in race `seed` (the policy's own config and {} without the driver
+    part), as the headless race and mpcc_node draw it. The first OV draws from the driver stream
+    itself, as before races had several; OV k > 0 from that stream keyed by k."""
     if not profile.uses("driver"):
         return policy, {}
-    return policy.drawn_driver(stream_rng(seed, DRIVER_STREAM))
+    key = (int(opponent),) if opponent else ()
+    return policy.drawn_driver(stream_rng(seed, DRIVER_STREAM, *key))
 
 

@@ -27,22 +27,36 @@ Truth: a car's software sees only its senses. While the cars decide, the world i
 before (the senses of the ideal profile, the log) and after (scoring: overtakes, collisions,
 `prediction_scores`). NMPC(GT)'s privileged input is the OV's own plan (its definition).
 
+Several OVs (`RaceConfig.opponents`; cars `ov`, `ov2`, ... in grid order, the EV starting
+last): each OV has its own policy, driver draw (`profiles.drawn_driver` keyed by its number, the
+first OV's the draw of a head-to-head race), estimator and exchanged state, and its loop plans
+against every other car (the EV and the other OVs) as the one OV plans against the EV: their
+plans in the ideal profile, otherwise their exchanged states as CAV rollouts; an aggressive OV's
+blocking follows the nearest car behind it (`control.MPCCController`). Each car's MPCC is compiled
+with a slot per other car, at most its `obstacle.max_obstacles` (the nearest are avoided). The EV
+predicts each OV within `RaceConfig.prediction_radius` along the track with a predictor of its
+own (its own online recalibration), from the EV's and that OV's states only (the other OVs are
+not in its interaction features), and its loop plans against those predictions; an OV out of
+range is neither predicted nor planned against. Policy switches are the first OV's.
+
 Prediction: the history holds the last M = `predictor.history_length` Frenet states of both cars
 as the EV had them, spaced by the predictor's dt, `ev_plan` the EV's latest plan and `ov_plan` the
 OV's own latest plan (for NMPC(GT)), both re-timed with `align_plan`. A recalibrated predictor is
 given every new OV state the EV learns to score its matured steps. The result scores the
 predictions against the OV's true position (`prediction_scores`).
 """
+import functools
 import math
 import time
 from dataclasses import asdict, dataclass, field, replace
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from ..control import MPCCConfig, MPCCController
 from ..control.degraded import DegradedConfig
 from ..control.policies import policy_name
+from ..errors import InputError
 from ..paths import config_path
 from ..release import VERSION
 from ..prediction.base import InteractionHistory
@@ -52,7 +66,7 @@ from ..timing import overruns, summary_ms
 from ..track import Track
 from ..trajectory import TrajectoryDistribution, align_plan
 from ..vehicle import VehicleParams
-from ..vehicle_state import EV, OV
+from ..vehicle_state import EV, OV, CarState
 from ..sim.overtake import OvertakeDetector
 from ..sim.world import World
 from .config import RaceConfig, starting_states
@@ -107,23 +121,52 @@ class RaceOutcome:
     log: Dict[str, np.ndarray]
 
 
+@dataclass
+class _Opponent:
+    """What the race keeps of one OV beside its car: its number on the grid, its drawn driver, the
+    EV's predictor of it (with its own recalibration state), the EV's overtakes of it, and what the
+    EV last learnt and predicted of it."""
+
+    name: str
+    index: int
+    predictor: GuardedPredictor
+    overtakes: OvertakeDetector
+    driver: Dict[str, float] = field(default_factory=dict)
+    observed: Optional[float] = None   # stamp of the last state of it given to the recalibrator
+    prediction: Optional[TrajectoryDistribution] = None
+    in_range: bool = True              # within the EV's prediction radius
+
+
 class RaceSession:
     """One race, stepped a control period at a time; see the module docstring."""
 
     def __init__(self, config: RaceConfig, track: Track, params: VehicleParams, cars: List[CarParts],
-                 predictor: GuardedPredictor, cav, settings: LoopSettings, exchange=None):
-        """`cars`: the EV's parts first, then the OV's; `cav`: the CAV predictor a car that knows the
-        other only by its state plans against; `exchange`: state_exchange's checks (None: read from
-        config/nodes.yaml when the profile exchanges states)."""
+                 predictor: Union[GuardedPredictor, Sequence[GuardedPredictor]], cav, settings: LoopSettings,
+                 exchange=None):
+        """`cars`: the EV's parts first, then each OV's in grid order; `predictor`: the EV's
+        predictor of the OV (several OVs: one per OV, in the same order); `cav`: the CAV predictor a
+        car that knows the other only by its state plans against; `exchange`: state_exchange's
+        checks (None: read from config/nodes.yaml when the profile exchanges states)."""
         self.config = config
         self.track = track
         self.params = params
         self.cars = {car.name: car for car in cars}
-        self.predictor = predictor
+        self.opponent_names = [car.name for car in cars if car.name != EV]
+        predictors = [predictor] if isinstance(predictor, GuardedPredictor) else list(predictor)
+        if len(predictors) != len(self.opponent_names):
+            raise InputError("a race of %d OVs needs as many predictors, got %d"
+                             % (len(self.opponent_names), len(predictors)))
+        self.predictors = dict(zip(self.opponent_names, predictors))
+        self.predictor = predictors[0]  # the first OV's
         self.cav = cav
         self.settings = settings
         self.exchange = exchange
         self.done = True
+
+    @property
+    def several(self) -> bool:
+        """Whether the race has more than one OV."""
+        return len(self.opponent_names) > 1
 
     # ------------------------------------------------------------------ set-up
     def reset(self, seed: Optional[int] = None) -> None:
@@ -132,31 +175,35 @@ class RaceSession:
         config.validate()
         self.config = config
         self.wall_start = time.perf_counter()
-        ev, ov = self.cars[EV], self.cars[OV]
+        ev = self.cars[EV]
         ev.controller.config = ev.nominal
-        ov_config, self.driver = drawn_driver(config.simulation, ov.nominal, config.seed)
-        ov.controller.config = ov_config
-        self.reactions: Dict[bool, MPCCConfig] = {}  # near the OV or not -> the EV's config while reacting
-        self.predictor.predictor.reset(config.seed)
+        self.opponents: Dict[str, _Opponent] = {}
+        for index, name in enumerate(self.opponent_names):
+            ov = self.cars[name]
+            ov.controller.config, driver = drawn_driver(config.simulation, ov.nominal, config.seed, index)
+            self.opponents[name] = _Opponent(name, index, self.predictors[name], OvertakeDetector(config.overtake_hold),
+                                             driver)
+        self.reactions: Dict[bool, MPCCConfig] = {}  # near an OV or not -> the EV's config while reacting
+        for predictor in self.predictors.values():
+            predictor.predictor.reset(config.seed)
         period = 1.0 / config.control_rate
         s = self.settings
         self.loops = {name: CarControlLoop(car.controller, s.degraded, period, s.state_timeout, s.safe_stop_force,
-                                           self.cav) for name, car in self.cars.items()}
+                                           self.cav, [other for other in self.cars if other != name])
+                      for name, car in self.cars.items()}
         for loop in self.loops.values():
             loop.restart()
         rng = np.random.default_rng(config.seed)
-        self.start_states, self.start_progress = starting_states(self.track, config.start, rng, self.params)
+        self.start_states, self.start_progress = starting_states(self.track, config.start, rng, self.params,
+                                                                 len(self.opponent_names))
         self.world, self.drawn, self.senses = self._world(config)
-        self.recorder = _Recorder(seen=not config.simulation.ideal)
-        self.overtakes = OvertakeDetector(config.overtake_hold)
+        self.recorder = _Recorder(self.opponent_names, seen=not config.simulation.ideal)
         self.history_stride = max(int(round(self.predictor.predictor.dt * config.control_rate)), 1)
         self.max_ticks = int(math.ceil(config.time_limit * config.control_rate - 1e-9))
         self.tick_index = 0
-        self.prediction: Optional[TrajectoryDistribution] = None
-        self.predictions_lost = 0        # prediction periods without a prediction (an input lost)
+        self.predictions_lost = 0        # prediction periods without a prediction (an input lost), all OVs'
         self.plans: Dict[str, Optional[TrajectoryDistribution]] = dict.fromkeys(self.cars)  # published plans
         self.results = dict.fromkeys(self.cars)  # each car's MPCCResult of the previous period
-        self.observed: Optional[float] = None  # stamp of the last OV state given to the recalibrator
         actuation = config.simulation.actuation
         self.waits_for_solve = bool(config.simulation.uses("actuation") and actuation.add_solve_time)
         self.end_reason: Optional[str] = None
@@ -196,12 +243,16 @@ class RaceSession:
             self._switch(self.pending_switches.pop(0).policy, now)
         senses = self.senses
         self.recorder.add_state(world, now)
-        ev_own, ov_own = senses.own_state(EV, now), senses.own_state(OV, now)
-        ov_seen = senses.other_state(EV, now)
-        ev_seen = senses.other_state(OV, now, delay=self.driver.get("reaction_delay", 0.0))
-        self.recorder.add_seen(now, ev_own, ov_own, ov_seen, ev_seen)
+        own = {name: senses.own_state(name, now) for name in self.cars}
+        seen_by_ev = {name: senses.other_state(EV, now, sender=name) for name in self.opponent_names}
+        seen_by = {name: {other: senses.other_state(name, now, delay=opponent.driver.get("reaction_delay", 0.0),
+                                                    sender=other) for other in self.cars if other != name}
+                   for name, opponent in self.opponents.items()}
+        self.recorder.add_seen(now, own, seen_by_ev, seen_by[OV][EV])
         with world.sealed("a car's control loop"):
-            steps = {EV: self._ego_software(now, ev_own, ov_seen), OV: self._opponent_software(now, ov_own, ev_seen)}
+            steps = {EV: self._ego_software(now, own[EV], seen_by_ev)}
+            for name in self.opponent_names:
+                steps[name] = self._opponent_software(name, now, own[name], seen_by[name])
         for name, step in steps.items():
             solve_time = 0.0 if step.result is None else step.result.solve_time
             senses.command(name, now, step.command, solve_time)
@@ -209,7 +260,10 @@ class RaceSession:
             self.plans[name] = self._plan(step)
         self.recorder.add_decision(world, steps, {name: car.controller.config.horizon
                                                   for name, car in self.cars.items()})
-        self.overtakes.update(now, world.progress(EV) - world.progress(OV))
+        if self.several:
+            self.recorder.add_ranges(self.opponents)
+        for name, opponent in self.opponents.items():
+            opponent.overtakes.update(now, world.progress(EV) - world.progress(name))
         for _ in range(config.physics_per_control):
             senses.step()
         self.tick_index += 1
@@ -226,21 +280,31 @@ class RaceSession:
             return lambda result: now + result.solve_time
         return lambda _result: now
 
-    def _ego_software(self, now: float, own, ov_seen) -> LoopStep:
-        """The EV's predictor and control loop at `now`, from its own estimate and the OV as received."""
+    def _ego_software(self, now: float, own, seen: Dict[str, Optional[CarState]]) -> LoopStep:
+        """The EV's predictors and control loop at `now`, from its own estimate and each OV as received."""
         loop, config = self.loops[EV], self.config
-        if ov_seen is not None and (self.observed is None or ov_seen.stamp > self.observed):
-            self.predictor.observe(ov_seen.stamp, ov_seen.state[:2])  # what the EV learnt of the OV
-            self.observed = ov_seen.stamp
-            loop.add_state(ov_seen, now)
+        for name, opponent in self.opponents.items():
+            ov_seen = seen[name]
+            if ov_seen is not None and (opponent.observed is None or ov_seen.stamp > opponent.observed):
+                opponent.predictor.observe(ov_seen.stamp, ov_seen.state[:2])  # what the EV learnt of the OV
+                opponent.observed = ov_seen.stamp
+                loop.add_state(ov_seen, now, name)
+        if self.several:
+            self._update_ranges(own, seen)
         if self.tick_index % config.controls_per_prediction == 0:
-            self._predict(now, own, ov_seen)
+            for name, opponent in self.opponents.items():
+                if opponent.in_range:
+                    self._predict(now, own, seen[name], opponent)
+        watched = [opponent for opponent in self.opponents.values() if opponent.in_range]
         reaction = config.ood_reaction
-        reacting = bool(reaction.active and self.prediction is not None and self.prediction.ood_flag)
+        reacting = bool(reaction.active and any(opponent.prediction is not None and opponent.prediction.ood_flag
+                                                for opponent in watched))
         ev = self.cars[EV]
         wanted = ev.nominal
         if reacting:
-            near = own is not None and ov_seen is not None and abs(self.track.gap(ov_seen.s, own.s)) <= reaction.near
+            near = own is not None and any(
+                seen[opponent.name] is not None
+                and abs(self.track.gap(seen[opponent.name].s, own.s)) <= reaction.near for opponent in watched)
             if near not in self.reactions:
                 self.reactions[near] = reaction.applied(ev.nominal, near)
             wanted = self.reactions[near]
@@ -249,8 +313,20 @@ class RaceSession:
         self.recorder.reacting.append(reacting)
         return loop.tick(now, own, self._sent_at(now))
 
-    def _predict(self, now: float, own, ov_seen) -> None:
-        """One prediction period, as predictor_node runs it."""
+    def _update_ranges(self, own, seen: Dict[str, Optional[CarState]]) -> None:
+        """Which OVs the EV predicts and plans against: those within the prediction radius along the
+        track, by its own estimate and the OV's newest state; one of unknown position counts as in range
+        (the EV's loop treats it as unseen), and without an own estimate the last decision holds."""
+        if own is None:
+            return
+        radius = self.config.prediction_radius
+        for name, opponent in self.opponents.items():
+            state = seen[name]
+            opponent.in_range = state is None or abs(float(self.track.gap(state.s, own.s))) <= radius
+        self.loops[EV].watch_only([name for name, opponent in self.opponents.items() if opponent.in_range])
+
+    def _predict(self, now: float, own, ov_seen, opponent: _Opponent) -> None:
+        """One prediction period of one OV, as predictor_node runs it."""
         if own is None or ov_seen is None:
             return
         s = self.settings
@@ -260,22 +336,23 @@ class RaceSession:
             self.predictions_lost += 1
             return
         stale = "%s state %.2f s old" % (oldest, ages[oldest]) if ages[oldest] > s.prediction_state_timeout else None
-        history = self._history(ov_seen)
-        prediction, fallback_reason = self.predictor.predict(history, stale=stale)
-        self.recorder.add_prediction(prediction.stamp, prediction, fallback_reason)
-        self.prediction = prediction
-        self.loops[EV].add_prediction(prediction, now)
+        history = self._history(ov_seen, opponent)
+        prediction, fallback_reason = opponent.predictor.predict(history, stale=stale)
+        self.recorder.add_prediction(opponent.name, prediction.stamp, prediction, fallback_reason)
+        opponent.prediction = prediction
+        self.loops[EV].add_prediction(prediction, now, opponent.name)
 
-    def _opponent_software(self, now: float, own, ev_seen) -> LoopStep:
-        """The OV's control loop: the EV's plan and state (ideal), or its exchanged state only."""
-        loop = self.loops[OV]
-        if self.config.simulation.ideal:
-            if ev_seen is not None:
-                loop.add_state(ev_seen, now)
-            if self.plans[EV] is not None:
-                loop.add_prediction(self.plans[EV], now)
-        else:
-            loop.view_state(ev_seen, now)
+    def _opponent_software(self, name: str, now: float, own, seen: Dict[str, Optional[CarState]]) -> LoopStep:
+        """OV `name`'s control loop: every other car's plan and state (ideal), or its exchanged state only."""
+        loop = self.loops[name]
+        for other, state in seen.items():
+            if self.config.simulation.ideal:
+                if state is not None:
+                    loop.add_state(state, now, other)
+                if self.plans[other] is not None:
+                    loop.add_prediction(self.plans[other], now, other)
+            else:
+                loop.view_state(state, now, other)
         return loop.tick(now, own, self._sent_at(now))
 
     def _plan(self, step: LoopStep) -> Optional[TrajectoryDistribution]:
@@ -285,15 +362,16 @@ class RaceSession:
             return None
         return result.as_distribution(self.track)
 
-    def _history(self, ov_seen) -> InteractionHistory:
-        """The predictor's input, stamped with the time of the OV state it starts from (a received
-        state is tens of ms old: its steps 1..N are counted from then, as on the car)."""
-        recorder, predictor, stride = self.recorder, self.predictor.predictor, self.history_stride
+    def _history(self, ov_seen, opponent: _Opponent) -> InteractionHistory:
+        """The input of the EV's predictor of `opponent`: the EV and that OV (the paper's interaction
+        features; the other OVs are not in it), stamped with the time of the OV state it starts from
+        (a received state is tens of ms old: its steps 1..N are counted from then, as on the car)."""
+        recorder, predictor, stride = self.recorder, opponent.predictor.predictor, self.history_stride
+        ev_views, ov_views = recorder.view_frenet[EV], recorder.view_frenet[opponent.name]
         last = len(recorder.t) - 1
         rows = [last - stride * k for k in reversed(range(predictor.history_length)) if last - stride * k >= 0]
         if recorder.seen:  # the window stops at the first tick without both views (before the first pose)
-            missing = [i for i in rows if not (np.all(np.isfinite(recorder.view_ev_frenet[i]))
-                                               and np.all(np.isfinite(recorder.view_ov_frenet[i])))]
+            missing = [i for i in rows if not (np.all(np.isfinite(ev_views[i])) and np.all(np.isfinite(ov_views[i])))]
             rows = [i for i in rows if not missing or i > missing[-1]]
 
         def plan(result):
@@ -304,14 +382,15 @@ class RaceSession:
 
         return InteractionHistory(
             stamp=ov_seen.stamp,
-            ev_frenet=np.array([recorder.view_ev_frenet[i] for i in rows]),
-            ov_frenet=np.array([recorder.view_ov_frenet[i] for i in rows]),
-            ov_state=ov_seen.state, ev_plan=plan(self.results[EV]), ov_plan=plan(self.results[OV]))
+            ev_frenet=np.array([ev_views[i] for i in rows]),
+            ov_frenet=np.array([ov_views[i] for i in rows]),
+            ov_state=ov_seen.state, ev_plan=plan(self.results[EV]), ov_plan=plan(self.results[opponent.name]))
 
     def _switch(self, policy: str, now: float) -> None:
-        """The OV drives `policy` from now: its numbers, with its driver drawn for this race's seed."""
+        """The first OV drives `policy` from now: its numbers, with its driver drawn for this race's seed."""
         ov = self.cars[OV]
-        ov.controller.config, self.driver = drawn_driver(self.config.simulation, ov.switches[policy], self.config.seed)
+        ov.controller.config, self.opponents[OV].driver = drawn_driver(self.config.simulation, ov.switches[policy],
+                                                                       self.config.seed)
         self.switched.append((now, policy_name(policy)))
 
     def _finish(self, reason: str) -> bool:
@@ -324,7 +403,7 @@ class RaceSession:
     def outcome(self) -> RaceOutcome:
         """The finished race's result and log."""
         config, world = self.config, self.world
-        log = self.recorder.arrays(world, self.overtakes)
+        log = self.recorder.arrays(world, {name: opponent.overtakes for name, opponent in self.opponents.items()})
         result = self._result(log, time.perf_counter() - self.wall_start)
         result.update(prediction_scores(self.track, log, self.predictor.predictor.dt,
                                         self.predictor.calibration_status()))
@@ -334,18 +413,46 @@ class RaceSession:
                                       fraction=float(np.mean(log["ev_ood_reaction"])) if len(log["t"]) else 0.0)
         if not config.simulation.ideal:
             result.update(realism_summary(config, self.drawn, log, self.senses))
-            result["driver"] = self.driver or None
+            result["driver"] = self.opponents[OV].driver or None
             if self.senses.channels is not None:  # per accepted message, for latency distributions
-                log["ov_recv_latency"] = np.array(self.senses.channels[EV].latencies)
-                log["ev_recv_latency"] = np.array(self.senses.channels[OV].latencies)
+                log["ov_recv_latency"] = np.array(self.senses.channel(EV, OV).latencies)
+                log["ev_recv_latency"] = np.array(self.senses.channel(OV, EV).latencies)
+                for name in self.opponent_names[1:]:
+                    log["%s_recv_latency" % name] = np.array(self.senses.channel(EV, name).latencies)
+        result["opponents"] = [self._opponent_result(opponent, log) for opponent in self.opponents.values()]
         return RaceOutcome(RaceResult.from_dict(result, "race %d" % config.seed), log)
 
+    def _opponent_result(self, opponent: _Opponent, log) -> dict:
+        """result.json's entry of one OV: its policy, the EV's collisions with it and overtakes of it,
+        and the EV's predictions of it scored against its true positions."""
+        world, name = self.world, opponent.name
+        episodes = [e for e in world.episodes if set(e.cars) == {EV, name}]
+        scores = prediction_scores(self.track, opponent_log(log, name), opponent.predictor.predictor.dt,
+                                   opponent.predictor.calibration_status())
+        return {"car": name, "policy": policy_name(self.config.policies[opponent.index]),
+                "collisions_major": sum(1 for e in episodes if e.major),
+                "collisions_minor": sum(1 for e in episodes if not e.major),
+                "overtaken": len(opponent.overtakes.overtakes), "laps_completed": world.laps(name),
+                "left_track": world.left_track(name), "driver": opponent.driver or None,
+                "predictions": int(len(log[prediction_key(name, "pred_t")])),
+                "predictor_fallbacks": int(np.sum(log[prediction_key(name, "pred_fallback")])),
+                "prediction_coverage_1sigma": scores["prediction_coverage_1sigma"],
+                "prediction_coverage_2sigma": scores["prediction_coverage_2sigma"],
+                "prediction_coverage_band_2sigma": scores["prediction_coverage_band_2sigma"]}
+
     def _result(self, log, wall_time: float) -> dict:
-        config, world, overtakes = self.config, self.world, self.overtakes
+        config, world = self.config, self.world
         episodes = [e.to_dict() for e in world.episodes]
         solve_times = {name: log["%s_solve_time" % name][np.isfinite(log["%s_solve_time" % name])]
                        for name in self.cars}
         loops = {name: loop.summary() for name, loop in self.loops.items()}
+        overtake_times = sorted(t for opponent in self.opponents.values() for t in opponent.overtakes.overtakes)
+        period = 1.0 / config.control_rate
+        missed = {"%s_mpcc" % name: overruns(solve_times[name], period) for name in self.cars}
+        missed["prediction"] = overruns(log["pred_time"], 1.0 / config.prediction_rate)
+        for name in self.opponent_names[1:]:
+            missed["%s_prediction" % name] = overruns(log[prediction_key(name, "pred_time")],
+                                                      1.0 / config.prediction_rate)
         return {
             "schema_version": SCHEMA_VERSION,
             "package_version": VERSION,
@@ -356,8 +463,8 @@ class RaceSession:
             "end_reason": self.end_reason,
             "laps_completed": world.laps(EV),
             "ov_laps_completed": world.laps(OV),
-            "overtakes": len(overtakes.overtakes),
-            "overtake_times": list(overtakes.overtakes),
+            "overtakes": len(overtake_times),
+            "overtake_times": overtake_times,
             "collisions_minor": sum(1 for e in episodes if e["severity"] == "minor"),
             "collisions_major": sum(1 for e in episodes if e["severity"] == "major"),
             "collisions": episodes,
@@ -372,18 +479,40 @@ class RaceSession:
             "prediction_time_ms": summary_ms(log["pred_time"]),
             # computations that took longer than their period on this machine (simulated time
             # stands still while they run, so here they cost nothing; on a car they would)
-            "missed_periods": {"ev_mpcc": overruns(solve_times[EV], 1.0 / config.control_rate),
-                               "ov_mpcc": overruns(solve_times[OV], 1.0 / config.control_rate),
-                               "prediction": overruns(log["pred_time"], 1.0 / config.prediction_rate)},
+            "missed_periods": missed,
             "predictions": int(len(log["pred_t"])),
             "predictions_lost": self.predictions_lost,
             "predictor_fallbacks": int(np.sum(log["pred_fallback"])),
-            "predictor_fallback_reasons": dict(self.recorder.fallback_reasons),
+            "predictor_fallback_reasons": dict(self.recorder.fallback_reasons[OV]),
             "duration_s": float(world.time),
             "wall_time_s": float(wall_time),
             "start": {name: {"progress": float(self.start_progress[name]),
-                             "state": [float(v) for v in self.start_states[name]]} for name in (EV, OV)},
+                             "state": [float(v) for v in self.start_states[name]]} for name in self.cars},
+            "ev_final_position": 1 + sum(int(world.progress(name) > world.progress(EV))
+                                         for name in self.opponent_names),
         }
+
+
+def prediction_key(name: str, key: str) -> str:
+    """The log key of the EV's predictions of OV `name`: `key` (e.g. `pred_t`) for the first OV,
+    `<name>_<key>` (`ov2_pred_t`) for the others."""
+    return key if name == OV else "%s_%s" % (name, key)
+
+
+PREDICTION_KEYS = ("pred_t", "pred_fallback", "pred_time", "pred_frenet_mean", "pred_frenet_cov", "pred_xy_mean",
+                   "pred_xy_cov", "pred_psi", "pred_covariance_scale", "pred_one_sigma_scale", "pred_ood_score",
+                   "pred_ood_flag")
+
+
+def opponent_log(log: Dict[str, np.ndarray], name: str) -> Dict[str, np.ndarray]:
+    """The race log as if OV `name` were the only OV (its states and the EV's predictions of it under
+    the first OV's keys), for the scores made for one OV (`session.scores`)."""
+    if name == OV:
+        return log
+    view = {key: values for key, values in log.items() if key not in PREDICTION_KEYS}
+    view.update(ov_state=log["%s_state" % name], ov_frenet=log["%s_frenet" % name])
+    view.update((key, log[prediction_key(name, key)]) for key in PREDICTION_KEYS if prediction_key(name, key) in log)
+    return view
 
 
 def _state_or_nan(state) -> np.ndarray:
@@ -399,36 +528,43 @@ def _frenet_or_nan(state) -> np.ndarray:
 class _Recorder:
     """Accumulates the per-tick and per-prediction rows of the race log.
 
-    With `seen` (every profile but ideal) it also keeps what the cars' software was given:
-    each car's own estimate (`ev_est_*`, `ov_est_*`) and the other car's state as received
-    (`ov_recv_*`: the EV's view of the OV, the predictor's input; `ev_recv_*`: the OV's view),
-    NaN while there is none; the predictor's history is built from these (`view_*_frenet`).
-    Without it the views are the true states and the log is what it was before profiles.
+    Per car (prefix `ev`, `ov`, `ov2`, ...) its true state, Frenet pose, progress, lap, command, solve
+    and mode; per OV the EV's predictions of it (`prediction_key`) and, per tick, the index of the
+    newest one. With `seen` (every profile but ideal) it also keeps what the cars' software was
+    given: each car's own estimate (`<car>_est_*`), each OV's state as the EV received it
+    (`<ov>_recv_*`: the predictor's input) and the EV's state as the first OV received it
+    (`ev_recv_*`), NaN while there is none; the predictor's histories are built from these
+    (`view_frenet`). Without it the views are the true states and the log is what it was before
+    profiles. With several OVs, `<ov>_in_range` says per tick whether the EV predicted each.
     """
 
-    def __init__(self, seen: bool = False):
+    def __init__(self, opponents: Sequence[str], seen: bool = False):
+        self.opponents = list(opponents)
         self.t: List[float] = []
-        self.ev_frenet: List[np.ndarray] = []
-        self.ov_frenet: List[np.ndarray] = []
+        self.frenet: Dict[str, List[np.ndarray]] = {name: [] for name in [EV] + self.opponents}
         self.seen = seen
-        self.view_ev_frenet = [] if seen else self.ev_frenet
-        self.view_ov_frenet = [] if seen else self.ov_frenet
+        self.view_frenet = {name: [] for name in self.frenet} if seen else self.frenet
         self.rows: Dict[str, list] = {}
         self.predictions: Dict[str, list] = {}
-        self.fallback_reasons: Dict[str, int] = {}
+        self.fallback_reasons: Dict[str, Dict[str, int]] = {name: {} for name in self.opponents}
         self.reacting: List[bool] = []  # per tick: the EV reacted to the OOD flag
 
-    def add_seen(self, now: float, ev_own, ov_own, ov_recv, ev_recv) -> None:
+    def add_seen(self, now: float, own: Dict[str, Optional[CarState]], recv: Dict[str, Optional[CarState]],
+                 ev_recv: Optional[CarState]) -> None:
+        """`own`: each car's own estimate; `recv`: each OV as the EV received it; `ev_recv`: the EV as
+        the first OV received it."""
         if not self.seen:
             return
-        self.view_ev_frenet.append(_frenet_or_nan(ev_own))
-        self.view_ov_frenet.append(_frenet_or_nan(ov_recv))
-        self._append(self.rows, ev_est_state=_state_or_nan(ev_own), ov_est_state=_state_or_nan(ov_own),
-                     ev_est_frenet=self.view_ev_frenet[-1], ov_est_frenet=_frenet_or_nan(ov_own),
-                     ov_recv_state=_state_or_nan(ov_recv), ov_recv_frenet=self.view_ov_frenet[-1],
-                     ov_recv_stamp=math.nan if ov_recv is None else ov_recv.stamp,
-                     ev_recv_state=_state_or_nan(ev_recv),
-                     ev_recv_stamp=math.nan if ev_recv is None else ev_recv.stamp)
+        self.view_frenet[EV].append(_frenet_or_nan(own[EV]))
+        self._append(self.rows, ev_est_state=_state_or_nan(own[EV]), ev_est_frenet=self.view_frenet[EV][-1],
+                     ev_recv_state=_state_or_nan(ev_recv), ev_recv_stamp=math.nan if ev_recv is None else ev_recv.stamp)
+        for name in self.opponents:
+            self.view_frenet[name].append(_frenet_or_nan(recv[name]))
+            self._append(self.rows, **{"%s_est_state" % name: _state_or_nan(own[name]),
+                                       "%s_est_frenet" % name: _frenet_or_nan(own[name]),
+                                       "%s_recv_state" % name: _state_or_nan(recv[name]),
+                                       "%s_recv_frenet" % name: self.view_frenet[name][-1],
+                                       "%s_recv_stamp" % name: math.nan if recv[name] is None else recv[name].stamp})
 
     def _append(self, table: Dict[str, list], **values) -> None:
         for key, value in values.items():
@@ -436,27 +572,38 @@ class _Recorder:
 
     def add_state(self, world: World, now: float) -> None:
         self.t.append(now)
-        self.ev_frenet.append(world.frenet(EV))
-        self.ov_frenet.append(world.frenet(OV))
-        self._append(self.rows, ev_state=world.state(EV), ov_state=world.state(OV),
-                     ev_progress=world.progress(EV), ov_progress=world.progress(OV),
-                     ev_lap=world.laps(EV), ov_lap=world.laps(OV),
-                     prediction_index=len(self.predictions.get("pred_t", [])) - 1)
+        for name, rows in self.frenet.items():
+            rows.append(world.frenet(name))
+            self._append(self.rows, **{"%s_state" % name: world.state(name), "%s_progress" % name: world.progress(name),
+                                       "%s_lap" % name: world.laps(name)})
+        for name in self.opponents:
+            self._append(self.rows, **{prediction_key(name, "prediction_index"):
+                                       len(self.predictions.get(prediction_key(name, "pred_t"), [])) - 1})
 
-    def add_prediction(self, stamp: float, prediction: TrajectoryDistribution, fallback_reason: Optional[str]) -> None:
-        """One prediction; `pred_t` is its stamp (the time of the OV state it starts from)."""
-        self.rows["prediction_index"][-1] = len(self.predictions.get("pred_t", []))
+    def add_ranges(self, opponents) -> None:
+        """Per OV (`session.race._Opponent`): whether the EV predicts it this tick."""
+        for name, opponent in opponents.items():
+            self._append(self.rows, **{"%s_in_range" % name: opponent.in_range})
+
+    def add_prediction(self, name: str, stamp: float, prediction: TrajectoryDistribution,
+                       fallback_reason: Optional[str]) -> None:
+        """One prediction of OV `name`; `pred_t` is its stamp (the time of the OV state it starts from)."""
+        key = functools.partial(prediction_key, name)
+        self.rows[key("prediction_index")][-1] = len(self.predictions.get(key("pred_t"), []))
         if fallback_reason is not None:
-            self.fallback_reasons[fallback_reason] = self.fallback_reasons.get(fallback_reason, 0) + 1
+            reasons = self.fallback_reasons[name]
+            reasons[fallback_reason] = reasons.get(fallback_reason, 0) + 1
         scale = (np.ones(prediction.horizon) if prediction.covariance_scale is None
                  else np.asarray(prediction.covariance_scale, dtype=float))
-        self._append(self.predictions, pred_t=stamp, pred_fallback=fallback_reason is not None,
-                     pred_time=prediction.computation_time,
-                     pred_frenet_mean=prediction.frenet_mean, pred_frenet_cov=prediction.frenet_cov,
-                     pred_xy_mean=prediction.xy_mean, pred_xy_cov=prediction.xy_cov, pred_psi=prediction.psi,
-                     pred_covariance_scale=scale, pred_one_sigma_scale=prediction.one_sigma_scales(),
-                     pred_ood_score=NOT_SCORED if prediction.ood_score is None else float(prediction.ood_score),
-                     pred_ood_flag=bool(prediction.ood_flag))
+        self._append(self.predictions, **{
+            key("pred_t"): stamp, key("pred_fallback"): fallback_reason is not None,
+            key("pred_time"): prediction.computation_time,
+            key("pred_frenet_mean"): prediction.frenet_mean, key("pred_frenet_cov"): prediction.frenet_cov,
+            key("pred_xy_mean"): prediction.xy_mean, key("pred_xy_cov"): prediction.xy_cov,
+            key("pred_psi"): prediction.psi, key("pred_covariance_scale"): scale,
+            key("pred_one_sigma_scale"): prediction.one_sigma_scales(),
+            key("pred_ood_score"): NOT_SCORED if prediction.ood_score is None else float(prediction.ood_score),
+            key("pred_ood_flag"): bool(prediction.ood_flag)})
 
     def add_decision(self, world: World, steps: Dict[str, LoopStep], horizons: Dict[str, int]) -> None:
         """Each car's period: the command at the wheels, the solve (time and plan NaN, ok False
@@ -473,26 +620,34 @@ class _Recorder:
                                        "%s_mode" % name: step.mode,
                                        "%s_plan_states" % name: states, "%s_plan_frenet" % name: frenet})
 
-    def arrays(self, world: World, overtakes: OvertakeDetector) -> Dict[str, np.ndarray]:
-        log = {"t": np.array(self.t, dtype=float), "ev_frenet": np.array(self.ev_frenet).reshape(-1, 4),
-               "ov_frenet": np.array(self.ov_frenet).reshape(-1, 4),
-               "ev_ood_reaction": np.array(self.reacting, dtype=bool)}
+    def arrays(self, world: World, overtakes: Dict[str, OvertakeDetector]) -> Dict[str, np.ndarray]:
+        """The log; `overtakes`: the EV's overtake detector of each OV."""
+        log = {"t": np.array(self.t, dtype=float), "ev_ood_reaction": np.array(self.reacting, dtype=bool)}
+        log.update(("%s_frenet" % name, np.array(rows).reshape(-1, 4)) for name, rows in self.frenet.items())
         for key, values in list(self.rows.items()) + list(self.predictions.items()):
             log[key] = np.array(values)
-        for key in ("ev_solve_time", "ov_solve_time", "pred_t", "pred_time", "pred_ood_score"):
-            log.setdefault(key, np.zeros(0))
-        for key, shape in (("pred_xy_mean", (0, 0, 2)), ("pred_xy_cov", (0, 0, 2, 2)),
-                           ("pred_covariance_scale", (0, 0)), ("pred_one_sigma_scale", (0, 0))):
-            log.setdefault(key, np.zeros(shape))
-        for key in ("ev_solve_ok", "ov_solve_ok", "pred_fallback", "pred_ood_flag"):
-            log.setdefault(key, np.zeros(0, dtype=bool))
+        for name in [EV] + self.opponents:
+            log.setdefault("%s_solve_time" % name, np.zeros(0))
+            log.setdefault("%s_solve_ok" % name, np.zeros(0, dtype=bool))
+        for name in self.opponents:
+            key = functools.partial(prediction_key, name)
+            for what in ("pred_t", "pred_time", "pred_ood_score"):
+                log.setdefault(key(what), np.zeros(0))
+            for what, shape in (("pred_xy_mean", (0, 0, 2)), ("pred_xy_cov", (0, 0, 2, 2)),
+                                ("pred_covariance_scale", (0, 0)), ("pred_one_sigma_scale", (0, 0))):
+                log.setdefault(key(what), np.zeros(shape))
+            for what in ("pred_fallback", "pred_ood_flag"):
+                log.setdefault(key(what), np.zeros(0, dtype=bool))
         times = log["t"]
         episodes = world.episodes
         log["collision_t"] = np.array([e.start_time for e in episodes], dtype=float)
         log["collision_xy"] = np.array([e.point for e in episodes], dtype=float).reshape(-1, 2)
         log["collision_major"] = np.array([e.major for e in episodes], dtype=bool)
-        indices = np.clip(np.searchsorted(times, overtakes.overtakes), 0, max(len(times) - 1, 0))
-        log["overtake_t"] = np.array(overtakes.overtakes, dtype=float)
-        log["overtake_xy"] = (log["ev_state"][indices, :2] if len(overtakes.overtakes)
-                              else np.zeros((0, 2)))
+        passed = sorted((t, name) for name, detector in overtakes.items() for t in detector.overtakes)
+        overtake_times = [t for t, _ in passed]
+        indices = np.clip(np.searchsorted(times, overtake_times), 0, max(len(times) - 1, 0))
+        log["overtake_t"] = np.array(overtake_times, dtype=float)
+        log["overtake_xy"] = (log["ev_state"][indices, :2] if len(overtake_times) else np.zeros((0, 2)))
+        if len(overtakes) > 1:
+            log["overtake_car"] = np.array([name for _, name in passed], dtype=str)
         return log

@@ -17,6 +17,19 @@ Which race wrote which keys: the headless race (`session.race`) all but `rates_h
 `start`, `wall_time_s` or `predictions_lost`; the realism keys (`profile` ... `driver`) are those
 of a race that was not ideal; `package_version`, the release that raced, both races since 0.3.0
 (an older result.json has none).
+
+The opponents (headless races since the multi-opponent race, issue 28; optional keys, so the schema
+stays 2 and every earlier result reads as it did): `opponents`, one `OpponentResult` per OV in grid
+order (`car` (`ov`, `ov2`, ...), `policy`, the EV's `collisions_major` and `collisions_minor` with
+it and how often it was `overtaken` by the EV, its `laps_completed`, `left_track` and drawn
+`driver`, the EV's `predictions` of it, their `predictor_fallbacks` and step-N
+`prediction_coverage_1sigma`, `_2sigma` and `prediction_coverage_band_2sigma`), and
+`ev_final_position` (1: the EV leads at the end; by unwrapped progress). The totals stay as they
+were: `overtakes` and `collisions_*` count every OV's (the collisions between OVs too: a
+`collisions` episode names its two cars); `policy`, the `ov_*` keys, the `prediction_*` scores,
+`predictions`, `predictor_fallbacks`, `driver` and `policy_switches` are the first OV's (those of
+the head-to-head race), `predictions_lost` every OV's; `supervisor`, `solver`, `start` and
+`missed_periods` have an entry per car.
 """
 import json
 from dataclasses import MISSING, asdict, dataclass, field, fields
@@ -29,6 +42,39 @@ from .control_loop import MODES
 SCHEMA_VERSION = 2
 
 Timing = Dict[str, Optional[float]]  # timing.summary_ms: mean, p50, p99, max in ms (None without any)
+
+
+@dataclass
+class OpponentResult:
+    """One OV of a race (result.json `opponents`); every key required."""
+
+    car: str                          # ov, ov2, ov3, ... (vehicle_state.opponent_names)
+    policy: str
+    collisions_major: int             # the EV's collisions with this car
+    collisions_minor: int
+    overtaken: int                    # the EV's completed overtakes of this car
+    laps_completed: int               # this car's
+    left_track: bool
+    driver: Optional[Dict[str, float]]   # its drawn driver (None without the profile's driver part)
+    predictions: int                  # the EV's predictions of it (none while out of its radius)
+    predictor_fallbacks: int
+    prediction_coverage_1sigma: Optional[float]   # step N, as the race's (session.scores.prediction_scores)
+    prediction_coverage_2sigma: Optional[float]
+    prediction_coverage_band_2sigma: Optional[float]
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str) -> "OpponentResult":
+        """An `opponents` entry; an unknown or missing key is a ValueError naming `source`."""
+        if not isinstance(data, dict):
+            raise ValueError("%s: an opponents entry is a mapping, not %s" % (source, type(data).__name__))
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(str(key) for key in set(data) - set(names))
+        missing = [name for name in names if name not in data]
+        if unknown or missing:
+            raise ValueError("%s: opponents entry %s" % (source, "; ".join(
+                text for text in ("unknown key(s) %s" % ", ".join(unknown) if unknown else "",
+                                  "key(s) missing: %s" % ", ".join(missing) if missing else "") if text)))
+        return cls(**data)
 
 
 @dataclass
@@ -84,6 +130,9 @@ class RaceResult:
     driver: Optional[dict] = None
     # the release that raced (kmdkl_racing.release.VERSION; both races write it, results made before 0.3.0 lack it)
     package_version: Optional[str] = None
+    # every OV (OpponentResult) and the EV's place at the end (the headless race since issue 28)
+    opponents: Optional[List[OpponentResult]] = None   # one per OV, in grid order (OpponentResult)
+    ev_final_position: Optional[int] = None            # 1: the EV leads at the end (unwrapped progress)
     # the ROS race (race_monitor)
     runner: Optional[str] = None                            # "roslaunch"
     rates_hz: Optional[Dict[str, Optional[float]]] = None
@@ -108,7 +157,13 @@ class RaceResult:
         missing = sorted(name for name in REQUIRED if name not in data)
         if missing:
             raise ValueError("%s: result key(s) missing: %s" % (source, ", ".join(missing)))
-        return cls(**dict(data, schema_version=version))
+        values = dict(data, schema_version=version)
+        if values.get("opponents") is not None:
+            if not isinstance(values["opponents"], list):
+                raise ValueError("%s: opponents must be a list, not %s" % (source, type(values["opponents"]).__name__))
+            values["opponents"] = [entry if isinstance(entry, OpponentResult)
+                                   else OpponentResult.from_dict(entry, source) for entry in values["opponents"]]
+        return cls(**values)
 
     @classmethod
     def from_record(cls, record: dict) -> "RaceResult":
@@ -140,7 +195,8 @@ class RaceResult:
     def loop_lines(self) -> List[str]:
         """Per car, its control loop's periods in each mode and its solves by outcome (none for schema 1)."""
         lines = []
-        for car, label in (("ev", "EV"), ("ov", "OV")):
+        cars = [("ev", "EV"), ("ov", "OV")] + [(car, car.upper()) for car in self.supervisor if car not in ("ev", "ov")]
+        for car, label in cars:
             modes, solver = self.supervisor.get(car), self.solver.get(car)
             if not modes or not solver:
                 continue
@@ -154,9 +210,11 @@ class RaceResult:
         """One line: who raced whom, laps, overtakes, collisions, the EV's solve times and solver
         outcomes, and the step-12 coverage where predictions were scored."""
         solve = self.solve_time_ms
-        line = ("%s vs %s OV (seed %d): %d/%d laps in %.1f s (%s), %d overtake(s), %d minor / %d major "
+        several = bool(self.opponents) and len(self.opponents) > 1
+        rivals = "%s OVs" % ", ".join(entry.policy for entry in self.opponents) if several else "%s OV" % self.policy
+        line = ("%s vs %s (seed %d): %d/%d laps in %.1f s (%s), %d overtake(s), %d minor / %d major "
                 "collision(s), EV left track: %s, EV solve p50/p99/max %.1f/%.1f/%.1f ms"
-                % (self.predictor, self.policy, self.seed, self.laps_completed, self.laps, self.duration_s,
+                % (self.predictor, rivals, self.seed, self.laps_completed, self.laps, self.duration_s,
                    self.end_reason, self.overtakes, self.collisions_minor, self.collisions_major, self.ev_left_track,
                    solve["p50"] or 0.0, solve["p99"] or 0.0, solve["max"] or 0.0))
         solver = self.solver.get("ev")
@@ -170,6 +228,12 @@ class RaceResult:
             if self.prediction_coverage_band_2sigma is not None:
                 line += ", in the band %.2f/%.2f" % (self.prediction_coverage_band_1sigma,
                                                      self.prediction_coverage_band_2sigma)
+        if several:
+            line += "; EV finished in position %d of %d; per OV: %s" % (
+                self.ev_final_position, len(self.opponents) + 1, ", ".join(
+                    "%s (%s) %d overtaken, %d/%d minor/major, %d predictions" % (
+                        entry.car, entry.policy, entry.overtaken, entry.collisions_minor, entry.collisions_major,
+                        entry.predictions) for entry in self.opponents))
         for switch in self.policy_switches:
             delay = switch["ood_flag_after_s"]
             line += "; OV switched to %s at %.1f s (OOD flag %s)" % (

@@ -8,6 +8,10 @@ estimator_node does), and with `exchange` the other car's state arrives through
 message, drops), checked by `estimation.exchange.ExchangeMonitor` like state_exchange; with
 `actuation` a command reaches the wheels through `sim.actuation.Actuator`. `realism_summary`
 writes what was drawn and how wrong each consumer's states were.
+
+With more than two cars every car receives every other car's state, each pair over a channel of
+its own (`channels[(receiver, sender)]`), all links drawing from the one link stream in the
+order the states are sent, so that a two-car race draws what it always drew.
 """
 import dataclasses
 import math
@@ -121,13 +125,23 @@ class RaceSenses:
             self.observers = {name: CarObserver(name, track, estimator_config) for name in self.names}
         if profile.uses("exchange"):
             rng = stream_rng(seed, LINK_STREAM)
-            # channels[receiver]: the other car's states on their way to `receiver`
-            self.channels = {name: StateChannel(profile.exchange, exchange_config, rng) for name in self.names}
+            # channels[(receiver, sender)]: the sender's states on their way to `receiver`
+            self.channels = {(name, sender): StateChannel(profile.exchange, exchange_config, rng)
+                             for name in self.names for sender in self._others(name)}
         if profile.uses("actuation"):
             self.actuators = {name: Actuator(profile.actuation, world.command(name)) for name in self.names}
 
-    def _other(self, name: str) -> str:
-        return next(other for other in self.names if other != name)
+    def _others(self, name: str) -> List[str]:
+        return [other for other in self.names if other != name]
+
+    def _sender(self, name: str, sender: Optional[str]) -> str:
+        """`sender`, or the only other car when None."""
+        if sender is not None:
+            return sender
+        others = self._others(name)
+        if len(others) != 1:
+            raise ValueError("car %s receives from %d cars: name the sender" % (name, len(others)))
+        return others[0]
 
     # ------------------------------------------------------------------ what a car sees
     def own_state(self, name: str, now: float) -> Optional[CarState]:
@@ -138,13 +152,19 @@ class RaceSenses:
             self._estimates[name] = {now: self.observers[name].estimate(now)}
         return self._estimates[name][now]
 
-    def other_state(self, name: str, now: float, delay: float = 0.0) -> Optional[CarState]:
-        """The other car's state as `name` has it at `now`: the truth, its estimate, or the newest
-        accepted over the exchange by `now - delay` (a driver's reaction delay; None until one is)."""
-        other = self._other(name)
+    def other_state(self, name: str, now: float, delay: float = 0.0, sender: Optional[str] = None
+                    ) -> Optional[CarState]:
+        """The state of the car `sender` (None: the only other car) as `name` has it at `now`: the
+        truth, its estimate, or the newest accepted over the exchange by `now - delay` (a driver's
+        reaction delay; None until one is)."""
+        sender = self._sender(name, sender)
         if self.channels is not None:
-            return self.channels[name].receive(now, delay)
-        return self.own_state(other, now)
+            return self.channels[(name, sender)].receive(now, delay)
+        return self.own_state(sender, now)
+
+    def channel(self, receiver: str, sender: str) -> StateChannel:
+        """The exchange channel that carries `sender`'s states to `receiver`."""
+        return self.channels[(receiver, sender)]
 
     def _truth(self, name: str, now: float) -> CarState:
         s, e_lat, e_psi, _ = self.world.frenet(name)
@@ -178,12 +198,19 @@ class RaceSenses:
             self.observers[name].add(reading)
         if self.channels is not None:
             for name in self.names:
-                channel = self.channels[self._other(name)]
-                if channel.due(world.time):
-                    state = self.own_state(name, world.time)
-                    if state is not None:
-                        self.truth_at_send[name][state.stamp] = world.state(name)
-                        channel.send(world.time, state)
+                for receiver in self._others(name):
+                    channel = self.channels[(receiver, name)]
+                    if channel.due(world.time):
+                        state = self.own_state(name, world.time)
+                        if state is not None:
+                            self.truth_at_send[name][state.stamp] = world.state(name)
+                            channel.send(world.time, state)
+
+
+def exchange_key(receiver: str, sender: str, cars: int) -> str:
+    """result.json `exchange`'s key of a channel: `to_<receiver>` between two cars, else
+    `<sender>_to_<receiver>`."""
+    return "to_%s" % receiver if cars == 2 else "%s_to_%s" % (sender, receiver)
 
 
 def _position_rmse(estimated: np.ndarray, truth: np.ndarray) -> Optional[float]:
@@ -220,7 +247,8 @@ def realism_summary(config, drawn, log, senses: RaceSenses) -> dict:
             summary["estimation_error"]["predictor_input_estimate_pos_rmse_m"] = _position_rmse(
                 log["ov_recv_state"][received], truth)
     if senses.channels is not None:
-        summary["exchange"] = {"to_%s" % receiver: channel.summary() for receiver, channel in senses.channels.items()}
+        summary["exchange"] = {exchange_key(receiver, sender, len(senses.names)): channel.summary()
+                               for (receiver, sender), channel in senses.channels.items()}
     if profile.uses("actuation"):
         summary["actuation"] = dataclasses.asdict(profile.actuation)
     return summary
