@@ -106,8 +106,9 @@ class StepAdapter:
                 return False
         elapsed = self.dt if self.last_stamp is None else stamp - self.last_stamp
         self.last_stamp = float(stamp)
-        if not (torch.isfinite(observed).all() and torch.isfinite(mean).all() and torch.isfinite(latent).all()
-                and (variance > 0).all()):
+        # on Python floats: four torch reductions of a few numbers cost more than the rest of the update
+        if not (all(map(math.isfinite, observed.tolist() + mean.tolist() + latent.reshape(-1).tolist()))
+                and all(value > 0.0 for value in variance.tolist())):
             return False
         adjusted_mean, adjusted_variance = self.adjust(latent.reshape(1, -1), mean.reshape(1, -1),
                                                        variance.reshape(1, -1), context)

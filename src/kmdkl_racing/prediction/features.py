@@ -45,19 +45,25 @@ class FeatureSpec:
         return spec
 
 
+_LOOKAHEAD_POINTS = np.arange(3.0)
+
+
 def interaction_features(track: Track, ov_frenet, ev_frenet, lookahead: float = 1.0) -> np.ndarray:
-    """z for Frenet states of the OV and EV, arrays (..., 4) -> (..., 10).
+    """z for Frenet states of the OV and EV, arrays (..., 4) that broadcast -> (..., 10).
 
     The curvature is looked up at the OV's absolute progress (wrapped), never at a delta.
     """
     ov = np.asarray(ov_frenet, dtype=float)
     ev = np.asarray(ev_frenet, dtype=float)
     s_ov = ov[..., 0]
-    # the three look-ahead points in one lookup: Algorithm 1 calls this at every step
-    curvatures = track.curvature(s_ov[..., None] + lookahead * np.arange(3.0))
-    motion = np.stack([track.gap(s_ov, ev[..., 0]), ov[..., 1], ov[..., 2], ov[..., 3],
-                       ev[..., 1], ev[..., 2], ev[..., 3]], axis=-1)
-    return np.concatenate([motion, curvatures], axis=-1)
+    # filled column by column: Algorithm 1 calls this at every step, where stacking was a third of its cost
+    z = np.empty(np.broadcast_shapes(ov.shape[:-1], ev.shape[:-1]) + (NUM_FEATURES,))
+    z[..., 0] = track.gap(s_ov, ev[..., 0])
+    z[..., 1:4] = ov[..., 1:4]
+    z[..., 4:7] = ev[..., 1:4]
+    # the three look-ahead points in one lookup
+    z[..., 7:] = track.curvature(s_ov[..., None] + lookahead * _LOOKAHEAD_POINTS)
+    return z
 
 
 def one_step_targets(track: Track, ov_now, ov_next) -> np.ndarray:

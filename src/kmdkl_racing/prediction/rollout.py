@@ -44,13 +44,17 @@ def constant_speed_plan(track: Track, ev_now, horizon: int, dt: float) -> np.nda
 
 
 class _FastEngine:
-    """Q rollouts at once on the precomputed predictive; hidden steps kept in a preallocated buffer."""
+    """Q rollouts at once on the precomputed predictive; hidden steps kept in a preallocated buffer.
+
+    `first` keeps the first step's (latent, mean, variance) of the last rollout: the predictive at
+    the window ending now, which the adapter learns from one prediction later."""
 
     def __init__(self, fast: FastPredictive, count: int, horizon: int):
         self.fast = fast
         self.span = fast.receptive_field
         self.buffer = torch.zeros(count, self.span + horizon, fast.hidden_size, dtype=DTYPE)
         self.step = 0
+        self.first = None
 
     def start(self, z_history: np.ndarray) -> None:
         recent = torch.from_numpy(np.ascontiguousarray(z_history[-self.span:], dtype=float))
@@ -66,6 +70,8 @@ class _FastEngine:
         mean, variance = self.fast.predict(latent)
         if with_noise:
             variance = variance + self.fast.noise
+        if self.step == 0:
+            self.first = (latent, mean, variance)
         return latent, mean, variance
 
     def push(self, z: np.ndarray) -> None:
@@ -110,6 +116,7 @@ class SampledRolloutPredictor(LearnedPredictor):
         self._engine = _FastEngine(FastPredictive(self.model, normalization), self.samples, self.horizon)
         self.adapter = adapter
         self._warned_no_plan = False
+        self._last_window = None  # (OV rows, EV rows, engine.first) of the last fast rollout
 
     @property
     def history_length(self) -> int:
@@ -142,42 +149,54 @@ class SampledRolloutPredictor(LearnedPredictor):
         "per_sample" runs each sample on its own through GPyTorch (the naive loop the
         benchmark compares against). All three give the same trajectories.
         """
-        ov_now, z_history, plan = self._inputs(history)
+        ov, ev, z_history, plan = self._inputs(history)
         count = standard_normal.shape[1]
         if path == "per_sample":
             return np.concatenate([
-                self._rollout(_GPyTorchEngine(self.model, self.normalization, 1), ov_now, z_history, plan,
+                self._rollout(_GPyTorchEngine(self.model, self.normalization, 1), ov[-1], z_history, plan,
                               standard_normal[:, index:index + 1]) for index in range(count)])
         if path == "gpytorch":
-            return self._rollout(_GPyTorchEngine(self.model, self.normalization, count), ov_now, z_history, plan,
+            return self._rollout(_GPyTorchEngine(self.model, self.normalization, count), ov[-1], z_history, plan,
                                  standard_normal)
         if path != "fast":
             raise ValueError("path must be 'fast', 'gpytorch' or 'per_sample', got %r" % path)
         if count != self.samples:
             raise ValueError("draws for %d samples given; this predictor rolls out %d" % (count, self.samples))
         with torch.inference_mode():
-            return self._rollout(self._engine, ov_now, z_history, plan, standard_normal)
+            trajectories = self._rollout(self._engine, ov[-1], z_history, plan, standard_normal)
+        if self.adapter is not None:
+            span = self._engine.span
+            self._last_window = (ov[-span:].copy(), ev[-span:].copy(), self._engine.first)
+        return trajectories
 
     def _learn_last_step(self, history: InteractionHistory) -> bool:
         """Feed the adapter the OV's last step of `history`: the window that ended one step ago,
-        the model's predictive there and the normalised delta the OV then made."""
+        the model's predictive there and the normalised delta the OV then made. When the last
+        prediction's window is that window (the history moved on by one step), its first step's
+        predictive is the one wanted and is not computed again."""
         span = self._engine.span
         ov = np.asarray(history.ov_frenet, dtype=float)
         ev = np.asarray(history.ev_frenet, dtype=float)
         if len(ov) < span + 1 or len(ev) < span + 1:
             return False
-        fast = self._engine.fast
-        z = interaction_features(self.track, ov[-span - 1:-1], ev[-span - 1:-1], self.spec.lookahead)
-        latent = fast.latent(fast.hidden(torch.from_numpy(np.ascontiguousarray(z))).unsqueeze(0))
-        mean, variance = fast.predict(latent)
-        if self.sample_noise:
-            variance = variance + fast.noise
+        window_ov, window_ev = ov[-span - 1:-1], ev[-span - 1:-1]
+        last = self._last_window
+        if last is not None and np.array_equal(last[0], window_ov) and np.array_equal(last[1], window_ev):
+            latent, mean, variance = last[2]
+        else:
+            fast = self._engine.fast
+            z = interaction_features(self.track, window_ov, window_ev, self.spec.lookahead)
+            latent = fast.latent(fast.hidden(torch.from_numpy(np.ascontiguousarray(z))).unsqueeze(0))
+            mean, variance = fast.predict(latent)
+            if self.sample_noise:
+                variance = variance + fast.noise
         delta = one_step_targets(self.track, ov[-2], ov[-1])
         observed = torch.from_numpy((delta - self.normalization.y_mean) / self.normalization.y_std)
         context = self.adapter.context(float(self.track.gap(ov[-2, 0], ev[-2, 0])))
         return self.adapter.learn(history.stamp, latent[0], mean[0], variance[0], observed, context)
 
     def _inputs(self, history: InteractionHistory):
+        """The recent OV and EV states (M, 4), their z (M, 10) and the EV's plan (N, 4)."""
         ov, ev, z_history = self._recent(history)
         if history.ev_plan is None:
             if not self._warned_no_plan:
@@ -188,7 +207,7 @@ class SampledRolloutPredictor(LearnedPredictor):
             plan = np.asarray(history.ev_plan, dtype=float)
             if plan.ndim != 2 or plan.shape[1] != 4 or plan.shape[0] < self.horizon - 1:
                 raise ValueError("ev_plan must be (N, 4) with N >= %d, got %s" % (self.horizon - 1, plan.shape))
-        return ov[-1], z_history, plan
+        return ov, ev, z_history, plan
 
     def _rollout(self, engine, ov_now, z_history, plan, standard_normal) -> np.ndarray:
         count = standard_normal.shape[1]
@@ -207,6 +226,5 @@ class SampledRolloutPredictor(LearnedPredictor):
             state = apply_targets(self.track, state, delta)
             trajectories[:, step] = state
             if step < self.horizon - 1:
-                engine.push(interaction_features(self.track, state, np.broadcast_to(plan[step], state.shape),
-                                                 self.spec.lookahead))
+                engine.push(interaction_features(self.track, state, plan[step], self.spec.lookahead))
         return trajectories
