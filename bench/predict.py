@@ -14,11 +14,16 @@ It also times the prediction for each sample count of --samples (Algorithm 1's Q
 50, 100), and what the online recalibrator (`prediction.calibration`) adds to a prediction:
 scaling its covariances and keeping it, plus scoring the matured steps of the two OV states
 that arrive per prediction at 20 Hz (target, issue 17: <= 0.5 ms), without and with its local
-inflation; and the prediction with the in-race adaptation on (`adaptation: last_layer`,
-`prediction.adaptation`: one matured step learnt, the rollout corrected), timed alternately with
-the plain prediction on the same histories so that its share is a difference within one run.
+inflation. Last, the prediction with everything on (issue 27's target: p50 <= 10 ms, p99 <= 15 ms
+wall): the in-race adaptation (`--adaptation`, default `scale`; `prediction.adaptation`: one
+matured step learnt per prediction, the rollout's variances scaled) and the recalibration as
+config/predictor.yaml configures it, on consecutive histories of a drive (each one step on, as the
+node's history buffer gives them), the OV's positions observed between predictions (not timed);
+timed alternately call by call with the same predictor without the adaptation, so that the
+adaptation's share is a difference within one run (wall and thread CPU).
 
-    python bench/predict.py [--calls 300] [--naive-calls 3] [--model-dir DIR] [--samples 25,50,100] [--json]
+    python bench/predict.py [--calls 300] [--naive-calls 3] [--model-dir DIR] [--samples 25,50,100]
+                            [--adaptation scale|last_layer] [--json]
 """
 import argparse
 import json
@@ -32,6 +37,7 @@ import torch
 from kmdkl_racing.paths import default_track_path
 from kmdkl_racing.prediction.adaptation import make_adapter
 from kmdkl_racing.prediction.base import InteractionHistory
+from kmdkl_racing.prediction.calibrated import recalibrated
 from kmdkl_racing.prediction.calibration import OnlineRecalibrator
 from kmdkl_racing.prediction.dkl import GPDynamicsModel
 from kmdkl_racing.prediction.features import FeatureSpec
@@ -39,7 +45,7 @@ from kmdkl_racing.prediction.kinds import KINDS
 from kmdkl_racing.prediction.loading import offline_calibration
 from kmdkl_racing.prediction.normalization import Normalization
 from kmdkl_racing.prediction.predictor_config import calibration_settings, predictor_options, training_settings
-from kmdkl_racing.prediction.settings import LearnedOptions
+from kmdkl_racing.prediction.settings import ADAPTATION_MODES, LearnedOptions
 from kmdkl_racing.prediction.registry import create_predictor
 from kmdkl_racing.prediction.rollout import SampledRolloutPredictor, constant_speed_plan
 from kmdkl_racing.prediction.storage import METADATA_FILE, read_metadata
@@ -61,6 +67,26 @@ def histories(track: Track, count: int, steps: int):
         ev = np.column_stack([track.wrap(ov[:, 0] - 1.0), np.full(steps, -offset), np.zeros(steps),
                               np.full(steps, 1.7)])
         result.append(InteractionHistory(float(index), ev, ov, np.zeros(6), constant_speed_plan(track, ev[-1], 12, 0.1)))
+    return result
+
+
+def drive(track: Track, count: int, steps: int):
+    """`count` consecutive histories of `steps` steps, each 0.1 s after the one before, of the OV
+    weaving 1-3 m ahead of the EV round the lap, each with the OV's (x, y) at its stamp and halfway
+    to the next."""
+    t = 0.05 * np.arange(2 * (count + steps))
+    s_ov = track.wrap(1.5 * t)
+    ov = np.column_stack([s_ov, 0.2 * np.sin(0.7 * t), 0.05 * np.cos(0.7 * t), np.full(t.size, 1.5)])
+    ev = np.column_stack([track.wrap(s_ov - 2.0 - np.sin(0.3 * t)), np.full(t.size, -0.1), np.zeros(t.size),
+                          np.full(t.size, 1.7)])
+    x, y, _ = track.to_cartesian(ov[:, 0], ov[:, 1], ov[:, 2])
+    result = []
+    for index in range(count):
+        now = 2 * (index + steps - 1)
+        window = slice(now - 2 * (steps - 1), now + 1, 2)
+        history = InteractionHistory(t[now], ev[window], ov[window], np.zeros(6),
+                                     constant_speed_plan(track, ev[now], 12, 0.1))
+        result.append((history, [(t[now], (x[now], y[now])), (t[now + 1], (x[now + 1], y[now + 1]))]))
     return result
 
 
@@ -98,29 +124,32 @@ def recalibrator_cost(predictor, options, offline, cases, calls: int):
     return timed(step, steps[50:])
 
 
-def adaptation_cost(track, options, trained, cases, calls):
-    """Wall summaries of the prediction with the in-race adaptation on and of the plain one, timed
-    alternately call by call on the same histories (each stamp new, so every call learns a step)."""
-    adapted_options = replace(options, calibration="none", adaptation="last_layer")
-    plain_options = replace(options, calibration="none")
-    if trained:
-        adapted, plain = create_predictor("kmdkl", track, adapted_options), create_predictor("kmdkl", track, plain_options)
-    else:
-        adapted, plain = untrained_predictor(track, adapted_options), untrained_predictor(track, plain_options)
-    history_length = adapted.history_length
-    stepped = [replace(history, stamp=0.1 * index) for index, history in
-               enumerate(cases[index % len(cases)] for index in range(len(calls) + 20))]
-    stepped = [history for history in stepped if len(history.ov_frenet) >= history_length]
-    for history in stepped[:20]:
-        adapted.predict(history)
-        plain.predict(history)
-    walls = {"adapted": [], "plain": []}
-    for history in stepped[20:]:
-        for name, predictor in (("adapted", adapted), ("plain", plain)):
-            start = time.perf_counter()
+def adaptation_cost(track, options, trained, offline, mode: str, calls: int):
+    """{"adapted": (wall, cpu), "plain": (wall, cpu)} summaries of the prediction with adaptation
+    `mode` and the configured recalibration, and of the same predictor without the adaptation,
+    timed alternately call by call (which one goes first alternates too) on a drive's histories:
+    every call learns a step; the OV is observed between the calls (not timed)."""
+    def build(adaptation):
+        built = replace(options, adaptation=adaptation)
+        if trained:
+            return create_predictor("kmdkl", track, built)
+        return recalibrated(untrained_predictor(track, built), calibration_settings(built), offline)
+    predictors = {"adapted": build(mode), "plain": build("none")}
+    steps = max(predictor.history_length for predictor in predictors.values())
+    walls, cpus = {name: [] for name in predictors}, {name: [] for name in predictors}
+    for index, (history, observations) in enumerate(drive(track, calls + 20, steps)):
+        order = list(predictors.items())
+        for name, predictor in order if index % 2 else order[::-1]:
+            wall_start, cpu_start = time.perf_counter(), time.thread_time()
             predictor.predict(history)
-            walls[name].append(time.perf_counter() - start)
-    return summary_ms(walls["adapted"]), summary_ms(walls["plain"])
+            cpu, wall = time.thread_time() - cpu_start, time.perf_counter() - wall_start
+            if index >= 20:  # the first calls warm up
+                walls[name].append(wall)
+                cpus[name].append(cpu)
+            if hasattr(predictor, "observe"):
+                for stamp, xy in observations:
+                    predictor.observe(stamp, xy)
+    return {name: (summary_ms(walls[name]), summary_ms(cpus[name])) for name in predictors}
 
 
 def timed(function, arguments):
@@ -140,6 +169,8 @@ def main(argv=None) -> int:
     parser.add_argument("--naive-calls", type=int, default=3, help="timed per-sample loops (default 3, ~1 s each)")
     parser.add_argument("--model-dir", help="KM-DKL model directory (default: config/predictor.yaml's)")
     parser.add_argument("--samples", default="25,50,100", help="sample counts Q to time (default 25,50,100)")
+    parser.add_argument("--adaptation", default="scale", choices=[mode for mode in ADAPTATION_MODES if mode != "none"],
+                        help="the adaptation of the everything-on prediction (default scale)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
@@ -169,7 +200,8 @@ def main(argv=None) -> int:
             sized.predict(history)
         sized_wall, sized_cpu = timed(sized.predict, calls[:max(args.calls // 3, 20)])
         per_samples[count] = {"p50_ms": sized_wall["p50"], "p99_ms": sized_wall["p99"], "cpu_p50_ms": sized_cpu["p50"]}
-    adapted_wall, plain_wall = adaptation_cost(track, options, trained, cases, calls)
+    adaptation = adaptation_cost(track, options, trained, offline, args.adaptation, args.calls)
+    (adapted_wall, adapted_cpu), (plain_wall, plain_cpu) = adaptation["adapted"], adaptation["plain"]
     recal_wall, recal_cpu = recalibrator_cost(predictor, options, offline, cases, args.calls + 50)
     local_wall, _ = recalibrator_cost(predictor, replace(options, calibration_local_window=LOCAL_WINDOW_S), offline,
                                       cases, args.calls + 50)
@@ -186,9 +218,14 @@ def main(argv=None) -> int:
         "recalibrator_p50_ms": recal_wall["p50"], "recalibrator_p99_ms": recal_wall["p99"],
         "recalibrator_cpu_p50_ms": recal_cpu["p50"],
         "recalibrator_local_p50_ms": local_wall["p50"], "recalibrator_local_p99_ms": local_wall["p99"],
+        "adaptation": args.adaptation, "calibration": options.calibration,
         "adapted_p50_ms": adapted_wall["p50"], "adapted_p99_ms": adapted_wall["p99"],
+        "adapted_cpu_p50_ms": adapted_cpu["p50"], "adapted_cpu_p99_ms": adapted_cpu["p99"],
         "adapted_plain_p50_ms": plain_wall["p50"], "adapted_plain_p99_ms": plain_wall["p99"],
+        "adapted_plain_cpu_p50_ms": plain_cpu["p50"], "adapted_plain_cpu_p99_ms": plain_cpu["p99"],
     }
+    figures["adaptation_share_p50_ms"] = figures["adapted_p50_ms"] - figures["adapted_plain_p50_ms"]
+    figures["adaptation_share_cpu_p50_ms"] = figures["adapted_cpu_p50_ms"] - figures["adapted_plain_cpu_p50_ms"]
     figures["meets_targets"] = all(figures[key] <= limit for key, limit in TARGETS_MS.items())
     figures["adapted_meets_targets"] = (figures["adapted_p50_ms"] <= TARGETS_MS["p50_ms"]
                                         and figures["adapted_p99_ms"] <= TARGETS_MS["p99_ms"])
@@ -213,11 +250,16 @@ def main(argv=None) -> int:
              RECALIBRATOR_TARGET_MS, "met" if figures["recalibrator_meets_target"] else "NOT met"))
     print("    with local inflation (%.1f s window)  wall p50 %6.3f ms  p99 %6.3f ms"
           % (LOCAL_WINDOW_S, figures["recalibrator_local_p50_ms"], figures["recalibrator_local_p99_ms"]))
-    print("  adaptation on wall p50 %6.2f ms  p99 %6.2f ms, the plain prediction alternately p50 %6.2f ms  p99 %6.2f ms:"
-          " its share p50 %+.2f ms; %s"
-          % (figures["adapted_p50_ms"], figures["adapted_p99_ms"], figures["adapted_plain_p50_ms"],
-             figures["adapted_plain_p99_ms"], figures["adapted_p50_ms"] - figures["adapted_plain_p50_ms"],
-             "targets met" if figures["adapted_meets_targets"] else "targets NOT met"))
+    print("  everything on (adaptation %s, calibration %s), a drive's histories, alternately with adaptation none:"
+          % (figures["adaptation"], figures["calibration"]))
+    print("    adaptation on   wall p50 %6.2f ms  p99 %6.2f ms   cpu p50 %6.2f ms  p99 %6.2f ms: %s"
+          % (figures["adapted_p50_ms"], figures["adapted_p99_ms"], figures["adapted_cpu_p50_ms"],
+             figures["adapted_cpu_p99_ms"], "targets met" if figures["adapted_meets_targets"] else "targets NOT met"))
+    print("    adaptation none wall p50 %6.2f ms  p99 %6.2f ms   cpu p50 %6.2f ms  p99 %6.2f ms"
+          % (figures["adapted_plain_p50_ms"], figures["adapted_plain_p99_ms"], figures["adapted_plain_cpu_p50_ms"],
+             figures["adapted_plain_cpu_p99_ms"]))
+    print("    the adaptation's share: wall p50 %+.2f ms, cpu p50 %+.2f ms"
+          % (figures["adaptation_share_p50_ms"], figures["adaptation_share_cpu_p50_ms"]))
     return 0
 
 
