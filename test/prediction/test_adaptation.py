@@ -160,3 +160,33 @@ def test_the_rollout_learns_the_ovs_steps_from_its_histories(track, kind):
     late = slice(25, 40)
     assert np.mean(errors["adapted"][late]) < 0.5 * np.mean(errors["plain"][late])
     assert plain.adaptation_status() is None
+
+
+
+@pytest.mark.parametrize("kind", ["kmdkl", "gpr"])
+def test_the_matured_step_reused_from_the_last_rollout_is_the_one_computed_afresh(track, kind):
+    """A history one step on learns from the last rollout's first step instead of computing that
+    window's predictive again; computed afresh every time, adapter and predictions are the same bit
+    for bit."""
+    predictors = []
+    for _ in range(2):
+        model = random_model(kind)
+        adapter = make_adapter("scale", model.encoder.latent_dim, 4, replace(SETTINGS, band=(0.0, 2.0)), DT)
+        predictors.append(SampledRolloutPredictor(track, model, NORMALIZATION, FeatureSpec(), kind, adapter=adapter))
+    reused, afresh = predictors
+    evaluations = []
+    predict = reused._engine.fast.predict
+    reused._engine.fast.predict = lambda latent: evaluations.append(1) or predict(latent)
+    steps = 11 + 12
+    t = DT * np.arange(steps)
+    ov = np.column_stack([track.wrap(10.0 + 1.2 * t), 0.1 * np.sin(t), np.zeros(steps), np.full(steps, 1.2)])
+    ev = np.column_stack([track.wrap(ov[:, 0] - 1.0 - np.sin(t)), np.full(steps, -0.2), np.zeros(steps),
+                          np.full(steps, 1.6)])
+    for last in range(10, steps):
+        history = InteractionHistory(t[last], ev[last - 10:last + 1], ov[last - 10:last + 1], np.zeros(6),
+                                     ev_plan=constant_speed_plan(track, ev[last], 12, DT))
+        afresh._last_window = None
+        assert np.array_equal(reused.predict(history).samples, afresh.predict(history).samples)
+    assert len(evaluations) == 13 + 12 * 12  # the first prediction computes its matured step, the others reuse it
+    assert reused.adapter.observations == afresh.adapter.observations == 13
+    assert torch.equal(reused.adapter.kappa, afresh.adapter.kappa)
