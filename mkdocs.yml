@@ -119,6 +119,7 @@ nav:
           - experiment_calibration.yaml: reference/config/experiment_calibration.md
           - experiment_ood.yaml: reference/config/experiment_ood.md
           - experiment_unseen_ablation.yaml: reference/config/experiment_unseen_ablation.md
+          - experiment_unseen_suite.yaml: reference/config/experiment_unseen_suite.md
           - mpcc_ego.yaml: reference/config/mpcc_ego.md
           - mpcc_opponent_aggressive.yaml: reference/config/mpcc_opponent_aggressive.md
           - mpcc_opponent_cooperative.yaml: reference/config/mpcc_opponent_cooperative.md
