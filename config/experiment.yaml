@@ -41,6 +41,16 @@ suite:                    # the unseen-opponent suite: opponents no model was tr
   races: 30               # per opponent and predictor
   laps: 3
   seed: 7000              # grids seed + i (away from Table I's, the held-out logs' and the datasets' seeds)
+multi:                    # more than one opponent (issue 28): every entry races every grid, race i from seed + i;
+                          # races: 0 leaves it out
+  grids:                  # the OVs' policies in grid order (cars ov, ov2, ov3; the EV starts behind them all);
+                          # a list, or {opponents: [...], label} (label default: the policies joined by +)
+    - {opponents: [aggressive, passive], label: aggressive+passive}
+    - {opponents: [aggressive, passive, cooperative], label: aggressive+passive+cooperative}
+  predictors: [kmdkl, cav, nmpc]   # entries as in `predictors` (a label of one of them reuses it)
+  races: 30               # per grid and predictor (the issue's target: 30)
+  laps: 3
+  seed: 9000              # grids seed + i (away from Table I's, the suite's, the held-out logs' and the datasets' seeds)
 open_loop:                # every predictor replayed on the same recorded races (the accuracy table)
   reference: nmpc         # the EV of the common logs (a label of `predictors`): follows close and overtakes
   table_races: true       # the reference's Table I races are common logs

@@ -30,6 +30,12 @@ suite:
   races: 8
   laps: 3
   seed: 7000
+multi:                    # not run here (races: 0; the key is required)
+  grids: [[aggressive, passive]]
+  predictors: [kmdkl]
+  races: 0
+  laps: 3
+  seed: 9000
 open_loop:                # not the point here: one held-out log (the key is required)
   reference: kmdkl
   table_races: false

@@ -29,6 +29,7 @@ def small_protocol(tmp_path):
     data["unseen"].update(predictors=["cav"], races=1, laps=1)
     data["open_loop"].update(reference="nmpc", policies=["cooperative"], races=1, laps=1)
     data["suite"].update(races=0)  # not this test's point (its 240 races made the cluster run time out)
+    data["multi"].update(races=0)  # nor the multi-opponent study's 180
     data["statistics"].update(compare="cav", resamples=200)
     path = tmp_path / "small.yaml"
     path.write_text(yaml.safe_dump(data))

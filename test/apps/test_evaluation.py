@@ -2,6 +2,7 @@
 hand-built log (and the band races it cannot score, counted), the unseen band, the protocol check,
 resuming, and a quick end-to-end run."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +18,7 @@ from kmdkl_racing.apps import summary, tables
 from kmdkl_racing.apps.report import json_ready
 from kmdkl_racing.apps.scoring import UNSCORED, analyse_race, band_mask, race_scalars
 from kmdkl_racing.metrics import gaussian_nll
-from kmdkl_racing.session.result import RaceResult
+from kmdkl_racing.session.result import OpponentResult, RaceResult
 
 ENTRY = PredictorEntry("cav", "cav", {})
 
@@ -111,10 +112,58 @@ def test_the_default_protocol(track):
     assert not trained & {j.opponent_name for j in suite if not j.switches}  # held out: none is a trained policy
     assert not {j.seed for j in suite} & {j.seed for j in jobs if j.study != "suite"}
     quick = ExperimentConfig.from_yaml(quick=True)
-    assert quick.mode == "quick" and quick.laps == 1 and len(race_jobs(quick)) == 6 * 2 + 4 + 3 + 2 * len(opponents)
+    assert quick.mode == "quick" and quick.laps == 1
+    assert len(race_jobs(quick)) == 6 * 2 + 4 + 3 + 2 * len(opponents) + 3 * len(config.multi.grids)
     ideal = ExperimentConfig.from_yaml(quick=True, profile="ideal", races=2)
     assert ideal.profile == "ideal" and ideal.races_per_policy == 2 and ideal.unseen.races == 2
     assert race_jobs(ideal)[0].race_config().simulation.ideal
+
+
+def test_the_multi_opponent_study_races_every_grid_on_its_own_seeds(tmp_path):
+    config = ExperimentConfig.from_yaml()
+    jobs = race_jobs(config)
+    multi = [j for j in jobs if j.study == "multi"]
+    grids = {grid.label: grid.opponents for grid in config.multi.grids}
+    assert grids == {"aggressive+passive": ("aggressive", "passive"),
+                     "aggressive+passive+cooperative": ("aggressive", "passive", "cooperative")}
+    assert [e.label for e in config.multi.predictors] == ["kmdkl", "cav", "nmpc"] and config.multi.races >= 30
+    assert len(multi) == 3 * 2 * config.multi.races and all(j.laps == 3 for j in multi)
+    seeds = {}
+    for job in multi:
+        seeds.setdefault((job.label, job.opponent_name), []).append(job.seed)
+    assert len(seeds) == 6 and len({tuple(s) for s in seeds.values()}) == 1  # every entry and grid, the same seeds
+    others = {j.seed for j in jobs if j.study != "multi"}
+    datasets = yaml.safe_load(experiment.config_path("datasets.yaml").read_text())["datasets"]
+    others |= {d["seed"] + i for d in datasets.values() for i in range(d["races"])}
+    assert not {j.seed for j in multi} & others
+    race = next(j for j in multi if j.opponent_name == "aggressive+passive+cooperative").race_config()
+    assert race.opponents == ("aggressive", "passive", "cooperative") and race.policy == "aggressive"
+    assert multi[0].directory(tmp_path).relative_to(tmp_path).parts == ("races", "multi", "kmdkl",
+                                                                        "aggressive+passive_00")
+    assert experiment.protocol_identity(config)["multi"]["grids"][1]["opponents"] == list(grids[
+        "aggressive+passive+cooperative"])
+    quick = [j for j in race_jobs(ExperimentConfig.from_yaml(quick=True)) if j.study == "multi"]
+    assert len(quick) == 3 * 2 and {j.index for j in quick} == {0} and {j.laps for j in quick} == {1}
+    # races: 0 leaves it out, and the identity is what it was before the study
+    off = ExperimentConfig.from_yaml(_write_config(tmp_path, lambda d: d["multi"].update(races=0)), races=4)
+    assert not [j for j in race_jobs(off) if j.study == "multi"] and "multi" not in experiment.protocol_identity(off)
+
+
+def test_bad_multi_opponent_grids_are_refused(tmp_path):
+    def grids(value):
+        return _write_config(tmp_path, lambda d: d["multi"].update(grids=value))
+
+    for value, message in (([["aggressive", "reckless"]], r"multi: grids\[0\]: unknown OV policy 'reckless'"),
+                           ([[]], r"multi: grids\[0\]: a grid needs at least one opponent"),
+                           ([{"opponents": ["passive"], "label": "a/b"}], "label 'a/b'"),
+                           ([{"opponents": ["passive"], "colour": "red"}], "unknown key"),
+                           ([["passive", "aggressive"], {"opponents": ["passive", "aggressive"]}], "same name twice")):
+        with pytest.raises(InputError, match=message):
+            ExperimentConfig.from_yaml(grids(value))
+    with pytest.raises(InputError, match="multi: predictors"):
+        ExperimentConfig.from_yaml(_write_config(tmp_path, lambda d: d["multi"].update(predictors=["oracle"])))
+    with pytest.raises(InputError, match="race counts and laps must be positive"):
+        ExperimentConfig.from_yaml(_write_config(tmp_path, lambda d: d["multi"].update(laps=0)))
 
 
 def test_the_calibration_study_races_kmdkl_calibrated_uncalibrated_and_inflated_on_the_table_seeds():
@@ -315,7 +364,16 @@ def test_quick_evaluation_produces_a_complete_report(tmp_path):
     assert results["profile"] == "realistic" and results["protocol_version"] == experiment.PROTOCOL_VERSION
     assert set(results["table"]) == {"nmpc", "cav", "dnn", "gpr", "dkl", "kmdkl"}
     assert set(results["unseen"]) == {"dkl", "kmdkl", "gpr", "dnn"}
-    assert len(results["races"]) == 19 + 8
+    assert len(results["races"]) == 19 + 8 + 6
+    # more than one opponent: both grids of every entry, per OV its coverage, its own Holm family
+    assert "## More than one opponent" in report
+    assert "| aggressive+passive+cooperative: ov3 (cooperative): 1σ / 2σ coverage at step 12" in report
+    assert set(results["multi"]) == {"kmdkl", "cav", "nmpc"}
+    grid = results["multi"]["kmdkl"]["aggressive+passive+cooperative"]
+    assert grid["races"] == 1 and [o["car"] for o in grid["opponents"]] == ["ov", "ov2", "ov3"]
+    assert set(results["comparisons"]["multi"]) == {"cav", "nmpc"} and "multi" in statistics_families(results)
+    multi_races = [race for race in results["races"] if race["study"] == "multi"]
+    assert all(len(race["opponent_scores"]) == len(race["result"]["opponents"]) for race in multi_races)
     # the suite: every opponent of both entries, a switching one with its switch, its own Holm family
     assert "## Unseen-opponent suite" in report and "| late_blocker: 1σ / 2σ coverage in the band" in report
     assert set(results["suite"]) == {"kmdkl", "dkl"}
@@ -350,8 +408,9 @@ def test_quick_evaluation_produces_a_complete_report(tmp_path):
     assert "Holm-adjusted" in report and "Wilcoxon" not in report
     assert all("band_unscored" in race["scores"] for race in results["races"])
     # every race's cars drove through their control loops, whose counts the report sums per entry
-    assert all(race["result"]["schema_version"] == 2 and set(race["result"]["solver"]) == {"ev", "ov"}
-               for race in results["races"])
+    assert all(race["result"]["schema_version"] == 2 and set(race["result"]["solver"]) == {"ev"} | {
+        opponent["car"] for opponent in race["result"]["opponents"]} for race in results["races"])
+    assert {len(race["result"]["opponents"]) for race in results["races"] if race["study"] != "multi"} == {1}
     loops = report[report.index("The cars' control loops"):]
     solves = sum(race["result"]["solver"]["ev"]["solves"] for race in results["races"]
                  if race["study"] == "table" and race["label"] == "kmdkl")
@@ -410,3 +469,75 @@ def test_a_band_race_without_a_score_is_counted_with_its_reason(track):
     old_text = tables.table_markdown({"config": results["config"], "table": {"kmdkl": old}})
     assert "| Band races without an MSE (left out of the MSE cells) | 1 |" in old_text
     assert "predates the recorded reason" in old_text and "clips the look-up" in old_text
+
+
+def _multi_pair(label, seed, final_position, collisions=(), laps_completed=2, inside_2=(8, 10)):
+    """A 2-lap race of the EV against OVs aggressive (ov) and passive (ov2), started last: its record
+    and analysis, with `inside_2` (inside, scored) of the EV's step-12 2-sigma sets of the first OV."""
+    timing = {"mean": None, "p50": None, "p99": None, "max": None}
+    episodes = [{"cars": list(cars), "severity": severity} for cars, severity in collisions]
+
+    def with_ev(car, severity):
+        return sum(1 for cars, kind in collisions if set(cars) == {"ev", car} and kind == severity)
+
+    opponents = [OpponentResult(car=car, policy=policy, collisions_major=with_ev(car, "major"),
+                                collisions_minor=with_ev(car, "minor"), overtaken=int(final_position <= 3 - k),
+                                laps_completed=2, left_track=False, driver=None, predictions=40,
+                                predictor_fallbacks=0, prediction_coverage_1sigma=None,
+                                prediction_coverage_2sigma=None, prediction_coverage_band_2sigma=None)
+                 for k, (car, policy) in enumerate((("ov", "aggressive"), ("ov2", "passive")), start=1)]
+    race = RaceResult(
+        policy="aggressive", predictor=label, seed=seed, laps=2,
+        end_reason="major_collision" if any(kind == "major" for _, kind in collisions) else "laps",
+        laps_completed=laps_completed, ov_laps_completed=2, overtakes=sum(o.overtaken for o in opponents),
+        overtake_times=[], collisions_minor=sum(1 for _, kind in collisions if kind == "minor"),
+        collisions_major=sum(1 for _, kind in collisions if kind == "major"), ev_left_track=False,
+        ov_left_track=False, solve_time_ms=timing, ov_solve_time_ms=timing, ev_fallback_rate=0.0,
+        ov_fallback_rate=0.0, prediction_time_ms=timing, predictions=80, predictor_fallbacks=0, duration_s=30.0,
+        collisions=episodes, start={"ev": {"progress": 0.0}, "ov": {"progress": 1.0}, "ov2": {"progress": 2.5}},
+        opponents=opponents, ev_final_position=final_position)
+    scores = [{"predictions": 40, "scored": n, "inside_1": np.zeros((n, 12), bool),
+               "inside_2": np.arange(n)[:, None].repeat(12, axis=1) < i} for i, n in (inside_2, (10, 10))]
+    return {"policy": "aggressive+passive", "seed": seed}, {"race": race, "opponents": scores}
+
+
+def test_the_multi_opponent_summary_of_hand_built_races():
+    kmdkl = [_multi_pair("kmdkl", 0, 1), _multi_pair("kmdkl", 1, 3, [(("ev", "ov"), "major")], 1, (15, 30))]
+    cav = [_multi_pair("cav", 0, 2, [(("ev", "ov2"), "minor")]), _multi_pair("cav", 1, 3, [(("ov", "ov2"), "major")], 1)]
+    assert summary.start_position(kmdkl[0][1]["race"]) == 3
+    bootstrap = summary.Bootstrap(resamples=200)
+    cells = json_ready(summary.multi_cells(kmdkl, bootstrap))
+    assert cells["races"] == 2 and cells["races_ended_by_ov_collision"] == 0
+    assert cells["clean_finish_rate"]["value"] == 0.5 and cells["position_gain_rate"]["value"] == 0.5
+    assert cells["positions_gained"]["value"] == 1.0 and cells["overtakes_per_race"]["value"] == 1.0
+    assert cells["major_collisions_per_race"]["value"] == 0.5 and cells["minor_collisions_per_race"]["value"] == 0.0
+    first, second = cells["opponents"]
+    assert (first["car"], first["policy"], second["car"]) == ("ov", "aggressive", "ov2")
+    assert first["coverage_2sigma_last"]["value"] == pytest.approx(23 / 40)  # pooled over the scored predictions
+    assert first["scored"] == 40 and second["coverage_2sigma_last"]["value"] == 1.0
+    assert first["major_collisions_per_race"]["value"] == 0.5 and second["major_collisions_per_race"]["value"] == 0.0
+    assert first["coverage_1sigma_last"]["value"] == 0.0 and set(first["coverage_1sigma_last"]) == {"value", "low",
+                                                                                                     "high", "n"}
+    theirs = json_ready(summary.multi_cells(cav, bootstrap))
+    assert theirs["races_ended_by_ov_collision"] == 1 and theirs["clean_finish_rate"]["value"] == 0.5
+    assert theirs["minor_collisions_per_race"]["value"] == 0.5 and theirs["major_collisions_per_race"]["value"] == 0.0
+    # KM-DKL against CAV on the same grids and seeds: one Holm family of its own
+    families = {}
+    compared = summary.multi_comparisons({"kmdkl": kmdkl, "cav": cav}, "kmdkl", bootstrap, summary.SignFlip(
+        permutations=99), families)
+    assert set(compared) == {"cav"} and set(compared["cav"]) == set(summary.MULTI_METRICS)
+    assert compared["cav"]["positions_gained"]["difference"] == pytest.approx(0.5)
+    assert compared["cav"]["positions_gained"]["n"] == 2 and families == {"multi": 6}
+    assert all(value["family"] == "multi" for value in compared["cav"].values())
+    results = json_ready({"config": {"multi": {"predictors": [{"label": "kmdkl"}, {"label": "cav"}],
+                                               "grids": [{"label": "aggressive+passive"}]}},
+                          "multi": {"kmdkl": {"aggressive+passive": cells}, "cav": {"aggressive+passive": theirs}}})
+    text = tables.multi_markdown(results)
+    assert text.splitlines()[0] == "|  | KM-DKL | CAV |"
+    assert "| aggressive+passive: laps completed, no major collision | 0.50 [" in text
+    assert "| aggressive+passive: ov (aggressive): 1σ / 2σ coverage at step 12 (nominal 0.39 / 0.86) | 0.00 [0.00," \
+           " 0.00] / 0.57 [" in text
+    assert "| aggressive+passive: races (ended by a collision between OVs) | 2 (0) | 2 (1) |" in text
+    # a results file made before the study (and the suite) has no such table
+    older = json.loads((Path(__file__).parent / "data" / "quick_results.json").read_text())
+    assert "multi" not in older["config"] and tables.multi_markdown(older) == "" and tables.suite_markdown(older) == ""

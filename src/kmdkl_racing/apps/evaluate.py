@@ -1,6 +1,7 @@
 """`kmdkl-racing evaluate`: the paper's experiment in simulation, written as a report.
 
-The races (Table I, the unseen policy, the held-out common logs) and then the open-loop replays
+The races (Table I, the unseen policy, the unseen-opponent suite, more than one opponent, the
+held-out common logs) and then the open-loop replays
 run as tasks in local worker processes, or on a Dask cluster (`--scheduler tcp://HOST:PORT`);
 finished races and replays are kept, so a killed run resumes. Then results.json and report.md.
 """
@@ -17,8 +18,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quick", action="store_true", help="the config's quick smoke-test profile")
     parser.add_argument("--profile", help="simulation profile of every race (default: the config's, realistic); "
                                           "`--profile ideal` for the ideal-world table")
-    parser.add_argument("--races", type=int, help="races per policy and predictor, Table I and the unseen study "
-                                                  "(default: the config's)")
+    parser.add_argument("--races", type=int, help="races per policy and predictor, Table I and the unseen study, and "
+                                                  "per opponent of the suite and grid of the multi-opponent study "
+                                                  "where these run (default: the config's)")
     parser.add_argument("--train", action="store_true",
                         help="regenerate the datasets and retrain every model first (as `make models`)")
     parser.add_argument("--workers", type=int, help="local worker processes (default: the config's, 0 = one per core)")

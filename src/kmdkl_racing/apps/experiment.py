@@ -1,6 +1,6 @@
 """The experiment protocol (paper Sec. V) in simulation: its configuration, its races, running them.
 
-Three sets of races, all in the config's simulation profile (`realistic` by default):
+The studies' races, all in the config's simulation profile (`realistic` by default):
 
 - Table I (`table`): every predictor entry races `races_per_policy` races against each trained
   policy; race i of every entry and policy starts from the grid of seed `seed + i` (and, in the
@@ -8,6 +8,11 @@ Three sets of races, all in the config's simulation profile (`realistic` by defa
   same seeds;
 - the unseen-policy study (`unseen`): the probabilistic entries against the cooperative OV, the
   same way;
+- the unseen-opponent suite (`suite`): the suite's entries against opponents no model was trained
+  on, from grids of `suite.seed`;
+- more than one opponent (`multi`, issue 28): the multi-opponent study's entries race grids of
+  several OVs (`multi.grids`; race i of every entry and grid from seed `multi.seed + i`), the EV
+  starting behind them all;
 - the common logs of the open-loop table (`open_loop`): held-out races of one reference EV
   against every policy of `open_loop.policies` (grids from `open_loop.seed`), beside the
   reference's own Table I races; every entry is replayed on all of them (`open_loop_study`).
@@ -53,7 +58,7 @@ PROTOCOL_FILE = "protocol.json"
 #: written into protocol.json beside the identity when a run starts, never compared: the release and
 #: the commit that started it (a run resumed by later code keeps them; results made before 0.3.0 lack them)
 RECORDED_ONLY = ("package_version", "commit")
-TABLE, UNSEEN, OPEN_LOOP, SUITE = "table", "unseen", "open_loop", "suite"
+TABLE, UNSEEN, OPEN_LOOP, SUITE, MULTI = "table", "unseen", "open_loop", "suite", "multi"
 LABEL_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -190,6 +195,51 @@ class SuiteStudy:
 
 
 @dataclass(frozen=True)
+class MultiGrid:
+    """One grid of the multi-opponent study: the OVs' policies in grid order (cars ov, ov2, ...; the
+    EV starts behind them all), shipped names or policy files, and its label (default: the policies'
+    names joined by `+`; it names directories)."""
+
+    opponents: Tuple[str, ...]
+    label: Optional[str] = None
+
+    @classmethod
+    def parse(cls, value, where: str) -> "MultiGrid":
+        """A list of policies, or a mapping {opponents, label}."""
+        if isinstance(value, (list, tuple)):
+            value = {"opponents": list(value)}
+        grid = dataclass_from_dict(cls, value, where)
+        if not grid.opponents:
+            raise InputError("%s: a grid needs at least one opponent" % where)
+        try:
+            for policy in grid.opponents:
+                load_policy(policy)
+        except InputError as error:
+            raise InputError("%s: %s" % (where, error)) from None
+        if grid.label is None:
+            grid = replace(grid, label="+".join(policy_name(policy) for policy in grid.opponents))
+        if not LABEL_PATTERN.match(grid.label):
+            raise InputError("%s: label %r must be letters, digits and _ . + - (it names directories)"
+                             % (where, grid.label))
+        return grid
+
+    def to_dict(self) -> dict:
+        return {"opponents": list(self.opponents), "label": self.label}
+
+
+@dataclass(frozen=True)
+class MultiStudy:
+    """config/experiment.yaml `multi`: more than one opponent (issue 28). Every entry races every
+    grid on the same seeds (`races: 0` leaves it out)."""
+
+    grids: Tuple[Any, ...]
+    predictors: Tuple[Any, ...]
+    races: int
+    laps: int
+    seed: int
+
+
+@dataclass(frozen=True)
 class OpenLoopStudy:
     """config/experiment.yaml `open_loop`: the common logs every entry is replayed on."""
 
@@ -235,6 +285,7 @@ class ExperimentSettings:
     scoring: Scoring
     unseen: UnseenStudy
     suite: SuiteStudy
+    multi: MultiStudy
     open_loop: OpenLoopStudy
     statistics: StatisticsSettings
     snapshots: int
@@ -244,8 +295,8 @@ class ExperimentSettings:
 
 @dataclass(frozen=True)
 class ExperimentConfig(ExperimentSettings):
-    """The experiment as run: the settings, with `predictors` and `unseen.predictors` read into
-    PredictorEntry tuples, the quick profile applied when asked for, and the run's options from the
+    """The experiment as run: the settings, with every study's predictors read into PredictorEntry
+    tuples (and the suite's opponents and the multi-opponent grids parsed), the quick profile applied when asked for, and the run's options from the
     command line, which no YAML sets: mode ("full" or "quick"), sim_config (None: config/sim.yaml),
     max_duration (None: races are not capped), scheduler (None: local processes; a Dask scheduler's
     address otherwise)."""
@@ -260,7 +311,8 @@ class ExperimentConfig(ExperimentSettings):
                   races: Optional[int] = None) -> "ExperimentConfig":
         """The config of `path` (default config/experiment.yaml); `quick`: its quick profile;
         `profile`: another simulation profile; `races`: races per policy of Table I and of the
-        unseen study (after the quick profile)."""
+        unseen study, per opponent of the suite and per grid of the multi-opponent study, where
+        these run (after the quick profile)."""
         path = Path(path) if path else config_path("experiment.yaml")
         where = str(path)
         settings = dataclass_from_dict(ExperimentSettings, load_yaml(path, "experiment config"), where, required=True)
@@ -275,12 +327,17 @@ class ExperimentConfig(ExperimentSettings):
             settings.suite, predictors=_entries(settings.suite.predictors, "%s: suite: predictors" % where, table),
             opponents=tuple(SuiteOpponent.parse(value, "%s: suite: opponents[%d]" % (where, i))
                             for i, value in enumerate(settings.suite.opponents)))
+        values["multi"] = replace(
+            settings.multi, predictors=_entries(settings.multi.predictors, "%s: multi: predictors" % where, table),
+            grids=tuple(MultiGrid.parse(value, "%s: multi: grids[%d]" % (where, i))
+                        for i, value in enumerate(settings.multi.grids)))
         config = cls(**values)
         if quick:
             q = config.quick
             config = replace(config, mode="quick", races_per_policy=q.races_per_policy, laps=q.laps,
                              unseen=replace(config.unseen, races=q.unseen_races, laps=q.laps),
                              suite=replace(config.suite, races=min(config.suite.races, q.unseen_races), laps=q.laps),
+                             multi=replace(config.multi, races=min(config.multi.races, q.unseen_races), laps=q.laps),
                              open_loop=replace(config.open_loop, races=q.open_loop_races, laps=q.laps))
         if profile is not None:
             config = replace(config, profile=profile)
@@ -288,7 +345,8 @@ class ExperimentConfig(ExperimentSettings):
             if races < 1:
                 raise InputError("--races must be at least 1, got %d" % races)
             config = replace(config, races_per_policy=races, unseen=replace(config.unseen, races=races),
-                             suite=replace(config.suite, races=races if config.suite.races else 0))
+                             suite=replace(config.suite, races=races if config.suite.races else 0),
+                             multi=replace(config.multi, races=races if config.multi.races else 0))
         config.validate(where)
         return config
 
@@ -298,14 +356,16 @@ class ExperimentConfig(ExperimentSettings):
 
         RaceConfig.from_yaml(self.sim_config, profile=self.profile)  # an unknown profile is refused here
         for study, entries in ((TABLE, self.predictors), (UNSEEN, self.unseen.predictors),
-                               (SUITE, self.suite.predictors), ("open-loop", self.open_loop_entries)):
+                               (SUITE, self.suite.predictors), (MULTI, self.multi.predictors),
+                               ("open-loop", self.open_loop_entries)):
             labels = [entry.label for entry in entries]
             if len(set(labels)) != len(labels):
                 raise InputError("%s: the %s predictors have the same label twice: %s" % (source, study, labels))
         for policy in self.policies + (self.unseen.policy,) + self.open_loop.policies:
             load_policy(policy)
         for what, policies in (("policies", self.policies), ("open_loop: policies", self.open_loop.policies),
-                               ("suite: opponents", tuple(o.label for o in self.suite.opponents))):
+                               ("suite: opponents", tuple(o.label for o in self.suite.opponents)),
+                               ("multi: grids", tuple(grid.label for grid in self.multi.grids))):
             names = [policy_name(policy) for policy in policies]
             if len(set(names)) != len(names):
                 raise InputError("%s: %s %s have the same name twice (races are stored by it)"
@@ -318,7 +378,8 @@ class ExperimentConfig(ExperimentSettings):
             raise InputError("%s: statistics: compare %r is not a label of `predictors` (%s)"
                              % (source, self.statistics.compare, labels))
         if self.races_per_policy < 1 or self.laps < 1 or self.unseen.races < 0 or self.unseen.laps < 1 \
-                or self.open_loop.races < 0 or self.open_loop.laps < 1 or self.suite.races < 0 or self.suite.laps < 1:
+                or self.open_loop.races < 0 or self.open_loop.laps < 1 or self.suite.races < 0 or self.suite.laps < 1 \
+                or self.multi.races < 0 or self.multi.laps < 1:
             raise InputError("%s: race counts and laps must be positive" % source)
         low, high = self.scoring.proximity
         if low > high:
@@ -337,7 +398,7 @@ class ExperimentConfig(ExperimentSettings):
         return self.predictors + self.open_loop.variants
 
     def entry(self, label: str) -> PredictorEntry:
-        for entry in self.predictors + self.unseen.predictors + self.suite.predictors:
+        for entry in self.predictors + self.unseen.predictors + self.suite.predictors + self.multi.predictors:
             if entry.label == label:
                 return entry
         raise KeyError(label)
@@ -369,6 +430,7 @@ class RaceJob:
     max_duration: Optional[float] = None
     switches: Tuple[str, ...] = ()        # the OV's policy switches, POLICY@SECONDS
     opponent: Optional[str] = None        # the OV's label in directories (default: the policy's name)
+    opponents: Tuple[str, ...] = ()       # every OV's policy in grid order (more than one OV; `policy` is the first)
 
     @property
     def label(self) -> str:
@@ -383,7 +445,8 @@ class RaceJob:
 
     @property
     def opponent_name(self) -> str:
-        """The OV as tables and directories name it: its label in the suite, else its policy's name."""
+        """The OV as tables and directories name it: its label in the suite (the grid's label in the
+        multi-opponent study), else its policy's name."""
         return self.opponent or policy_name(self.policy)
 
     def race_config(self):
@@ -399,11 +462,14 @@ class RaceJob:
             from ..session.config import PolicySwitch
 
             overrides["switches"] = tuple(PolicySwitch.parse(text) for text in self.switches)
+        if self.opponents:
+            overrides["opponents"] = self.opponents
         return RaceConfig.from_yaml(self.sim_config, **overrides)
 
 
 def race_jobs(config: ExperimentConfig) -> List[RaceJob]:
-    """Every race of the protocol: Table I races, the unseen-policy races, the held-out common logs."""
+    """Every race of the protocol: Table I races, the unseen-policy races, the suite's, the
+    multi-opponent study's, the held-out common logs."""
     common = dict(profile=config.profile, sim_config=config.sim_config, max_duration=config.max_duration)
     jobs = [RaceJob(TABLE, entry, policy, i, config.seed + i, config.laps, **common)
             for entry in config.predictors for policy in config.policies
@@ -415,6 +481,10 @@ def race_jobs(config: ExperimentConfig) -> List[RaceJob]:
     jobs += [RaceJob(SUITE, entry, opponent.policy, i, suite.seed + i, suite.laps, switches=tuple(opponent.switch),
                      opponent=opponent.label, **common)
              for entry in suite.predictors for opponent in suite.opponents for i in range(suite.races)]
+    multi = config.multi
+    jobs += [RaceJob(MULTI, entry, grid.opponents[0], i, multi.seed + i, multi.laps, opponent=grid.label,
+                     opponents=tuple(grid.opponents), **common)
+             for entry in multi.predictors for grid in multi.grids for i in range(multi.races)]
     held_out = config.open_loop
     jobs += [RaceJob(OPEN_LOOP, config.reference, policy, i, held_out.seed + i, held_out.laps, **common)
              for policy in held_out.policies for i in range(held_out.races)]
@@ -455,7 +525,8 @@ def protocol_identity(config: ExperimentConfig) -> dict:
     """Everything that defines the races of a results directory (not how many there are, nor how
     they are scored): races of two directories with the same identity are interchangeable."""
     entries = {entry.label: entry for entry in config.predictors + config.unseen.predictors + config.open_loop.variants
-               + (config.suite.predictors if config.suite.races else ())}
+               + (config.suite.predictors if config.suite.races else ())
+               + (config.multi.predictors if config.multi.races else ())}
     identity = {
         "protocol_version": PROTOCOL_VERSION,
         "profile": config.profile,
@@ -480,6 +551,13 @@ def protocol_identity(config: ExperimentConfig) -> dict:
                                  {o.policy for o in suite.opponents} | {s.policy for o in suite.opponents
                                                                         for s in o.switches()})},
                              "laps": suite.laps, "seed": suite.seed}
+    if config.multi.races:  # (only then, as the suite: the identity of runs made before the study is unchanged)
+        multi = config.multi
+        identity["multi"] = {"predictors": [entry.to_dict() for entry in multi.predictors],
+                             "grids": [grid.to_dict() for grid in multi.grids],
+                             "policies": {policy_name(p): _file_digest(_policy_path(p))
+                                          for p in sorted({p for grid in multi.grids for p in grid.opponents})},
+                             "laps": multi.laps, "seed": multi.seed}
     return identity
 
 
@@ -588,6 +666,8 @@ def config_summary(config: ExperimentConfig) -> dict:
     values["unseen"]["predictors"] = [entry.to_dict() for entry in config.unseen.predictors]
     values["suite"]["predictors"] = [entry.to_dict() for entry in config.suite.predictors]
     values["suite"]["opponents"] = [opponent.to_dict() for opponent in config.suite.opponents]
+    values["multi"]["predictors"] = [entry.to_dict() for entry in config.multi.predictors]
+    values["multi"]["grids"] = [grid.to_dict() for grid in config.multi.grids]
     values["open_loop"]["variants"] = [entry.to_dict() for entry in config.open_loop.variants]
     for key in ("quick", "scheduler", "workers"):  # how the races ran, not what they are
         values.pop(key, None)

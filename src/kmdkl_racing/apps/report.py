@@ -270,6 +270,17 @@ def report_markdown(results: dict, figures: Dict[str, Optional[Path]]) -> str:
                  " EV close behind, whatever the OV's blocking term) and over every scored prediction, the mean NLL"
                  " in the band, the outcomes, and for an OV that switches policy mid-race how soon the OOD flag"
                  " rose after the switch.", "", suite, ""]
+    multi = tables.multi_markdown(results)
+    if multi:
+        text += ["## More than one opponent", "",
+                 "Closed-loop races of the EV against grids of several OVs (config/experiment.yaml `multi`; race i"
+                 " of every entry and grid from the same seed), the EV starting last on the grid. Per race: laps"
+                 " completed with no major collision in the race (one between OVs also ends it), at least one"
+                 " position gained from the start to the finish (by progress), positions gained, the EV's"
+                 " overtakes and its own collisions; per OV, the EV's step-12 1σ / 2σ coverage of it (every"
+                 " scored prediction, the one scoring rule on that OV's part of the log), its overtakes of it and"
+                 " collisions with it. The EV predicts an OV only within the prediction radius along the track.",
+                 "", multi, ""]
     comparisons = tables.comparison_rows(results)
     if comparisons:
         text += ["## Paired comparisons", "", tables.comparison_method(results), "",

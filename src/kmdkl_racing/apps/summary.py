@@ -10,6 +10,10 @@
   lateral MSE at every step, the last-step NLL (mean and median) and 1-/2-sigma coverage;
 - `unseen`: the unseen-policy study in closed loop, in the band with the cooperative term active
   (the headline) and over all scored predictions;
+- `suite`: the unseen-opponent suite, per entry and opponent (`suite_cells`);
+- `multi`: more than one opponent, per entry and grid (`multi_cells`): the EV's clean finishes,
+  positions gained, overtakes and collisions per race, and per OV the EV's step-12 coverage of it
+  (scored by the one rule on that OV's view of the log, `session.race.opponent_log`);
 - `comparisons`: `statistics.compare` against every other entry on the same seeds / logs
   (`stats.paired`: difference, bootstrap interval, sign-flip p), each with its Holm-adjusted
   p-value `p_holm` within its family (`holm_family`) and the family's name;
@@ -23,10 +27,12 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from ..control.policies import policy_name
+from ..session.race import opponent_log
 from ..session.result import RaceResult
 from ..track import Track
-from .experiment import OPEN_LOOP, PROTOCOL_VERSION, SUITE, TABLE, UNSEEN, ExperimentConfig, RaceJob, config_summary, \
-    load_race
+from ..vehicle_state import EV
+from .experiment import MULTI, OPEN_LOOP, PROTOCOL_VERSION, SUITE, TABLE, UNSEEN, ExperimentConfig, RaceJob, \
+    config_summary, load_race
 from .scoring import UNSCORED, analyse_race, band_mask, blocking_of, race_scalars
 from .stats import CORRECTION, PAIRED_TEST, Bootstrap, SignFlip, holm, interval, median_interval, paired
 
@@ -36,6 +42,9 @@ MACHINE_DEPENDENT = ("date", "commit", "run", "wall_time_s", "solve_time_ms", "o
                      "generation_wall_time_s")
 TABLE_METRICS = ("overtaking_rate", "minor_collision_rate", "major_collision_rate", "mse_lon", "mse_lat")
 OPEN_LOOP_WINDOWS = ("band", "all")
+#: the multi-opponent study's per-race outcomes (`multi_outcomes`), each a cell and a paired comparison
+MULTI_METRICS = ("clean_finish_rate", "position_gain_rate", "positions_gained", "overtakes_per_race",
+                 "minor_collisions_per_race", "major_collisions_per_race")
 
 
 def comparable(value):
@@ -80,6 +89,11 @@ def analyse_jobs(config: ExperimentConfig, jobs: Sequence[RaceJob], out, track: 
                   "index": job.index, "seed": job.seed, "directory": str(job.directory(out).relative_to(out)),
                   "result": result.to_dict(collisions=False),
                   "collisions": result.collisions, "scores": race_scalars(analysis)}
+        if job.study == MULTI:  # every OV scored by the same rule, on the log as if it were the only one
+            analysis["opponents"] = [analyse_race(track, opponent_log(log, opponent.car), dt, config.scoring.start_s,
+                                                  config.scoring.proximity) for opponent in result.opponents]
+            record["opponent_scores"] = [dict(race_scalars(scores), car=opponent.car, policy=opponent.policy)
+                                         for opponent, scores in zip(result.opponents, analysis["opponents"])]
         records.append((record, analysis))
     return records
 
@@ -183,6 +197,78 @@ def suite_cells(pairs, bootstrap: Bootstrap) -> dict:
                              "flagged_within_0_5_s": int(sum(1 for delay in raised if delay <= 0.5 + 1e-9)),
                              "delay_median_s": float(np.median(raised)) if raised else None}
     return cells
+
+
+def start_position(race: RaceResult) -> int:
+    """The EV's place on the grid (1: ahead of every OV), from the cars' progress at the start."""
+    own = race.start[EV]["progress"]
+    return 1 + sum(int(race.start[opponent.car]["progress"] > own) for opponent in race.opponents)
+
+
+def multi_outcomes(pairs) -> Dict[str, np.ndarray]:
+    """Per race of the multi-opponent study: a clean finish (the EV's laps completed and no major
+    collision in the race: one between OVs also ends it), a position gained (the EV's place at the
+    end ahead of its place on the grid), the positions gained, the EV's overtakes, and the EV's own
+    minor and major collisions (with any OV)."""
+    races = [a["race"] for _, a in pairs]
+    gained = np.array([float(start_position(race) - race.ev_final_position) for race in races])
+    return {
+        "clean_finish_rate": np.array([float(race.laps_completed >= race.laps and race.collisions_major == 0)
+                                       for race in races]),
+        "position_gain_rate": (gained > 0).astype(float),
+        "positions_gained": gained,
+        "overtakes_per_race": np.array([float(race.overtakes) for race in races]),
+        "minor_collisions_per_race": np.array([float(sum(o.collisions_minor for o in race.opponents))
+                                               for race in races]),
+        "major_collisions_per_race": np.array([float(sum(o.collisions_major for o in race.opponents))
+                                               for race in races]),
+    }
+
+
+def multi_cells(pairs, bootstrap: Bootstrap) -> dict:
+    """One entry on one grid of the multi-opponent study: the per-race outcomes (`multi_outcomes`),
+    the races a collision between OVs ended, and per OV (grid order) the EV's overtakes of it and
+    collisions with it per race and its step-12 1-/2-sigma coverage of that OV, pooled over the
+    scored predictions of every race."""
+    outcomes = multi_outcomes(pairs)
+    races = [a["race"] for _, a in pairs]
+    cells = {metric: interval(outcomes[metric], bootstrap=bootstrap) for metric in MULTI_METRICS}
+    cells.update(races=len(pairs), races_ended_by_ov_collision=int(sum(
+        1 for race in races if race.end_reason == "major_collision"
+        and not any(e["severity"] == "major" and EV in e["cars"] for e in race.collisions))))
+    opponents = []
+    for index, first in enumerate(races[0].opponents if races else []):
+        theirs = [race.opponents[index] for race in races]
+        scores = [a["opponents"][index] for _, a in pairs]
+        scored = np.array([float(s["scored"]) for s in scores])
+        opponents.append({
+            "car": first.car, "policy": first.policy,
+            "overtaken_per_race": interval([float(o.overtaken) for o in theirs], bootstrap=bootstrap),
+            "minor_collisions_per_race": interval([float(o.collisions_minor) for o in theirs], bootstrap=bootstrap),
+            "major_collisions_per_race": interval([float(o.collisions_major) for o in theirs], bootstrap=bootstrap),
+            "coverage_1sigma_last": interval([float(s["inside_1"][:, -1].sum()) for s in scores], scored,
+                                             bootstrap=bootstrap),
+            "coverage_2sigma_last": interval([float(s["inside_2"][:, -1].sum()) for s in scores], scored,
+                                             bootstrap=bootstrap),
+            "predictions": int(sum(s["predictions"] for s in scores)), "scored": int(scored.sum()),
+            "races_with_predictions": int(np.sum(scored > 0)),
+        })
+    cells["opponents"] = opponents
+    return cells
+
+
+def _multi_metric(metric):
+    def arrays(mine, theirs):
+        return multi_outcomes(mine)[metric], multi_outcomes(theirs)[metric], None, None
+    return arrays
+
+
+def multi_comparisons(study_pairs: Dict[str, list], compare: str, bootstrap: Bootstrap, sign_flip: SignFlip,
+                      families: Dict[str, int]) -> dict:
+    """`compare` against every other entry of the multi-opponent study on the same grids and seeds
+    (strata: the grids), every outcome of `multi_outcomes`: one Holm family of its own."""
+    return holm_family(_paired_races(study_pairs, compare, {m: _multi_metric(m) for m in MULTI_METRICS}, bootstrap,
+                                     sign_flip), MULTI, families)
 
 
 def _paired_races(study_pairs: Dict[str, list], compare: str, metric_arrays, bootstrap: Bootstrap,
@@ -325,7 +411,7 @@ def summarise(config: ExperimentConfig, jobs: Sequence[RaceJob], out, track: Tra
     bootstrap, sign_flip = bootstrap_of(config), sign_flip_of(config)
     families: Dict[str, int] = {}  # the Holm families' sizes, filled as their comparisons are made
     analysed = analyse_jobs(config, jobs, out, track, dt)
-    by_study: Dict[str, Dict[str, list]] = {TABLE: {}, UNSEEN: {}, SUITE: {}, OPEN_LOOP: {}}
+    by_study: Dict[str, Dict[str, list]] = {TABLE: {}, UNSEEN: {}, SUITE: {}, MULTI: {}, OPEN_LOOP: {}}
     for (record, analysis), job in zip(analysed, jobs):
         by_study[job.study].setdefault(job.label, []).append((record, analysis))
     compare = config.statistics.compare
@@ -360,6 +446,12 @@ def summarise(config: ExperimentConfig, jobs: Sequence[RaceJob], out, track: Tra
             _paired_races(by_study[SUITE], compare, {"nll_band": _unseen_metric("nll"),
                                                      "coverage_2sigma_band": _unseen_metric("in2")},
                           bootstrap, sign_flip), SUITE, families)
+    if by_study[MULTI]:
+        summary["multi"] = {entry.label: {grid.label: multi_cells(
+            [(r, a) for r, a in by_study[MULTI][entry.label] if r["policy"] == grid.label], bootstrap)
+            for grid in config.multi.grids}
+            for entry in config.multi.predictors if entry.label in by_study[MULTI]}
+        summary["comparisons"][MULTI] = multi_comparisons(by_study[MULTI], compare, bootstrap, sign_flip, families)
     if sources and replays:
         results = {str(job.directory(".")): analysis["race"] for (_, analysis), job in zip(analysed, jobs)}
         units = open_loop_units(config, sources, replays, results)

@@ -42,6 +42,10 @@ METRIC_NAMES = {
     "mse_lat_last": "open-loop lateral MSE at step 12 (m²)", "nll_last": "open-loop mean NLL at step 12",
     "coverage_1sigma_last": "open-loop 1σ coverage at step 12", "coverage_2sigma_last": "open-loop 2σ coverage at step 12",
     "nll_band": "mean NLL in the band", "coverage_2sigma_band": "2σ coverage in the band",
+    "clean_finish_rate": "laps completed without a major collision", "position_gain_rate": "races gaining a position",
+    "positions_gained": "positions gained per race", "overtakes_per_race": "overtakes per race",
+    "minor_collisions_per_race": "EV minor collisions per race",
+    "major_collisions_per_race": "EV major collisions per race",
 }
 
 
@@ -321,6 +325,8 @@ def suite_markdown(results: dict) -> str:
     band (the target) and over all predictions, the mean NLL in the band, and the race outcomes; a
     switching opponent adds how soon the OOD flag rose."""
     suite = results.get("suite") or {}
+    if not suite:  # (a results file made before the suite has no `suite` in its config either)
+        return ""
     names = [entry["label"] for entry in results["config"]["suite"]["predictors"] if entry["label"] in suite]
     if not names:
         return ""
@@ -349,12 +355,53 @@ def suite_markdown(results: dict) -> str:
     return _markdown([""] + [display(n) for n in names], rows)
 
 
+def multi_markdown(results: dict) -> str:
+    """More than one opponent: per grid (rows) and entry (columns), the EV's clean finishes, position
+    gains, overtakes and collisions per race, and per OV its step-12 coverage by the EV's predictions
+    of it; "" for a results file without the study."""
+    multi = results.get("multi") or {}
+    study = results["config"].get("multi") or {}
+    names = [entry["label"] for entry in study.get("predictors", []) if entry["label"] in multi]
+    if not names:
+        return ""
+    rows = []
+    for grid in [grid["label"] for grid in study["grids"]]:
+        mine = {name: multi[name].get(grid) for name in names}
+        mine = {name: cells if cells and cells["races"] else None for name, cells in mine.items()}
+        if not any(mine.values()):
+            continue
+
+        def row(title, f):
+            rows.append(["%s: %s" % (grid, title)] + [f(mine[name]) if mine[name] else "n/a" for name in names])
+
+        row("laps completed, no major collision", lambda r: cell(r["clean_finish_rate"], 2))
+        row("gained >= 1 position", lambda r: cell(r["position_gain_rate"], 2))
+        row("positions gained per race", lambda r: cell(r["positions_gained"], 2))
+        row("overtakes per race", lambda r: cell(r["overtakes_per_race"], 2))
+        row("EV minor / major collisions per race", lambda r: "%s / %s" % (cell(r["minor_collisions_per_race"], 2),
+                                                                          cell(r["major_collisions_per_race"], 2)))
+        first = next(cells for cells in mine.values() if cells)
+        for index, opponent in enumerate(first["opponents"]):
+            row("%s (%s): 1σ / 2σ coverage at step 12 (nominal 0.39 / 0.86)" % (opponent["car"], opponent["policy"]),
+                lambda r, i=index: "%s / %s" % (cell(r["opponents"][i]["coverage_1sigma_last"], 2),
+                                                cell(r["opponents"][i]["coverage_2sigma_last"], 2)))
+            row("%s (%s): overtaken per race" % (opponent["car"], opponent["policy"]),
+                lambda r, i=index: cell(r["opponents"][i]["overtaken_per_race"], 2))
+            row("%s (%s): EV minor / major collisions with it per race" % (opponent["car"], opponent["policy"]),
+                lambda r, i=index: "%s / %s" % (cell(r["opponents"][i]["minor_collisions_per_race"], 2),
+                                                cell(r["opponents"][i]["major_collisions_per_race"], 2)))
+        row("races (ended by a collision between OVs)",
+            lambda r: "%d (%d)" % (r["races"], r["races_ended_by_ov_collision"]))
+    return _markdown([""] + [display(n) for n in names], rows)
+
+
 # ---------------------------------------------------------------------- comparisons
 #: the comparison tables shown (report.md, README) and their Holm families' names in results.json
 SHOWN_FAMILIES = (("open_loop.trained.band", "open loop (trained policies, band)", "open loop"),
                   ("table", "closed loop (Table I races)", "Table I"),
                   ("unseen", "unseen policy (closed loop)", "unseen"),
-                  ("suite", "unseen-opponent suite (closed loop)", "suite"))
+                  ("suite", "unseen-opponent suite (closed loop)", "suite"),
+                  ("multi", "more than one opponent (closed loop)", "multi"))
 
 
 def comparison_family(results: dict, family: str) -> dict:
