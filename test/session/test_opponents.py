@@ -1,5 +1,6 @@
 """Races with several OVs (issue 28): every car in the result and the log, per-opponent collisions,
 overtakes and predictions, the prediction radius, the grid and driver draws, and `race --opponents`."""
+import copy
 import json
 from dataclasses import replace
 
@@ -14,6 +15,7 @@ from kmdkl_racing.control.degraded import STAND_IN, UNSEEN, ControlSupervisor, D
 from kmdkl_racing.control.policies import load_policy
 from kmdkl_racing.errors import InputError
 from kmdkl_racing.paths import config_path
+from kmdkl_racing.prediction.rollout import SampledRolloutPredictor
 from kmdkl_racing.ros.params import node_settings
 from kmdkl_racing.session.config import RaceConfig, starting_states
 from kmdkl_racing.session.profiles import drawn_driver
@@ -122,6 +124,36 @@ def test_the_ev_predicts_each_ov_in_its_radius_and_none_out_of_it(racer, track, 
     assert ranges[0][0] and not ranges[2][0]  # the first OV starts in range, the third out of it
     with pytest.raises(InputError, match="prediction_radius must be a positive"):
         grid_race(prediction_radius=0.0)
+
+
+def test_the_ovs_in_range_are_predicted_in_one_batch_each_as_alone(racer, track, monkeypatch):
+    """KM-DKL against 3 OVs: every prediction period with several OVs in range predicts them in one
+    batched pass, each OV's prediction what its own predictor gives alone for that history."""
+    batches = []
+    batched = SampledRolloutPredictor.predict_many
+
+    def checked(self, predictors, histories):
+        predictions = batched(self, predictors, histories)
+        if len(predictors) > 1:
+            batches.append(len(predictors))
+            for predictor, history, prediction in zip(predictors, histories, predictions):
+                twin = copy.deepcopy(predictor)  # its generator and adaptation as they were before this call
+                twin.rng, twin.adapter, twin._last_window = states[id(predictor)]
+                np.testing.assert_allclose(twin.predict(history).xy_mean, prediction.xy_mean, rtol=1e-9)
+        for predictor in predictors:
+            states[id(predictor)] = copy.deepcopy((predictor.rng, predictor.adapter, predictor._last_window))
+        return predictions
+
+    states = {}
+    monkeypatch.setattr(SampledRolloutPredictor, "predict_many", checked)
+    session = racer.session(grid_race("ideal", predictor="kmdkl", max_duration=1.5))
+    session.reset()
+    for predictor in session.predictors.values():
+        inner = predictor.predictor.inner
+        states[id(inner)] = copy.deepcopy((inner.rng, inner.adapter, inner._last_window))
+    log = session.run().log
+    in_range = sum(log["%s_in_range" % car][::session.config.controls_per_prediction].astype(int) for car in CARS[1:])
+    assert len(batches) >= 5 and all(2 <= count <= max(in_range) for count in batches)
 
 
 def test_a_supervisor_of_several_cars_plans_against_those_it_watches(track):

@@ -4,13 +4,14 @@ A predictor gets an `InteractionHistory` (the last M Frenet states of both cars,
 current Cartesian state, the EV's planned future) and returns a `TrajectoryDistribution`
 over steps 1..N: per-step mean and covariance in Frenet and Cartesian coordinates.
 
-The interface is `predict`, `history_length`, `ready` and `reset`. Recalibration is not part of
+The interface is `predict`, `history_length`, `ready` and `reset`; `predict_batch` predicts several
+OVs at once, in one network pass where their predictors share a model (`batch_key`). Recalibration is not part of
 it: a recalibrated predictor is a `calibrated.CalibratedPredictor` around one of these, which
 also takes the OV's observed positions (`observe`) and reports its state.
 """
 import abc
 from dataclasses import dataclass
-from typing import Optional
+from typing import List, Optional, Sequence
 
 import numpy as np
 
@@ -68,6 +69,17 @@ class Predictor(abc.ABC):
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
         """The distribution at steps 1..N; `computation_time` is filled in by the caller's clock."""
 
+    @property
+    def batch_key(self):
+        """Predictors with the same key (not None) can predict together (`predict_batch`); None: alone."""
+        return None
+
+    def predict_many(self, predictors: Sequence["Predictor"], histories: Sequence[InteractionHistory]
+                     ) -> List[TrajectoryDistribution]:
+        """Each predictor's prediction of its history (this one and the others share `batch_key`);
+        one by one here, a learned predictor batches them."""
+        return [predictor.predict(history) for predictor, history in zip(predictors, histories)]
+
 
 class LearnedPredictor(Predictor):
     """A sampling predictor around a trained model of interaction windows (the DNN and Algorithm 1).
@@ -106,6 +118,20 @@ class LearnedPredictor(Predictor):
         ov = np.asarray(history.ov_frenet, dtype=float)[-length:]
         ev = np.asarray(history.ev_frenet, dtype=float)[-length:]
         return ov, ev, interaction_features(self.track, ov, ev, self.spec.lookahead)
+
+
+def predict_batch(predictors: Sequence[Predictor], histories: Sequence[InteractionHistory]
+                  ) -> List[TrajectoryDistribution]:
+    """Each predictor's prediction of its history (one predictor per OV, each with its own state),
+    the same as each `predict` alone up to rounding, in one pass where their `batch_key`s are equal."""
+    if len(predictors) != len(histories):
+        raise ValueError("%d predictors for %d histories" % (len(predictors), len(histories)))
+    if len(predictors) == 1:
+        return [predictors[0].predict(histories[0])]
+    key = predictors[0].batch_key
+    if key is None or any(predictor.batch_key != key for predictor in predictors[1:]):
+        raise ValueError("predictors of different models or settings cannot predict in one batch")
+    return predictors[0].predict_many(predictors, histories)
 
 
 def distribution_from_samples(track: Track, name: str, stamp: float, dt: float, samples) -> TrajectoryDistribution:

@@ -11,7 +11,7 @@ the recalibrator's state (`calibration_status`). Whoever feeds positions (the gu
 (and the scales, the OOD score and flag); `reset(seed)` (a new race) restarts both. Attributes
 the wrapper does not have (a model, its sample count, ...) are the wrapped predictor's.
 """
-from typing import Optional, Sequence
+from typing import List, Optional, Sequence
 
 from .base import InteractionHistory, Predictor
 from .calibration import CalibrationSettings, OfflineCalibration, OnlineRecalibrator
@@ -55,6 +55,17 @@ class CalibratedPredictor(Predictor):
 
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
         return self.recalibrator.calibrate(self.inner.predict(history))
+
+    @property
+    def batch_key(self):
+        inner = self.inner.batch_key
+        return None if inner is None else ("calibrated", inner)
+
+    def predict_many(self, predictors: Sequence["CalibratedPredictor"], histories: Sequence[InteractionHistory]
+                     ) -> List[TrajectoryDistribution]:
+        """The wrapped predictors' batch, each prediction through its own recalibrator."""
+        predictions = self.inner.predict_many([predictor.inner for predictor in predictors], histories)
+        return [predictor.recalibrator.calibrate(prediction) for predictor, prediction in zip(predictors, predictions)]
 
     def calibration_status(self) -> dict:
         """The recalibrator's state (`calibration.OnlineRecalibrator.status`)."""

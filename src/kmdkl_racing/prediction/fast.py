@@ -20,6 +20,7 @@ step are one matmul over a buffer of hidden steps
 GPyTorch's own predictive.
 """
 import copy
+import hashlib
 import math
 
 import gpytorch
@@ -102,6 +103,15 @@ class FastPredictive:
         self.prior_variance = (outputscale.reshape(-1, 1) + self.jitter)  # k(x, x) + jitter, (T, 1)
         self.constant_mean = gp.mean_module.constant.reshape(-1, 1)
         self.noise = model.noise_variance().reshape(-1)
+
+    def fingerprint(self) -> str:
+        """SHA-256 of every precomputed number: two predictives with the same one compute the same
+        function, so their predictors can share one batched pass (`rollout.predict_batch`)."""
+        digest = hashlib.sha256()
+        for name, value in sorted(vars(self).items()):
+            digest.update(name.encode())
+            digest.update(value.detach().numpy().tobytes() if isinstance(value, torch.Tensor) else repr(value).encode())
+        return digest.hexdigest()
 
     def _matern(self, scaled_x: torch.Tensor) -> torch.Tensor:
         """Matern correlation between scaled points (T, B, D) and the scaled inducing points -> (T, B, m)."""

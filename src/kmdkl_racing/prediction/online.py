@@ -19,14 +19,14 @@ before the newest one by more than `restart_after` (the clock jumped back) resta
 import logging
 import time
 from collections import deque
-from typing import Optional, Tuple, Union
+from typing import List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from ..errors import InputError
 from ..track import Track
 from ..trajectory import TrajectoryDistribution
-from .base import InteractionHistory, Predictor
+from .base import InteractionHistory, Predictor, predict_batch
 from .calibrated import CalibratedPredictor
 from .settings import PredictorOptions
 
@@ -154,12 +154,57 @@ class GuardedPredictor:
         except Exception as error:  # a model failure must never stop the car: log and fall back
             LOG.warning("predictor %s failed (%s: %s); using CAV", self.predictor.name, type(error).__name__, error)
             return self._fallback(history, "%s failed: %s" % (self.predictor.name, error), started)
+        return self._checked(history, prediction, started)
+
+    def batchable(self, history: InteractionHistory, stale: Optional[str] = None):
+        """The predictor's `batch_key` when it would run on `history` (None: it falls back or predicts alone)."""
+        if self.load_error is not None or stale or not self.predictor.ready(history):
+            return None
+        return self.predictor.batch_key
+
+    def _checked(self, history: InteractionHistory, prediction: TrajectoryDistribution, started: float
+                 ) -> Tuple[TrajectoryDistribution, Optional[str]]:
         if not (np.all(np.isfinite(prediction.xy_mean)) and np.all(np.isfinite(prediction.xy_cov))):
             LOG.warning("predictor %s returned non-finite numbers; using CAV", self.predictor.name)
             return self._fallback(history, "%s returned NaN" % self.predictor.name, started)
         prediction.computation_time = time.perf_counter() - started
         prediction.model_id = self.model_id
         return prediction, None
+
+
+def predict_guarded(guards: Sequence[GuardedPredictor], histories: Sequence[InteractionHistory],
+                    stale: Optional[Sequence[Optional[str]]] = None
+                    ) -> List[Tuple[TrajectoryDistribution, Optional[str]]]:
+    """What each guard's `predict` gives for its history (one guard per OV), the guards whose
+    predictors share a model predicted in one batched pass (`base.predict_batch`); a batched
+    prediction's `computation_time` is from the batch's start to its end. A batch that raises is
+    predicted again guard by guard (each falling back on its own)."""
+    stale = [None] * len(guards) if stale is None else list(stale)
+    results: List[Optional[Tuple[TrajectoryDistribution, Optional[str]]]] = [None] * len(guards)
+    batches = {}
+    for index, (guard, history) in enumerate(zip(guards, histories)):
+        key = guard.batchable(history, stale[index])
+        if key is None:
+            results[index] = guard.predict(history, stale=stale[index])
+        else:
+            batches.setdefault(key, []).append(index)
+    for indices in batches.values():
+        if len(indices) == 1:
+            results[indices[0]] = guards[indices[0]].predict(histories[indices[0]])
+            continue
+        started = time.perf_counter()
+        try:
+            predictions = predict_batch([guards[index].predictor for index in indices],
+                                        [histories[index] for index in indices])
+        except Exception as error:  # as in `predict`: a model failure must never stop the car
+            LOG.warning("batched prediction of %d OVs failed (%s: %s); predicting each alone", len(indices),
+                        type(error).__name__, error)
+            for index in indices:
+                results[index] = guards[index].predict(histories[index])
+            continue
+        for index, prediction in zip(indices, predictions):
+            results[index] = guards[index]._checked(histories[index], prediction, started)
+    return results
 
 
 def check_predictor_name(name: str) -> None:

@@ -7,6 +7,12 @@ the sample's next z is built by `features.interaction_features` from its rolled 
 state (so the curvature is looked up at the sample's own s, not at its delta) and the EV's
 planned state at that step. Mean and covariance follow eq. (5) (`base.distribution_from_samples`).
 
+Several OVs (`predict_many`, through `base.predict_batch`): predictors of the same model (equal
+`batch_key`) roll out their B histories together, B x Q rows in each step's one encoder + GP
+evaluation. Each keeps its own generator, adaptation and recalibration, and each row's numbers
+depend on its own sample only, so an OV's prediction in a batch is the one it gets alone up to
+the BLAS's rounding of a larger matrix product.
+
 What is sampled: by default the predictive y = f + noise (`sample_noise: true`), as in the
 paper's Algorithm 1, whose variance it describes as epistemic plus aleatoric. In this
 project the likelihood noise is not sensor noise (the datasets hold the simulator's true
@@ -18,7 +24,7 @@ Without an EV plan in the history the EV is assumed to hold its speed along the 
 its lateral offset and heading error (a logged warning says so).
 """
 import logging
-from typing import Optional
+from typing import List, NamedTuple, Optional, Sequence
 
 import numpy as np
 import torch
@@ -43,29 +49,51 @@ def constant_speed_plan(track: Track, ev_now, horizon: int, dt: float) -> np.nda
     return plan
 
 
-class _FastEngine:
-    """Q rollouts at once on the precomputed predictive; hidden steps kept in a preallocated buffer.
+class _Member(NamedTuple):
+    """One history of a rollout: its predictor (whose adapter adjusts its rows), the recent OV and EV
+    states (M, 4), their z, the EV's plan and the prediction's adaptation context."""
 
-    `first` keeps the first step's (latent, mean, variance) of the last rollout: the predictive at
-    the window ending now, which the adapter learns from one prediction later."""
+    predictor: "SampledRolloutPredictor"
+    ov: np.ndarray
+    ev: np.ndarray
+    z_history: np.ndarray
+    plan: np.ndarray
+    context: int
+
+
+class _FastEngine:
+    """G groups (histories) of Q rollouts at once on the precomputed predictive; hidden steps kept
+    in a buffer preallocated per number of groups.
+
+    `first` keeps the first step's (latent, mean, variance) of the last rollout, a row per group:
+    the predictive at the window ending now, which the adapter learns from one prediction later."""
 
     def __init__(self, fast: FastPredictive, count: int, horizon: int):
         self.fast = fast
         self.span = fast.receptive_field
-        self.buffer = torch.zeros(count, self.span + horizon, fast.hidden_size, dtype=DTYPE)
+        self.count = count
+        self.horizon = horizon
+        self.buffers = {}
+        self.buffer = None
         self.step = 0
         self.first = None
 
-    def start(self, z_history: np.ndarray) -> None:
-        recent = torch.from_numpy(np.ascontiguousarray(z_history[-self.span:], dtype=float))
-        self.buffer[:, :self.span] = self.fast.hidden(recent)
+    def start(self, z_histories: Sequence[np.ndarray]) -> None:
+        groups, hidden_size = len(z_histories), self.fast.hidden_size
+        if groups not in self.buffers:
+            self.buffers[groups] = torch.zeros(groups * self.count, self.span + self.horizon, hidden_size, dtype=DTYPE)
+        self.buffer = self.buffers[groups]
+        recent = np.concatenate([z_history[-self.span:] for z_history in z_histories])
+        hidden = self.fast.hidden(torch.from_numpy(np.ascontiguousarray(recent, dtype=float)))
+        self.buffer.view(groups, self.count, -1, hidden_size)[:, :, :self.span] = hidden.view(groups, 1, self.span, -1)
         self.step = 0
 
     def predict(self, with_noise: bool):
-        """(latent, mean, variance) of every sample's one-step predictive, torch (B, .)."""
+        """(latent, mean, variance) of every sample's one-step predictive, torch (rows, .): G rows at
+        the first step, G x Q after it."""
         window = self.buffer[:, self.step:self.step + self.span]
-        if self.step == 0:  # every sample still has the same window: evaluate it once
-            window = window[:1]
+        if self.step == 0:  # every sample of a group still has its group's window: evaluate it once
+            window = window[::self.count]
         latent = self.fast.latent(window)
         mean, variance = self.fast.predict(latent)
         if with_noise:
@@ -89,9 +117,10 @@ class _GPyTorchEngine:
         self.dtype = next(model.parameters()).dtype
         self.windows = None
 
-    def start(self, z_history: np.ndarray) -> None:
-        window = torch.as_tensor(self.normalization.windows(z_history), dtype=self.dtype)
-        self.windows = window.unsqueeze(0).repeat(self.count, 1, 1)
+    def start(self, z_histories: Sequence[np.ndarray]) -> None:
+        self.windows = torch.cat([
+            torch.as_tensor(self.normalization.windows(z_history), dtype=self.dtype).unsqueeze(0).repeat(self.count, 1, 1)
+            for z_history in z_histories])
 
     def predict(self, with_noise: bool):
         with torch.no_grad():
@@ -116,7 +145,15 @@ class SampledRolloutPredictor(LearnedPredictor):
         self._engine = _FastEngine(FastPredictive(self.model, normalization), self.samples, self.horizon)
         self.adapter = adapter
         self._warned_no_plan = False
-        self._last_window = None  # (OV rows, EV rows, engine.first) of the last fast rollout
+        self._last_window = None  # (OV rows, EV rows, its row of engine.first) of the last fast rollout
+        self._batch_key = ("rollout", self._engine.fast.fingerprint(), self.samples, self.horizon, self.dt,
+                           self.sample_noise, spec.lookahead, normalization.y_mean.tobytes(),
+                           normalization.y_std.tobytes(), id(track))
+
+    @property
+    def batch_key(self):
+        """Equal for predictors of the same model, samples, horizon and track: what `predict_many` needs."""
+        return self._batch_key
 
     @property
     def history_length(self) -> int:
@@ -134,12 +171,29 @@ class SampledRolloutPredictor(LearnedPredictor):
         return None if self.adapter is None else self.adapter.status()
 
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
-        if self.adapter is not None:
-            with torch.inference_mode():
-                self._learn_last_step(history)
-        noise = self.rng.standard_normal((self.horizon, self.samples, NUM_TARGETS))
-        samples = self.sample(history, noise)
-        return distribution_from_samples(self.track, self.name, history.stamp, self.dt, samples)
+        return self.predict_many([self], [history])[0]
+
+    def predict_many(self, predictors: Sequence["SampledRolloutPredictor"],
+                     histories: Sequence[InteractionHistory]) -> List[TrajectoryDistribution]:
+        """Each predictor's prediction of its history, all rolled out together on this one's engine
+        (their `batch_key`s equal, `base.predict_batch` checks): each learns its last step and draws
+        its samples' noise from its own generator, as `predict` alone does."""
+        members, draws = [], []
+        for predictor, history in zip(predictors, histories):
+            if predictor.adapter is not None:
+                with torch.inference_mode():
+                    predictor._learn_last_step(history)
+            draws.append(predictor.rng.standard_normal((self.horizon, self.samples, NUM_TARGETS)))
+            members.append(predictor._member(history))
+        with torch.inference_mode():
+            trajectories = self._rollout(self._engine, members, draws)
+        span = self._engine.span
+        for index, member in enumerate(members):
+            if member.predictor.adapter is not None:
+                first = tuple(value[index:index + 1] for value in self._engine.first)
+                member.predictor._last_window = (member.ov[-span:].copy(), member.ev[-span:].copy(), first)
+        return [distribution_from_samples(predictor.track, predictor.name, history.stamp, predictor.dt, samples)
+                for predictor, history, samples in zip(predictors, histories, trajectories)]
 
     def sample(self, history: InteractionHistory, standard_normal: np.ndarray, path: str = "fast") -> np.ndarray:
         """(Q, N, 4) sampled Frenet trajectories for the given standard normal draws (N, Q, 4).
@@ -149,24 +203,25 @@ class SampledRolloutPredictor(LearnedPredictor):
         "per_sample" runs each sample on its own through GPyTorch (the naive loop the
         benchmark compares against). All three give the same trajectories.
         """
-        ov, ev, z_history, plan = self._inputs(history)
         count = standard_normal.shape[1]
         if path == "per_sample":
+            member = self._member(history)
             return np.concatenate([
-                self._rollout(_GPyTorchEngine(self.model, self.normalization, 1), ov[-1], z_history, plan,
-                              standard_normal[:, index:index + 1]) for index in range(count)])
+                self._rollout(_GPyTorchEngine(self.model, self.normalization, 1), [member],
+                              [standard_normal[:, index:index + 1]])[0] for index in range(count)])
         if path == "gpytorch":
-            return self._rollout(_GPyTorchEngine(self.model, self.normalization, count), ov[-1], z_history, plan,
-                                 standard_normal)
+            return self._rollout(_GPyTorchEngine(self.model, self.normalization, count), [self._member(history)],
+                                 [standard_normal])[0]
         if path != "fast":
             raise ValueError("path must be 'fast', 'gpytorch' or 'per_sample', got %r" % path)
         if count != self.samples:
             raise ValueError("draws for %d samples given; this predictor rolls out %d" % (count, self.samples))
+        member = self._member(history)
         with torch.inference_mode():
-            trajectories = self._rollout(self._engine, ov[-1], z_history, plan, standard_normal)
+            trajectories = self._rollout(self._engine, [member], [standard_normal])[0]
         if self.adapter is not None:
             span = self._engine.span
-            self._last_window = (ov[-span:].copy(), ev[-span:].copy(), self._engine.first)
+            self._last_window = (member.ov[-span:].copy(), member.ev[-span:].copy(), self._engine.first)
         return trajectories
 
     def _learn_last_step(self, history: InteractionHistory) -> bool:
@@ -209,22 +264,47 @@ class SampledRolloutPredictor(LearnedPredictor):
                 raise ValueError("ev_plan must be (N, 4) with N >= %d, got %s" % (self.horizon - 1, plan.shape))
         return ov, ev, z_history, plan
 
-    def _rollout(self, engine, ov_now, z_history, plan, standard_normal) -> np.ndarray:
-        count = standard_normal.shape[1]
-        y_mean, y_std = self.normalization.y_mean, self.normalization.y_std
-        state = np.tile(ov_now, (count, 1))
-        trajectories = np.empty((count, self.horizon, 4))
-        engine.start(z_history)
+    def _member(self, history: InteractionHistory) -> _Member:
+        ov, ev, z_history, plan = self._inputs(history)
         # the context of the prediction: z's first feature is the gap s_ov - s_ev now
         context = self.adapter.context(float(z_history[-1, 0])) if self.adapter is not None else 0
+        return _Member(self, ov, ev, z_history, plan, context)
+
+    def _rollout(self, engine, members: Sequence[_Member], standard_normal: Sequence[np.ndarray]) -> np.ndarray:
+        """(G, Q, N, 4) sampled trajectories of the G members, each from its draws (N, Q, 4)."""
+        groups, count = len(members), standard_normal[0].shape[1]
+        noise = np.stack(standard_normal, axis=1)  # (N, G, Q, 4)
+        y_mean, y_std = self.normalization.y_mean, self.normalization.y_std
+        state = np.concatenate([np.tile(member.ov[-1], (count, 1)) for member in members])
+        plans = np.stack([member.plan[:self.horizon - 1] for member in members], axis=1)  # (N - 1, G, 4)
+        trajectories = np.empty((groups * count, self.horizon, 4))
+        engine.start([member.z_history for member in members])
         for step in range(self.horizon):
             latent, mean, variance = engine.predict(self.sample_noise)
-            if self.adapter is not None:
-                mean, variance = self.adapter.adjust(latent, mean, variance, context)
-            mean, variance = mean.numpy(), variance.numpy()
-            delta = (mean + np.sqrt(variance) * standard_normal[step]) * y_std + y_mean
-            state = apply_targets(self.track, state, delta)
+            mean, variance = _adjusted(members, latent, mean, variance)
+            # (G, 1 or Q, T): the first step's predictive is one row per group, shared by its samples
+            mean = mean.numpy().reshape(groups, -1, NUM_TARGETS)
+            variance = variance.numpy().reshape(groups, -1, NUM_TARGETS)
+            delta = (mean + np.sqrt(variance) * noise[step]) * y_std + y_mean
+            state = apply_targets(self.track, state, delta.reshape(-1, NUM_TARGETS))
             trajectories[:, step] = state
             if step < self.horizon - 1:
-                engine.push(interaction_features(self.track, state, plan[step], self.spec.lookahead))
-        return trajectories
+                plan = np.repeat(plans[step], count, axis=0)
+                engine.push(interaction_features(self.track, state, plan, self.spec.lookahead))
+        return trajectories.reshape(groups, count, self.horizon, 4)
+
+
+def _adjusted(members: Sequence[_Member], latent, mean, variance):
+    """The one-step predictive (rows, T) with each member's rows adapted by its own adapter."""
+    if all(member.predictor.adapter is None for member in members):
+        return mean, variance
+    rows = mean.shape[0] // len(members)
+    parts = []
+    for index, member in enumerate(members):
+        chosen = slice(index * rows, (index + 1) * rows)
+        adapter = member.predictor.adapter
+        parts.append((mean[chosen], variance[chosen]) if adapter is None
+                     else adapter.adjust(latent[chosen], mean[chosen], variance[chosen], member.context))
+    if len(parts) == 1:
+        return parts[0]
+    return torch.cat([part[0] for part in parts]), torch.cat([part[1] for part in parts])

@@ -36,7 +36,8 @@ blocking follows the nearest car behind it (`control.MPCCController`). Each car'
 with a slot per other car, at most its `obstacle.max_obstacles` (the nearest are avoided). The EV
 predicts each OV within `RaceConfig.prediction_radius` along the track with a predictor of its
 own (its own online recalibration), from the EV's and that OV's states only (the other OVs are
-not in its interaction features), and its loop plans against those predictions; an OV out of
+not in its interaction features), several in range in one batched pass of the model
+(`online.predict_guarded`), and its loop plans against those predictions; an OV out of
 range is neither predicted nor planned against. Policy switches are the first OV's.
 
 Prediction: the history holds the last M = `predictor.history_length` Frenet states of both cars
@@ -60,7 +61,7 @@ from ..errors import InputError
 from ..paths import config_path
 from ..release import VERSION
 from ..prediction.base import InteractionHistory
-from ..prediction.online import GuardedPredictor
+from ..prediction.online import GuardedPredictor, predict_guarded
 from ..ros.params import node_settings
 from ..timing import overruns, summary_ms
 from ..track import Track
@@ -292,9 +293,7 @@ class RaceSession:
         if self.several:
             self._update_ranges(own, seen)
         if self.tick_index % config.controls_per_prediction == 0:
-            for name, opponent in self.opponents.items():
-                if opponent.in_range:
-                    self._predict(now, own, seen[name], opponent)
+            self._predict(now, own, seen)
         watched = [opponent for opponent in self.opponents.values() if opponent.in_range]
         reaction = config.ood_reaction
         reacting = bool(reaction.active and any(opponent.prediction is not None and opponent.prediction.ood_flag
@@ -325,22 +324,38 @@ class RaceSession:
             opponent.in_range = state is None or abs(float(self.track.gap(state.s, own.s))) <= radius
         self.loops[EV].watch_only([name for name, opponent in self.opponents.items() if opponent.in_range])
 
-    def _predict(self, now: float, own, ov_seen, opponent: _Opponent) -> None:
-        """One prediction period of one OV, as predictor_node runs it."""
+    def _predict(self, now: float, own, seen: Dict[str, Optional[CarState]]) -> None:
+        """One prediction period of every OV in range, as predictor_node runs it; several OVs are
+        predicted together (`online.predict_guarded`: one network pass for those of one model)."""
+        inputs = []
+        for opponent in self.opponents.values():
+            entry = self._prediction_input(now, own, seen[opponent.name], opponent) if opponent.in_range else None
+            if entry is not None:
+                inputs.append((opponent,) + entry)
+        if len(inputs) == 1:
+            opponent, history, stale = inputs[0]
+            outcomes = [opponent.predictor.predict(history, stale=stale)]
+        else:
+            outcomes = predict_guarded([entry[0].predictor for entry in inputs], [entry[1] for entry in inputs],
+                                       [entry[2] for entry in inputs])
+        for (opponent, _history, _stale), (prediction, fallback_reason) in zip(inputs, outcomes):
+            self.recorder.add_prediction(opponent.name, prediction.stamp, prediction, fallback_reason)
+            opponent.prediction = prediction
+            self.loops[EV].add_prediction(prediction, now, opponent.name)
+
+    def _prediction_input(self, now: float, own, ov_seen, opponent: _Opponent):
+        """(history, stale reason or None) of one OV's prediction; None: no prediction (an input
+        missing, or lost: counted)."""
         if own is None or ov_seen is None:
-            return
+            return None
         s = self.settings
         ages = {"own": now - own.stamp, "opponent": now - ov_seen.stamp}
         oldest = max(ages, key=ages.get)
         if ages[oldest] > s.prediction_lost_after:
             self.predictions_lost += 1
-            return
+            return None
         stale = "%s state %.2f s old" % (oldest, ages[oldest]) if ages[oldest] > s.prediction_state_timeout else None
-        history = self._history(ov_seen, opponent)
-        prediction, fallback_reason = opponent.predictor.predict(history, stale=stale)
-        self.recorder.add_prediction(opponent.name, prediction.stamp, prediction, fallback_reason)
-        opponent.prediction = prediction
-        self.loops[EV].add_prediction(prediction, now, opponent.name)
+        return self._history(ov_seen, opponent), stale
 
     def _opponent_software(self, name: str, now: float, own, seen: Dict[str, Optional[CarState]]) -> LoopStep:
         """OV `name`'s control loop: every other car's plan and state (ideal), or its exchanged state only."""
