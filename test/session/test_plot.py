@@ -47,3 +47,22 @@ def test_a_log_without_predictions_has_no_moment_and_still_plots(tmp_path, track
 
     height, width = matplotlib.image.imread(str(path)).shape[:2]
     assert width > 1.8 * height  # two panels side by side
+
+
+def test_a_race_with_three_ovs_draws_every_cars_path(tmp_path, track):
+    from kmdkl_racing.apps.race import Racer
+    from kmdkl_racing.session.config import RaceConfig
+    from kmdkl_racing.session.plot import car_paths
+
+    session = Racer().session(RaceConfig.from_yaml(opponents=("aggressive", "passive", "cooperative"), predictor="cav",
+                                                   laps=1, max_duration=1.0, seed=3, profile="ideal"))
+    session.reset()
+    outcome = session.run()
+    paths = car_paths(outcome.result)
+    assert [key for key, _, _ in paths] == ["ev_state", "ov_state", "ov2_state", "ov3_state"]
+    assert [label for _, _, label in paths][1:] == ["OV (aggressive)", "OV2 (passive)", "OV3 (cooperative)"]
+    assert len({colour for _, colour, _ in paths}) == 4
+    assert all(len(outcome.log[key]) > 10 for key, _, _ in paths)
+    assert plot_race(track, outcome.log, outcome.result, tmp_path / "grid.png").stat().st_size > 0
+    head_to_head = RaceResult.from_dict(minimal())
+    assert [key for key, _, _ in car_paths(head_to_head)] == ["ev_state", "ov_state"]

@@ -1,4 +1,4 @@
-"""race.png: the track, both cars' paths, where collisions and overtakes happened, and beside it the
+"""race.png: the track, every car's path, where collisions and overtakes happened, and beside it the
 moment of the pass: the OV's predicted 1- and 2-sigma ellipses the EV was given, and the EV's plan.
 
 Both races draw it: the headless race from its log (`session.race`), the ROS race (race_monitor)
@@ -8,7 +8,7 @@ cars were closest. A log without predictions (or plans) gets the track panel alo
 """
 import math
 from pathlib import Path
-from typing import Dict, Optional
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -106,6 +106,19 @@ def _moment(axes, track: Track, moment: dict, result: RaceResult) -> None:
     axes.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=4, fontsize=7)
 
 
+FURTHER_OV_COLOURS = ("tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+
+
+def car_paths(result: RaceResult) -> List[Tuple[str, str, str]]:
+    """(log key, colour, label) of every car's path: the EV, the OV, then each further OV of a
+    multi-opponent race (`result.opponents`) in grid order."""
+    paths = [("ev_state", "tab:green", "EV"), ("ov_state", "tab:red", "OV (%s)" % result.policy)]
+    for index, opponent in enumerate((result.opponents or [])[1:]):
+        paths.append(("%s_state" % opponent.car, FURTHER_OV_COLOURS[index % len(FURTHER_OV_COLOURS)],
+                      "%s (%s)" % (opponent.car.upper(), opponent.policy)))
+    return paths
+
+
 def plot_race(track: Track, log: Dict[str, np.ndarray], result: RaceResult, path) -> Path:
     """Draw one race from its log into a PNG at `path` (matplotlib, Agg): the whole race, and beside
     it the moment of the pass where the log has the predictions and plans for it."""
@@ -118,8 +131,8 @@ def plot_race(track: Track, log: Dict[str, np.ndarray], result: RaceResult, path
     figure, panels = plt.subplots(1, 2 if moment else 1, figsize=(14.5, 7.0) if moment else (7.5, 7.0), dpi=110)
     axes = panels[0] if moment else panels
     _track(axes, track)
-    for key, colour, label in (("ev_state", "tab:green", "EV"), ("ov_state", "tab:red", "OV (%s)" % result.policy)):
-        states = log[key]
+    for key, colour, label in car_paths(result):
+        states = log.get(key, ())
         if len(states):
             axes.plot(states[:, 0], states[:, 1], color=colour, linewidth=1.0, label=label)
             axes.plot(states[0, 0], states[0, 1], marker="o", color=colour, markersize=6, linestyle="none")
