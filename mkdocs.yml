@@ -117,6 +117,7 @@ nav:
           - estimator.yaml: reference/config/estimator.md
           - experiment.yaml: reference/config/experiment.md
           - experiment_calibration.yaml: reference/config/experiment_calibration.md
+          - experiment_multi.yaml: reference/config/experiment_multi.md
           - experiment_ood.yaml: reference/config/experiment_ood.md
           - experiment_unseen_ablation.yaml: reference/config/experiment_unseen_ablation.md
           - experiment_unseen_suite.yaml: reference/config/experiment_unseen_suite.md
