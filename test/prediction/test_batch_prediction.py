@@ -13,6 +13,7 @@ from kmdkl_racing.prediction.rollout import SampledRolloutPredictor, constant_sp
 OVS = 3
 CALLS = 12
 RTOL = 1e-9  # relative, each array against its largest entry (an angle near 0 is a difference of ~1)
+RTOL_FLOAT32 = 1e-6  # the DNN's network computes in float32: a batch rounds differently at its precision
 
 
 @pytest.fixture(autouse=True)
@@ -54,57 +55,59 @@ def predictors(kind, track, options, seeds):
     return built
 
 
-def assert_same(batched, alone):
+def assert_same(batched, alone, rtol=RTOL):
     for name in ("frenet_mean", "frenet_cov", "xy_mean", "xy_cov", "samples"):
         expected = getattr(alone, name)
         if expected is None:  # CAV's stand-in has no samples
             assert getattr(batched, name) is None
             continue
-        np.testing.assert_allclose(getattr(batched, name), expected, rtol=RTOL, atol=RTOL * np.abs(expected).max(),
+        np.testing.assert_allclose(getattr(batched, name), expected, rtol=rtol, atol=rtol * np.abs(expected).max(),
                                    err_msg=name)
     assert batched.stamp == alone.stamp and batched.predictor == alone.predictor
     assert batched.ood_score == alone.ood_score and batched.ood_flag == alone.ood_flag
 
 
-def assert_same_status(batched, alone):
+def assert_same_status(batched, alone, rtol=RTOL):
     """The recalibrators' states: the same keys and counts, the scales to rounding."""
     assert batched.keys() == alone.keys()
     for key, value in alone.items():
         if isinstance(value, dict):
-            assert_same_status(batched[key], value)
+            assert_same_status(batched[key], value, rtol)
         elif isinstance(value, (list, float)):
             np.testing.assert_allclose(np.asarray(batched[key], dtype=float), np.asarray(value, dtype=float),
-                                       rtol=RTOL, err_msg=key)
+                                       rtol=rtol, err_msg=key)
         else:
             assert batched[key] == value, key
 
 
 @pytest.mark.parametrize("kind, options", [
     ("kmdkl", {}), ("kmdkl", {"adaptation": "scale"}), ("kmdkl", {"adaptation": "last_layer"}),
-    ("dkl", {"adaptation": "scale"}), ("gpr", {}), ("kmdkl", {"calibration": "none", "sample_noise": False})])
+    ("dkl", {"adaptation": "scale"}), ("gpr", {}), ("kmdkl", {"calibration": "none", "sample_noise": False}),
+    ("dnn", {})])
 def test_a_batch_of_three_ovs_predicts_what_each_predicts_alone(track, kind, options):
-    seeds = [3, 4, 5]
+    seeds, rtol = [3, 4, 5], RTOL_FLOAT32 if kind == "dnn" else RTOL
     batch, alone = predictors(kind, track, options, seeds), predictors(kind, track, options, seeds)
     assert len({predictor.batch_key for predictor in batch + alone}) == 1
     steps = batch[0].history_length
     for call in drives(track, CALLS, steps):
         histories = [history for history, _ in call]
         for batched, predictor, history in zip(predict_batch(batch, histories), alone, histories):
-            assert_same(batched, predictor.predict(history))
+            assert_same(batched, predictor.predict(history), rtol)
         for predictors_of_ov in (batch, alone):
             for predictor, (_, (stamp, xy)) in zip(predictors_of_ov, call):
                 if hasattr(predictor, "observe"):
                     predictor.observe(stamp, xy)
     for batched, single in zip(batch, alone):  # each OV's own recalibration and adaptation, learnt alike
         if hasattr(single, "calibration_status"):
-            assert_same_status(batched.calibration_status(), single.calibration_status())
-        if single.adaptation_status() is not None:
+            assert_same_status(batched.calibration_status(), single.calibration_status(), rtol)
+        if getattr(single, "adaptation", None) is not None:
             assert batched.adaptation_status() == single.adaptation_status()
             assert batched.adaptation_status()["observations"] == CALLS
 
 
-def test_a_batch_of_one_is_the_single_prediction_bit_for_bit(track):
-    one, twin = predictors("kmdkl", track, {"adaptation": "scale"}, [3, 3])
+@pytest.mark.parametrize("kind, options", [("kmdkl", {"adaptation": "scale"}), ("dnn", {})])
+def test_a_batch_of_one_is_the_single_prediction_bit_for_bit(track, kind, options):
+    one, twin = predictors(kind, track, options, [3, 3])
     for call in drives(track, 6, one.history_length, ovs=1):
         history = call[0][0]
         batched = one.inner.predict_many([one.inner], [history])[0]

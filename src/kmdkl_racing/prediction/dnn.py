@@ -5,9 +5,12 @@ window) is context-gated by an encoding of the current step (MultiPath++'s conte
 element-wise product of the two), and an MLP head outputs, for each of the N steps, the
 mean and log-variance of the OV's Frenet displacement c(k+n) - c(k) (s wrapped). Trained
 with the Gaussian negative log-likelihood; the predictor samples the per-step Gaussians
-Q times and summarises them by eq. (5), like Algorithm 1's output.
+Q times and summarises them by eq. (5), like Algorithm 1's output. Several OVs
+(`base.predict_batch`) go through the network as one batch of windows, each OV's samples drawn
+from its own generator.
 """
-from typing import Optional
+import hashlib
+from typing import List, Optional, Sequence
 
 import numpy as np
 import torch
@@ -64,20 +67,47 @@ class DNNPredictor(LearnedPredictor):
         super().__init__(track, model, normalization, spec, samples, horizon, dt, seed)
         if self.horizon > model.horizon:
             raise ValueError("the DNN predicts %d steps; %d were asked for" % (model.horizon, self.horizon))
+        digest = hashlib.sha256()
+        for name, value in sorted(model.state_dict().items()):
+            digest.update(name.encode())
+            digest.update(value.detach().numpy().tobytes())
+        for value in (normalization.z_mean, normalization.z_std, normalization.y_mean, normalization.y_std):
+            digest.update(np.asarray(value, dtype=float).tobytes())
+        self._batch_key = ("dnn", digest.hexdigest(), self.samples, self.horizon, self.dt, id(track))
+
+    @property
+    def batch_key(self):
+        """Equal for predictors of the same weights, normalisation, samples, horizon and track."""
+        return self._batch_key
 
     def displacement(self, history: InteractionHistory):
         """Mean and variance (N, 4) of c(k+n) - c(k) in physical units."""
-        window = self.normalization.windows(self._recent(history)[2])
+        means, variances = self._displacements([self._recent(history)[2]])
+        return means[0], variances[0]
+
+    def _displacements(self, z_windows):
+        """Means and variances (B, N, 4) of the displacement for the z windows (M, 10), in one pass."""
+        windows = np.stack([self.normalization.windows(z) for z in z_windows])
         with torch.inference_mode():
-            mean, log_variance = self.model(torch.as_tensor(window, dtype=torch.float32).unsqueeze(0))
+            mean, log_variance = self.model(torch.as_tensor(windows, dtype=torch.float32))
         scale = self.normalization.y_std[:self.horizon]
-        mean = mean[0, :self.horizon].double().numpy() * scale + self.normalization.y_mean[:self.horizon]
-        variance = np.exp(log_variance[0, :self.horizon].double().numpy()) * scale ** 2
+        mean = mean[:, :self.horizon].double().numpy() * scale + self.normalization.y_mean[:self.horizon]
+        variance = np.exp(log_variance[:, :self.horizon].double().numpy()) * scale ** 2
         return mean, variance
 
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
-        mean, variance = self.displacement(history)
-        draws = mean + np.sqrt(variance) * self.rng.standard_normal((self.samples,) + mean.shape)
-        ov_now = np.asarray(history.ov_frenet, dtype=float)[-1]
-        samples = apply_targets(self.track, ov_now, draws)
-        return distribution_from_samples(self.track, self.name, history.stamp, self.dt, samples)
+        return self.predict_many([self], [history])[0]
+
+    def predict_many(self, predictors: Sequence["DNNPredictor"], histories: Sequence[InteractionHistory]
+                     ) -> List[TrajectoryDistribution]:
+        """Each predictor's prediction of its history, the windows through this one's network at
+        once (their `batch_key`s equal), each drawing its samples from its own generator."""
+        means, variances = self._displacements([predictor._recent(history)[2]
+                                                for predictor, history in zip(predictors, histories)])
+        predictions = []
+        for predictor, history, mean, variance in zip(predictors, histories, means, variances):
+            draws = mean + np.sqrt(variance) * predictor.rng.standard_normal((self.samples,) + mean.shape)
+            ov_now = np.asarray(history.ov_frenet, dtype=float)[-1]
+            samples = apply_targets(self.track, ov_now, draws)
+            predictions.append(distribution_from_samples(self.track, self.name, history.stamp, self.dt, samples))
+        return predictions

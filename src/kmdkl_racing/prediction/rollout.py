@@ -190,7 +190,9 @@ class SampledRolloutPredictor(LearnedPredictor):
         span = self._engine.span
         for index, member in enumerate(members):
             if member.predictor.adapter is not None:
-                first = tuple(value[index:index + 1] for value in self._engine.first)
+                first = self._engine.first
+                if len(members) > 1:
+                    first = tuple(value[index:index + 1] for value in first)
                 member.predictor._last_window = (member.ov[-span:].copy(), member.ev[-span:].copy(), first)
         return [distribution_from_samples(predictor.track, predictor.name, history.stamp, predictor.dt, samples)
                 for predictor, history, samples in zip(predictors, histories, trajectories)]
@@ -289,13 +291,16 @@ class SampledRolloutPredictor(LearnedPredictor):
             state = apply_targets(self.track, state, delta.reshape(-1, NUM_TARGETS))
             trajectories[:, step] = state
             if step < self.horizon - 1:
-                plan = np.repeat(plans[step], count, axis=0)
+                plan = plans[step, 0] if groups == 1 else np.repeat(plans[step], count, axis=0)
                 engine.push(interaction_features(self.track, state, plan, self.spec.lookahead))
         return trajectories.reshape(groups, count, self.horizon, 4)
 
 
 def _adjusted(members: Sequence[_Member], latent, mean, variance):
     """The one-step predictive (rows, T) with each member's rows adapted by its own adapter."""
+    if len(members) == 1:
+        adapter = members[0].predictor.adapter
+        return (mean, variance) if adapter is None else adapter.adjust(latent, mean, variance, members[0].context)
     if all(member.predictor.adapter is None for member in members):
         return mean, variance
     rows = mean.shape[0] // len(members)
