@@ -22,8 +22,15 @@ node's history buffer gives them), the OV's positions observed between predictio
 timed alternately call by call with the same predictor without the adaptation, so that the
 adaptation's share is a difference within one run (wall and thread CPU).
 
+Several OVs (issue 28's target: 3 OVs p99 <= 20 ms wall): 1, 2 and 3 OVs on a drive (OV b another
+1.2 b m ahead, weaving in its own phase), one predictor each as config/predictor.yaml configures
+"kmdkl" (each its own seed and recalibration), predicted one after another and in one batched pass
+(`base.predict_batch`), alternately call by call (--opponent-calls; 0 skips), each OV observed
+between the calls (not timed); printed with the cost per OV. With one OV both are the single
+prediction: the pair shows the noise of the comparison.
+
     python bench/predict.py [--calls 300] [--naive-calls 3] [--model-dir DIR] [--samples 25,50,100]
-                            [--adaptation scale|last_layer] [--json]
+                            [--adaptation scale|last_layer] [--opponent-calls 300] [--json]
 """
 import argparse
 import json
@@ -36,7 +43,7 @@ import torch
 
 from kmdkl_racing.paths import default_track_path
 from kmdkl_racing.prediction.adaptation import make_adapter
-from kmdkl_racing.prediction.base import InteractionHistory
+from kmdkl_racing.prediction.base import InteractionHistory, predict_batch
 from kmdkl_racing.prediction.calibrated import recalibrated
 from kmdkl_racing.prediction.calibration import OnlineRecalibrator
 from kmdkl_racing.prediction.dkl import GPDynamicsModel
@@ -54,6 +61,8 @@ from kmdkl_racing.track import Track
 
 TARGETS_MS = {"p50_ms": 10.0, "p99_ms": 15.0}
 RECALIBRATOR_TARGET_MS = 0.5
+OPPONENTS_TARGET_P99_MS = 20.0  # 3 OVs, wall (issue 28)
+OPPONENT_COUNTS = (1, 2, 3)
 LOCAL_WINDOW_S = 0.5  # the recalibrator's local inflation, timed beside it (config/experiment_calibration.yaml's)
 
 
@@ -70,15 +79,15 @@ def histories(track: Track, count: int, steps: int):
     return result
 
 
-def drive(track: Track, count: int, steps: int):
+def drive(track: Track, count: int, steps: int, ahead: float = 0.0, phase: float = 0.0):
     """`count` consecutive histories of `steps` steps, each 0.1 s after the one before, of the OV
-    weaving 1-3 m ahead of the EV round the lap, each with the OV's (x, y) at its stamp and halfway
-    to the next."""
+    weaving 1-3 m (plus `ahead`) ahead of the EV round the lap, each with the OV's (x, y) at its
+    stamp and halfway to the next."""
     t = 0.05 * np.arange(2 * (count + steps))
-    s_ov = track.wrap(1.5 * t)
-    ov = np.column_stack([s_ov, 0.2 * np.sin(0.7 * t), 0.05 * np.cos(0.7 * t), np.full(t.size, 1.5)])
-    ev = np.column_stack([track.wrap(s_ov - 2.0 - np.sin(0.3 * t)), np.full(t.size, -0.1), np.zeros(t.size),
-                          np.full(t.size, 1.7)])
+    s_ev = track.wrap(track.wrap(1.5 * t) - 2.0 - np.sin(0.3 * t))
+    ov = np.column_stack([track.wrap(1.5 * t + ahead), 0.2 * np.sin(0.7 * t + phase), 0.05 * np.cos(0.7 * t + phase),
+                          np.full(t.size, 1.5)])
+    ev = np.column_stack([s_ev, np.full(t.size, -0.1), np.zeros(t.size), np.full(t.size, 1.7)])
     x, y, _ = track.to_cartesian(ov[:, 0], ov[:, 1], ov[:, 2])
     result = []
     for index in range(count):
@@ -152,6 +161,43 @@ def adaptation_cost(track, options, trained, offline, mode: str, calls: int):
     return {name: (summary_ms(walls[name]), summary_ms(cpus[name])) for name in predictors}
 
 
+def opponents_cost(track, options, trained, offline, calls: int):
+    """Per number of OVs: {"sequential": (wall, cpu), "batched": (wall, cpu)} summaries of one
+    prediction period of all of them, alternately call by call (see the module docstring)."""
+    def build(ovs):
+        built = []
+        for number in range(ovs):
+            predictor = (create_predictor("kmdkl", track, options) if trained else
+                         recalibrated(untrained_predictor(track, options), calibration_settings(options), offline))
+            predictor.reset(number)
+            built.append(predictor)
+        return built
+    costs = {}
+    for ovs in OPPONENT_COUNTS:
+        sets = {"sequential": build(ovs), "batched": build(ovs)}
+        runs = {"sequential": lambda predictors, histories: [predictor.predict(history) for predictor, history
+                                                             in zip(predictors, histories)],
+                "batched": predict_batch}
+        steps = sets["sequential"][0].history_length
+        walls, cpus = {name: [] for name in sets}, {name: [] for name in sets}
+        drives = [drive(track, calls + 20, steps, 1.2 * number, float(number)) for number in range(ovs)]
+        for index, call in enumerate(zip(*drives)):
+            histories = [history for history, _ in call]
+            order = list(sets.items())
+            for name, predictors in order if index % 2 else order[::-1]:
+                wall_start, cpu_start = time.perf_counter(), time.thread_time()
+                runs[name](predictors, histories)
+                cpu, wall = time.thread_time() - cpu_start, time.perf_counter() - wall_start
+                if index >= 20:  # the first calls warm up
+                    walls[name].append(wall)
+                    cpus[name].append(cpu)
+                for predictor, (_, observations) in zip(predictors, call):
+                    for stamp, xy in observations if hasattr(predictor, "observe") else ():
+                        predictor.observe(stamp, xy)
+        costs[ovs] = {name: (summary_ms(walls[name]), summary_ms(cpus[name])) for name in sets}
+    return costs
+
+
 def timed(function, arguments):
     """Wall and thread CPU time summaries (`summary_ms`) of function(argument) for each argument."""
     wall, cpu = [], []
@@ -171,6 +217,8 @@ def main(argv=None) -> int:
     parser.add_argument("--samples", default="25,50,100", help="sample counts Q to time (default 25,50,100)")
     parser.add_argument("--adaptation", default="scale", choices=[mode for mode in ADAPTATION_MODES if mode != "none"],
                         help="the adaptation of the everything-on prediction (default scale)")
+    parser.add_argument("--opponent-calls", type=int, default=300,
+                        help="timed prediction periods per number of OVs, each way (default 300; 0 skips)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
@@ -224,6 +272,19 @@ def main(argv=None) -> int:
         "adapted_plain_p50_ms": plain_wall["p50"], "adapted_plain_p99_ms": plain_wall["p99"],
         "adapted_plain_cpu_p50_ms": plain_cpu["p50"], "adapted_plain_cpu_p99_ms": plain_cpu["p99"],
     }
+    opponents = {}
+    if args.opponent_calls > 0:
+        for ovs, cost in opponents_cost(track, options, trained, offline, args.opponent_calls).items():
+            entry = {}
+            for name, (wall, cpu) in cost.items():
+                entry.update({"%s_p50_ms" % name: wall["p50"], "%s_p99_ms" % name: wall["p99"],
+                              "%s_cpu_p50_ms" % name: cpu["p50"], "%s_cpu_p99_ms" % name: cpu["p99"],
+                              "%s_per_opponent_p50_ms" % name: wall["p50"] / ovs,
+                              "%s_per_opponent_cpu_p50_ms" % name: cpu["p50"] / ovs})
+            opponents[ovs] = entry
+    figures["opponents"] = opponents
+    if OPPONENT_COUNTS[-1] in opponents:
+        figures["opponents_meet_target"] = opponents[OPPONENT_COUNTS[-1]]["batched_p99_ms"] <= OPPONENTS_TARGET_P99_MS
     figures["adaptation_share_p50_ms"] = figures["adapted_p50_ms"] - figures["adapted_plain_p50_ms"]
     figures["adaptation_share_cpu_p50_ms"] = figures["adapted_cpu_p50_ms"] - figures["adapted_plain_cpu_p50_ms"]
     figures["meets_targets"] = all(figures[key] <= limit for key, limit in TARGETS_MS.items())
@@ -260,6 +321,19 @@ def main(argv=None) -> int:
              figures["adapted_plain_cpu_p99_ms"]))
     print("    the adaptation's share: wall p50 %+.2f ms, cpu p50 %+.2f ms"
           % (figures["adaptation_share_p50_ms"], figures["adaptation_share_cpu_p50_ms"]))
+    if opponents:
+        print("  several OVs (kmdkl, calibration %s, adaptation %s), one period of all, sequential and batched "
+              "alternately:" % (options.calibration, options.adaptation))
+        for ovs, entry in opponents.items():
+            for name in ("sequential", "batched"):
+                print("    %d OV%s %-10s wall p50 %6.2f ms  p99 %6.2f ms   cpu p50 %6.2f ms  p99 %6.2f ms   per OV: "
+                      "wall p50 %5.2f ms, cpu p50 %5.2f ms"
+                      % (ovs, "s" if ovs > 1 else " ", name, entry[name + "_p50_ms"], entry[name + "_p99_ms"],
+                         entry[name + "_cpu_p50_ms"], entry[name + "_cpu_p99_ms"],
+                         entry[name + "_per_opponent_p50_ms"], entry[name + "_per_opponent_cpu_p50_ms"]))
+        if "opponents_meet_target" in figures:
+            print("    %d OVs batched p99 <= %.0f ms: %s" % (OPPONENT_COUNTS[-1], OPPONENTS_TARGET_P99_MS,
+                                                          "met" if figures["opponents_meet_target"] else "NOT met"))
     return 0
 
 
