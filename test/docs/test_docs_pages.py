@@ -93,7 +93,7 @@ def test_every_command_and_option_is_in_the_command_line_reference(expected):
             for option in action.option_strings:
                 if option not in ("-h", "--help"):
                     assert option in page, (name, option)
-    assert "| `--policy` | `POLICY` | `aggressive` |" in page  # demo's default, as argparse has it
+    assert "| `--policy` | `POLICY` | `passive` |" in page  # demo's default, as argparse has it
 
 
 def test_every_launch_file_and_argument_is_in_the_launch_reference(expected):
