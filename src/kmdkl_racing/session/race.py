@@ -1,13 +1,15 @@
-"""A steppable head-to-head race: the world, each car's senses and each car's control loop.
+"""A steppable race of the EV against one or more OVs: the world, each car's senses and each
+car's control loop.
 
 `RaceSession(config, parts).reset(seed)` places the cars on the seeded grid and draws the race's
 plant, driver, sensor noise and links (`session.profiles`); each `step()` is one control period
 and returns False once the race is over; `outcome()` gives the result and the log. The headless
 race (`kmdkl-racing race`), `generate`, `evaluate` and the benchmarks all race through it.
 
-Cars are a list of roles (`CarParts`): the EV (role `ego`, the predictor's car) and the OV (role
-`opponent`, its policy's MPCC). Each is driven by `session.control_loop.CarControlLoop`, the loop
-mpcc_node runs, with mpcc_node's settings (config/nodes.yaml): the degraded modes, failure runs,
+Cars are a list of roles (`CarParts`): the EV (role `ego`, the predictor's car) and each OV (role
+`opponent`, its policy's MPCC; `ov`, then `ov2`, `ov3`, ... for `RaceConfig.opponents`, each planning
+against every other car, the EV predicting each within `prediction_radius`). Each is driven by
+`session.control_loop.CarControlLoop`, the loop mpcc_node runs, with mpcc_node's settings (config/nodes.yaml): the degraded modes, failure runs,
 overruns and the solver judgement act in the experiment as on the car. The EV's predictor runs as
 predictor_node runs it (config/nodes.yaml predictor_node): at `prediction_rate`, CAV standing in
 while an input is older than `state_timeout`, no prediction while one is older than `lost_after`.
