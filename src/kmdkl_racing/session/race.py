@@ -7,12 +7,13 @@ and returns False once the race is over; `outcome()` gives the result and the lo
 race (`kmdkl-racing race`), `generate`, `evaluate` and the benchmarks all race through it.
 
 Cars are a list of roles (`CarParts`): the EV (role `ego`, the predictor's car) and each OV (role
-`opponent`, its policy's MPCC; `ov`, then `ov2`, `ov3`, ... for `RaceConfig.opponents`, each planning
-against every other car, the EV predicting each within `prediction_radius`). Each is driven by
-`session.control_loop.CarControlLoop`, the loop mpcc_node runs, with mpcc_node's settings (config/nodes.yaml): the degraded modes, failure runs,
-overruns and the solver judgement act in the experiment as on the car. The EV's predictor runs as
-predictor_node runs it (config/nodes.yaml predictor_node): at `prediction_rate`, CAV standing in
-while an input is older than `state_timeout`, no prediction while one is older than `lost_after`.
+`opponent`, its policy's MPCC; `ov`, then `ov2`, `ov3`, ... for `RaceConfig.opponents`, each
+planning against every other car, the EV predicting each within `prediction_radius`). Each is
+driven by `session.control_loop.CarControlLoop`, the loop mpcc_node runs, with mpcc_node's settings
+(config/nodes.yaml): the degraded modes, failure runs, overruns and the solver judgement act in the
+experiment as on the car. The EV's predictor runs as predictor_node runs it (config/nodes.yaml
+predictor_node): at `prediction_rate`, CAV standing in while an input is older than
+`state_timeout`, no prediction while one is older than `lost_after`.
 
 Timing (paper Sec. V-A): both loops run at `control_rate` (20 Hz), the predictor at
 `prediction_rate` (10 Hz), the physics at the world's step (0.01 s). At each control period both
