@@ -119,6 +119,7 @@ nav:
           - experiment_calibration.yaml: reference/config/experiment_calibration.md
           - experiment_multi.yaml: reference/config/experiment_multi.md
           - experiment_ood.yaml: reference/config/experiment_ood.md
+          - experiment_ood_switch.yaml: reference/config/experiment_ood_switch.md
           - experiment_unseen_ablation.yaml: reference/config/experiment_unseen_ablation.md
           - experiment_unseen_suite.yaml: reference/config/experiment_unseen_suite.md
           - mpcc_ego.yaml: reference/config/mpcc_ego.md
