@@ -142,13 +142,9 @@ class GuardedPredictor:
                 ) -> Tuple[TrajectoryDistribution, Optional[str]]:
         """The prediction and, when CAV stood in, the reason (None when the predictor ran)."""
         started = time.perf_counter()
-        if self.load_error is not None:
-            return self._fallback(history, "model failed to load: %s" % self.load_error, started)
-        if stale:
-            return self._fallback(history, stale, started)
-        if not self.predictor.ready(history):
-            return self._fallback(history, "history %d/%d steps" % (len(history.ov_frenet),
-                                                                   self.predictor.history_length), started)
+        reason = self._stand_in_reason(history, stale)
+        if reason is not None:
+            return self._fallback(history, reason, started)
         try:
             prediction = self.predictor.predict(history)
         except Exception as error:  # a model failure must never stop the car: log and fall back
@@ -158,9 +154,20 @@ class GuardedPredictor:
 
     def batchable(self, history: InteractionHistory, stale: Optional[str] = None):
         """The predictor's `batch_key` when it would run on `history` (None: it falls back or predicts alone)."""
-        if self.load_error is not None or stale or not self.predictor.ready(history):
+        if self._stand_in_reason(history, stale) is not None:
             return None
         return self.predictor.batch_key
+
+    def _stand_in_reason(self, history: InteractionHistory, stale: Optional[str]) -> Optional[str]:
+        """Why CAV stands in before the predictor runs (its model did not load, an input is stale, the
+        history is short); None: the predictor runs."""
+        if self.load_error is not None:
+            return "model failed to load: %s" % self.load_error
+        if stale:
+            return stale
+        if not self.predictor.ready(history):
+            return "history %d/%d steps" % (len(history.ov_frenet), self.predictor.history_length)
+        return None
 
     def _checked(self, history: InteractionHistory, prediction: TrajectoryDistribution, started: float
                  ) -> Tuple[TrajectoryDistribution, Optional[str]]:

@@ -335,12 +335,8 @@ class RaceSession:
             entry = self._prediction_input(now, own, seen[opponent.name], opponent) if opponent.in_range else None
             if entry is not None:
                 inputs.append((opponent,) + entry)
-        if len(inputs) == 1:
-            opponent, history, stale = inputs[0]
-            outcomes = [opponent.predictor.predict(history, stale=stale)]
-        else:
-            outcomes = predict_guarded([entry[0].predictor for entry in inputs], [entry[1] for entry in inputs],
-                                       [entry[2] for entry in inputs])
+        outcomes = predict_guarded([entry[0].predictor for entry in inputs], [entry[1] for entry in inputs],
+                                   [entry[2] for entry in inputs])
         for (opponent, _history, _stale), (prediction, fallback_reason) in zip(inputs, outcomes):
             self.recorder.add_prediction(opponent.name, prediction.stamp, prediction, fallback_reason)
             opponent.prediction = prediction
