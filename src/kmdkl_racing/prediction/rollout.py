@@ -88,9 +88,9 @@ class _FastEngine:
         self.buffer.view(groups, self.count, -1, hidden_size)[:, :, :self.span] = hidden.view(groups, 1, self.span, -1)
         self.step = 0
 
-    def predict(self, with_noise: bool):
+    def predict(self, with_noise: bool, with_latent: bool):
         """(latent, mean, variance) of every sample's one-step predictive, torch (rows, .): G rows at
-        the first step, G x Q after it."""
+        the first step, G x Q after it (the latent is computed on the way, whatever `with_latent`)."""
         window = self.buffer[:, self.step:self.step + self.span]
         if self.step == 0:  # every sample of a group still has its group's window: evaluate it once
             window = window[::self.count]
@@ -122,11 +122,13 @@ class _GPyTorchEngine:
             torch.as_tensor(self.normalization.windows(z_history), dtype=self.dtype).unsqueeze(0).repeat(self.count, 1, 1)
             for z_history in z_histories])
 
-    def predict(self, with_noise: bool):
+    def predict(self, with_noise: bool, with_latent: bool):
+        """(latent or None, mean, variance) of every sample's one-step predictive; the latent (an
+        encoder pass of its own here) only `with_latent`."""
         with torch.no_grad():
             distribution = self.model.predictive(self.windows) if with_noise else self.model(self.windows)
-            return (self.model.encoder(self.windows).double(), distribution.mean.double(),
-                    distribution.variance.double())
+            latent = self.model.encoder(self.windows).double() if with_latent else None
+            return latent, distribution.mean.double(), distribution.variance.double()
 
     def push(self, z: np.ndarray) -> None:
         new = torch.as_tensor(self.normalization.windows(z), dtype=self.dtype).unsqueeze(1)
@@ -187,13 +189,9 @@ class SampledRolloutPredictor(LearnedPredictor):
             members.append(predictor._member(history))
         with torch.inference_mode():
             trajectories = self._rollout(self._engine, members, draws)
-        span = self._engine.span
         for index, member in enumerate(members):
             if member.predictor.adapter is not None:
-                first = self._engine.first
-                if len(members) > 1:
-                    first = tuple(value[index:index + 1] for value in first)
-                member.predictor._last_window = (member.ov[-span:].copy(), member.ev[-span:].copy(), first)
+                member.predictor._keep_window(member, tuple(value[index:index + 1] for value in self._engine.first))
         return [distribution_from_samples(predictor.track, predictor.name, history.stamp, predictor.dt, samples)
                 for predictor, history, samples in zip(predictors, histories, trajectories)]
 
@@ -222,9 +220,14 @@ class SampledRolloutPredictor(LearnedPredictor):
         with torch.inference_mode():
             trajectories = self._rollout(self._engine, [member], [standard_normal])[0]
         if self.adapter is not None:
-            span = self._engine.span
-            self._last_window = (member.ov[-span:].copy(), member.ev[-span:].copy(), self._engine.first)
+            self._keep_window(member, self._engine.first)
         return trajectories
+
+    def _keep_window(self, member: _Member, first) -> None:
+        """Keep the window a fast rollout started from and its first step's (latent, mean, variance)
+        (one row), for `_learn_last_step` one prediction later."""
+        span = self._engine.span
+        self._last_window = (member.ov[-span:].copy(), member.ev[-span:].copy(), first)
 
     def _learn_last_step(self, history: InteractionHistory) -> bool:
         """Feed the adapter the OV's last step of `history`: the window that ended one step ago,
@@ -281,8 +284,9 @@ class SampledRolloutPredictor(LearnedPredictor):
         plans = np.stack([member.plan[:self.horizon - 1] for member in members], axis=1)  # (N - 1, G, 4)
         trajectories = np.empty((groups * count, self.horizon, 4))
         engine.start([member.z_history for member in members])
+        adapted = any(member.predictor.adapter is not None for member in members)
         for step in range(self.horizon):
-            latent, mean, variance = engine.predict(self.sample_noise)
+            latent, mean, variance = engine.predict(self.sample_noise, adapted)
             mean, variance = _adjusted(members, latent, mean, variance)
             # (G, 1 or Q, T): the first step's predictive is one row per group, shared by its samples
             mean = mean.numpy().reshape(groups, -1, NUM_TARGETS)
@@ -298,9 +302,6 @@ class SampledRolloutPredictor(LearnedPredictor):
 
 def _adjusted(members: Sequence[_Member], latent, mean, variance):
     """The one-step predictive (rows, T) with each member's rows adapted by its own adapter."""
-    if len(members) == 1:
-        adapter = members[0].predictor.adapter
-        return (mean, variance) if adapter is None else adapter.adjust(latent, mean, variance, members[0].context)
     if all(member.predictor.adapter is None for member in members):
         return mean, variance
     rows = mean.shape[0] // len(members)
