@@ -2,6 +2,8 @@
 # A predictor publishes the opponent's distribution; an MPCC publishes its open-loop plan
 # with all covariances zero.
 std_msgs/Header header   # stamp: time of the state the prediction starts from (step 0)
+string car_id            # the car whose trajectory it is (the predicted opponent; a plan's: the planning
+                         # car); empty: one opponent, or recorded before this field existed
 string predictor         # predictor name ("kmdkl", "dkl", "gpr", "dnn", "cav", "nmpc", "mpcc"...);
                          # a fallback is named "<configured>->cav"
 float64 dt               # s, time between steps

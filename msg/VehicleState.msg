@@ -1,6 +1,6 @@
 # Full state of one car, as estimated on that car (or ground truth from the simulator).
 std_msgs/Header header  # stamp: time of the state; frame_id: map frame of the Cartesian pose
-string car_id           # "ego" or "opp"
+string car_id           # the car's name ("ego", "opp", "opp2", ...)
 
 # Cartesian state X = [x, y, psi, v_lon, v_lat, w_z] in the map frame
 float64 x               # m, rear-to-front axle midpoint (centre of gravity) position

@@ -124,9 +124,11 @@ def car_state_from_msg(msg: VehicleState) -> CarState:
 
 
 # ---------------------------------------------------------------------- predictions and plans
-def prediction_to_msg(distribution: TrajectoryDistribution, frame_id: str) -> TrajectoryPrediction:
+def prediction_to_msg(distribution: TrajectoryDistribution, frame_id: str, car_id: str = "") -> TrajectoryPrediction:
+    """The message of `distribution`, the trajectory of car `car_id` ("": one opponent, unnamed)."""
     msg = TrajectoryPrediction()
     msg.header = header(distribution.stamp, frame_id)
+    msg.car_id = car_id
     msg.predictor = distribution.predictor
     msg.dt = float(distribution.dt)
     mean = np.asarray(distribution.frenet_mean, dtype=float)
@@ -146,6 +148,11 @@ def prediction_to_msg(distribution: TrajectoryDistribution, frame_id: str) -> Tr
     msg.out_of_distribution = bool(distribution.ood_flag)
     msg.model_id = distribution.model_id or ""
     return msg
+
+
+def message_car_id(msg) -> str:
+    """The car a TrajectoryPrediction is of ("" when it does not say: recorded before the field existed)."""
+    return str(getattr(msg, "car_id", ""))
 
 
 def prediction_from_msg(msg: TrajectoryPrediction) -> TrajectoryDistribution:

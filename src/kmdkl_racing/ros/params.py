@@ -117,9 +117,9 @@ NODE_SETTINGS: Dict[str, Type] = {
 # Private parameters of each node besides its settings (read by the node itself, set by
 # dynamic_reconfigure from its cfg/*.cfg) and EXTRA_PRIVATE (diagnostic_updater's).
 OTHER_PRIVATE: Dict[str, Sequence[str]] = {
-    "predictor_node": ("track", "other"),                           # cfg: predictor (a setting)
-    "mpcc_node": ("track", "vehicle", "obstacle_k", "force_failure", "other"),  # cfg: policy (a setting), obstacle_k, force_failure
-    "state_exchange": ("car_id", "other"),
+    "predictor_node": ("track", "other", "others"),                           # cfg: predictor (a setting)
+    "mpcc_node": ("track", "vehicle", "obstacle_k", "force_failure", "other", "others"),  # cfg: policy (a setting), obstacle_k, force_failure
+    "state_exchange": ("car_id", "other", "others"),
     "estimator_node": ("car_id", "config", "track", "child_frame_id", "tracked_frame"),
     "ackermann_adapter": ("vehicle",),
     "race_monitor": ("out", "policy", "predictor", "seed", "track", "ego", "opp"),
