@@ -36,6 +36,14 @@ MAX_START_DRAWS = 100
 DEFAULT_PREDICTION_RADIUS = 6.0  # m along the track (a third of the shipped 18 m lap)
 
 
+def in_prediction_range(track: Track, own_s: float, other_s: Optional[float], radius: float) -> bool:
+    """Whether the EV predicts and plans against another car: within `radius` m along the track,
+    ahead or behind (its own progress `own_s`, the other's newest received `other_s`); one of
+    unknown position (None) counts as in range, so that the EV's loop treats it as unseen. The
+    headless race and the ROS nodes decide by this one rule."""
+    return other_s is None or abs(float(track.gap(other_s, own_s))) <= radius
+
+
 @dataclass(frozen=True)
 class StartConfig:
     """Ranges [low, high] of the uniformly drawn starting grid (config/sim.yaml `start`, every key required)."""

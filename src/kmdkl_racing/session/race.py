@@ -73,7 +73,7 @@ from ..vehicle import VehicleParams
 from ..vehicle_state import EV, OV, CarState
 from ..sim.overtake import OvertakeDetector
 from ..sim.world import World
-from .config import RaceConfig, starting_states
+from .config import RaceConfig, in_prediction_range, starting_states
 from .control_loop import CarControlLoop, LoopStep
 from .profiles import drawn_driver, drawn_world
 from .result import SCHEMA_VERSION, RaceResult
@@ -324,7 +324,7 @@ class RaceSession:
         radius = self.config.prediction_radius
         for name, opponent in self.opponents.items():
             state = seen[name]
-            opponent.in_range = state is None or abs(float(self.track.gap(state.s, own.s))) <= radius
+            opponent.in_range = in_prediction_range(self.track, own.s, None if state is None else state.s, radius)
         self.loops[EV].watch_only([name for name, opponent in self.opponents.items() if opponent.in_range])
 
     def _predict(self, now: float, own, seen: Dict[str, Optional[CarState]]) -> None:
