@@ -8,6 +8,8 @@ predictor_node:
   rate: 10.0              # Hz
   state_timeout: 0.3      # s: an older own or opponent state makes the prediction a CAV fallback
   lost_after: 1.0         # s: an older input stops the predictions (the OV is gone)
+  prediction_radius: 6.0  # m along the track: with several opponents only those this near (ahead or behind)
+                          # are predicted, and the EV's MPCC plans against only those (one opponent: everywhere)
   frame_id: map
   threads: 1              # torch's intra-op threads: the node shares the cores with the car's other
                           # nodes, and a prediction is small (0: torch's default, one per core)

@@ -77,3 +77,10 @@ def test_a_private_parameter_overrides_one_key_of_a_section():
     settings = node_settings("mpcc_node", private({"~degraded": {"stop_after": 3.0}}))
     assert settings.degraded["stop_after"] == 3.0
     assert settings.degraded["error_after"] == node_settings("mpcc_node", private({})).degraded["error_after"]
+
+
+def test_the_nodes_prediction_radius_is_the_headless_races():
+    """The ROS race predicts the opponents within the radius the headless race predicts them in."""
+    from kmdkl_racing.session.config import DEFAULT_PREDICTION_RADIUS
+
+    assert node_settings("predictor_node", lambda name, default: default).prediction_radius == DEFAULT_PREDICTION_RADIUS

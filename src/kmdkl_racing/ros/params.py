@@ -30,6 +30,7 @@ class PredictorNodeSettings:
     rate: float             # Hz
     state_timeout: float    # s: an older input makes the prediction a CAV fallback
     lost_after: float       # s: an older input stops the predictions
+    prediction_radius: float  # m along the track: with several opponents only those this near are predicted
     frame_id: str
     threads: int            # torch's intra-op threads (0: torch's default, one per core)
     realtime_priority: int  # SCHED_FIFO priority of the node's threads (0: normal scheduling; kmdkl_racing.realtime)
