@@ -1,9 +1,10 @@
 <!-- One car's state estimation: the GTSAM estimator, the state exchange with the other car, the lap
      timer and the car's robot model. Included by the car launch files; runs in the car's namespace.
        /<car>/tracked_pose, /<car>/imu, /<car>/wheel_odom  ->  estimator  ->  /<car>/odom, /<car>/state
-       /<other>/state  ->  state_exchange  ->  /<car>/opponent/state
+       /<other>/state (each of others)  ->  state_exchange  ->  /<car>/opponent/state (car_id: whose)
        /<car>/state  ->  lap_timer  ->  /<car>/laps, /<car>/lap_marker
        tf: map -> <car>/odom -> <car>/base_link (estimator), base_link -> chassis, wheels, imu_link (robot_state_publisher)
+     With several other cars (others:=opp,opp2) one state_exchange checks and republishes them all.
      The car's configuration is the directory car_config (default config/cars/<car>): its nodes.yaml
      is loaded into the car's namespace (every node's settings on the parameter server; an argument
      below that is set overrides its value), its vehicle.yaml and estimator.yaml are used.
@@ -13,6 +14,8 @@
 <launch>
   <arg name="car" default="ego" doc="the car's name: its namespace and tf prefix (any name)"/>
   <arg name="other" default="opp" doc="the other car, whose state this car receives"/>
+  <arg name="others" default="$(arg other)"
+       doc="every other car whose state this car receives, comma separated (opp,opp2: several opponents)"/>
   <arg name="car_config" default="$(find kmdkl_racing)/config/cars/$(arg car)"
        doc="the car's configuration directory (nodes.yaml, vehicle.yaml, estimator.yaml)"/>
   <arg name="config" default="$(arg car_config)/estimator.yaml" doc="estimator YAML"/>
@@ -69,7 +72,7 @@
     <node pkg="kmdkl_racing" type="state_exchange" name="state_exchange" output="screen" respawn="true"
           respawn_delay="1">
       <param name="car_id" value="$(arg car)"/>
-      <param name="other" value="$(arg other)"/>
+      <param name="others" value="$(arg others)"/>
       <param if="$(eval stale_after != '')" name="stale_after" value="$(arg stale_after)"/>
       <param if="$(eval sim_profile != '')" name="sim_profile" value="$(arg sim_profile)"/>
       <param if="$(eval sim_profile != '')" name="link_seed" value="$(arg link_seed)"/>

@@ -42,7 +42,8 @@ def test_old_future_invalid_and_jumping_states_are_rejected():
     assert monitor.check(bad, 1.03) == "invalid"
     assert monitor.check(state_at(1.04, x=2.0), 1.04) == "jump"  # 2 m in 40 ms
     assert monitor.check(state_at(1.06, x=0.09), 1.06) is None    # 1.5 m/s is fine
-    assert monitor.status(1.06).rejected == {"invalid": 1, "too old": 1, "from the future": 1, "jump": 1}
+    assert monitor.status(1.06).rejected == {"invalid": 1, "too old": 1, "from the future": 1, "jump": 1,
+                                             "another car": 0}
 
 
 def test_a_lasting_jump_is_believed_once_the_stream_went_stale():
@@ -97,3 +98,13 @@ def test_recent_rejections_are_reported_by_reason():
     monitor.note_invalid(1.025)
     assert monitor.status(1.03).recent_rejected == {"from the future": 1, "too old": 1, "invalid": 1}
     assert monitor.status(2.5).recent_rejected == {}
+
+
+def test_a_monitor_of_one_car_refuses_another_cars_state():
+    """Several opponents: /opp2/state carrying a state of opp would put opp twice into the predictions."""
+    monitor = ExchangeMonitor(exchange_config(), car="opp2")
+    assert monitor.check(state_at(1.0), 1.0) == "another car"
+    assert monitor.check(dataclasses.replace(state_at(1.01), car_id="opp2"), 1.01) is None
+    assert monitor.check(dataclasses.replace(state_at(1.02), car_id=""), 1.02) is None  # unnamed: the topic's car
+    assert monitor.status(1.03).rejected["another car"] == 1
+    assert ExchangeMonitor(exchange_config()).check(state_at(1.0), 1.0) is None  # no car given: any id

@@ -6,6 +6,8 @@ Each received state is checked for
   `max_future` s ahead of now, a clock problem: "from the future");
 - an impossible jump from the last accepted state: farther than `max_speed` x elapsed +
   `jump_margin` (rejected: "jump");
+- the car it names: a monitor of car `car` refuses a state of another car id ("another car"), so
+  that one car's topic cannot carry a second car's state into the predictions of the first;
 and the stream as a whole is stale once no state has been accepted for `stale_after` s:
 the node then stops republishing (nothing stale reaches the predictor) and says so. The
 first state after a stale spell is taken wherever it is (it has nothing recent to be
@@ -27,7 +29,7 @@ import numpy as np
 from ..config_files import check_positive_fields, dataclass_from_dict
 from ..vehicle_state import CarState
 
-REASONS = ("invalid", "too old", "from the future", "jump")
+REASONS = ("invalid", "too old", "from the future", "jump", "another car")
 LATENCY_WINDOW = 200  # accepted states in the latency and rate statistics
 CLOCK_BACK = 0.1      # s: `now` this far before the last acceptance means the clock went back
 RECENT = 1.0          # s of rejections the status reports as recent (the diagnostics' WARN)
@@ -72,8 +74,10 @@ class ExchangeStatus:
 class ExchangeMonitor:
     """Accepts or rejects the other car's states; tells when the stream went stale."""
 
-    def __init__(self, config: ExchangeConfig):
+    def __init__(self, config: ExchangeConfig, car: str = ""):
+        """`car`: the car whose states these are ("": any car id is taken)."""
         self.config = config
+        self.car = car
         self.received = 0
         self.accepted = 0
         self.rejected = {reason: 0 for reason in REASONS}
@@ -119,6 +123,8 @@ class ExchangeMonitor:
         c = self.config
         if not state.is_finite():
             return "invalid"
+        if self.car and state.car_id and state.car_id != self.car:
+            return "another car"
         age = now - state.stamp
         if age > c.max_age:
             return "too old"

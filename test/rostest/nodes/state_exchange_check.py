@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""rostest node: both cars receive each other's state at >= 45 Hz; a killed estimator is reported stale in 0.5 s."""
+"""rostest node: every car receives every other's state at >= 45 Hz under its car id (the ego both opponents' on
+its one opponent/state); a killed estimator is reported stale in 0.5 s, and only that car's states stop."""
 import sys
 import unittest
 
@@ -22,19 +23,28 @@ class StateExchange(unittest.TestCase):
     def setUpClass(cls):
         cls.ego_receives = Collector("/ego/opponent/state", VehicleState)
         cls.opp_receives = Collector("/opp/opponent/state", VehicleState)
+        cls.opp2_receives = Collector("/opp2/opponent/state", VehicleState)
         cls.opp_state = Collector("/opp/state", VehicleState)
         cls.diagnostics = Diagnostics()
 
-    def test_1_each_car_receives_the_other_at_45_hz(self):
-        self.assertTrue(wait_until(lambda: self.ego_receives.items and self.opp_receives.items, 30.0),
+    def statuses_of(self, car):
+        """(time, status) of the ego's exchange status of `car` (not of a car whose name it begins)."""
+        name = "ego state of %s" % car
+        return [(t, status) for t, status in self.diagnostics.matching(name) if status.name.endswith(name)]
+
+    def test_1_each_car_receives_every_other_at_45_hz(self):
+        self.assertTrue(wait_until(lambda: self.ego_receives.items and self.opp_receives.items
+                                   and self.opp2_receives.items, 30.0),
                         "the cars never received each other's state")
         start = rospy.get_time()
         self.assertTrue(wait_until(lambda: rospy.get_time() >= start + WINDOW, 30.0), "the sim clock stalled")
-        for name, collector, sender in (("ego", self.ego_receives, "opp"), ("opp", self.opp_receives, "ego")):
+        for name, collector, senders in (("ego", self.ego_receives, ("opp", "opp2")),
+                                         ("opp", self.opp_receives, ("ego",)), ("opp2", self.opp2_receives, ("ego",))):
             received = [m for t, m in collector.since(start) if t < start + WINDOW]
-            rate = len(received) / WINDOW
-            self.assertGreaterEqual(rate, MIN_RATE, "%s receives the state of %s at %.1f Hz" % (name, sender, rate))
-            self.assertTrue(all(m.car_id == sender for m in received))
+            self.assertEqual(sorted({m.car_id for m in received}), sorted(senders), "%s received" % name)
+            for sender in senders:
+                rate = sum(m.car_id == sender for m in received) / WINDOW
+                self.assertGreaterEqual(rate, MIN_RATE, "%s receives the state of %s at %.1f Hz" % (name, sender, rate))
 
     def test_2_a_killed_estimator_is_reported_stale_within_half_a_second(self):
         killed, failed = rosnode.kill_nodes(["/opp/estimator"])
@@ -44,16 +54,21 @@ class StateExchange(unittest.TestCase):
             last = self.opp_state.last_time()
             return last is not None and any(
                 t > last and status.level >= status.ERROR and values(status).get("stale") == "True"
-                for t, status in self.diagnostics.matching("ego state of opp"))
+                for t, status in self.statuses_of("opp"))
 
         self.assertTrue(wait_until(stale_reported, 20.0), "ego never reported the state of opp stale")
         last = self.opp_state.last_time()
-        reported = min(t for t, status in self.diagnostics.matching("ego state of opp")
+        reported = min(t for t, status in self.statuses_of("opp")
                        if t > last and values(status).get("stale") == "True")
         self.assertLessEqual(reported - last, STALE_WITHIN,
                              "stale reported %.3f s after the last state of opp" % (reported - last))
-        republished_after = [t for t, _ in self.ego_receives.since(reported)]
-        self.assertEqual(republished_after, [], "ego kept republishing the stale state")
+        republished_after = [m.car_id for _, m in self.ego_receives.since(reported)]
+        self.assertNotIn("opp", republished_after, "ego kept republishing the stale state")
+        self.assertTrue(wait_until(lambda: any(m.car_id == "opp2" for _, m in self.ego_receives.since(reported)), 5.0),
+                        "the ego stopped republishing opp2 with opp")
+        self.assertFalse(any(values(status).get("stale") == "True"
+                             for t, status in self.statuses_of("opp2") if t > reported),
+                         "opp2 was reported stale with opp")
 
 
 if __name__ == "__main__":
