@@ -123,7 +123,8 @@ OTHER_PRIVATE: Dict[str, Sequence[str]] = {
     "state_exchange": ("car_id", "other", "others"),
     "estimator_node": ("car_id", "config", "track", "child_frame_id", "tracked_frame"),
     "ackermann_adapter": ("vehicle",),
-    "race_monitor": ("out", "policy", "predictor", "seed", "track", "ego", "opp"),
+    "race_monitor": ("out", "policy", "predictor", "seed", "track", "ego", "opp",
+                     "opponents", "policies"),  # the OVs' names and policies (several OVs)
     "track_publisher": ("track",),
     "lap_timer": ("track",),
 }
