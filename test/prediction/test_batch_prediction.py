@@ -1,12 +1,13 @@
 """Several OVs predicted in one batched pass (`base.predict_batch`, `online.predict_guarded`): each
 OV's prediction, its recalibration and its adaptation are what it gets alone (up to the rounding of
-a larger matrix product), with the shipped models and config/predictor.yaml's options."""
+a larger matrix product), with the shipped models and config/predictor.yaml's options; and another
+OV's predictor made on the loaded model (`twin`) is that of a model loaded again."""
 import numpy as np
 import pytest
 import torch
 
 from kmdkl_racing.prediction.base import InteractionHistory, predict_batch
-from kmdkl_racing.prediction.online import GuardedPredictor, predict_guarded
+from kmdkl_racing.prediction.online import GuardedPredictor, load_guarded, predict_guarded
 from kmdkl_racing.prediction.registry import create_predictor
 from kmdkl_racing.prediction.rollout import SampledRolloutPredictor, constant_speed_plan
 
@@ -153,3 +154,44 @@ def test_guards_batch_those_that_run_and_fall_back_on_their_own(track, monkeypat
         assert reason == expected_reason and prediction.predictor == expected.predictor
         assert_same(prediction, expected)
     assert [reason is None for _, reason in results] == [False, False, True, True]
+
+
+@pytest.mark.parametrize("kind, options", [("kmdkl", {"adaptation": "last_layer"}), ("dnn", {}),
+                                           ("cav", {"calibration": "online"})])
+def test_a_twin_shares_the_model_and_learns_only_its_own_ov(track, kind, options):
+    """Another OV's predictor made by `twin` (predictor_node's further opponents) predicts what a
+    predictor loaded again predicts, on the one loaded model, its recalibration and adaptation its
+    own: what the first predictor learnt before is not in it, what it learns does not reach the first."""
+    first, loaded_again = create_predictor(kind, track, options), create_predictor(kind, track, options)
+    steps = max(first.history_length, 1)
+    calls = drives(track, 2 * CALLS, steps, ovs=2)
+
+    def feed(predictor, call, ov):
+        history, (stamp, xy) = call[ov]
+        prediction = predictor.predict(history)
+        predictor.observe(stamp, xy)
+        return prediction
+
+    for call in calls[:CALLS]:
+        feed(first, call, 0)
+    twin = first.twin()
+    if kind != "cav":
+        assert twin.inner.model is first.inner.model
+    learnt = first.calibration_status()
+    for call in calls[CALLS:]:
+        assert_same(feed(twin, call, 1), feed(loaded_again, call, 1), RTOL_FLOAT32 if kind == "dnn" else RTOL)
+    assert_same_status(twin.calibration_status(), loaded_again.calibration_status())
+    assert_same_status(first.calibration_status(), learnt)
+    if getattr(first, "adapter", None) is not None:
+        assert twin.adaptation_status() == loaded_again.adaptation_status()
+        assert first.adaptation_status()["observations"] == CALLS
+
+
+def test_a_twin_guard_keeps_the_name_model_and_load_error(track, tmp_path):
+    guard = load_guarded("kmdkl", track)
+    twin = guard.twin()
+    assert (twin.name, twin.model_id, twin.load_error) == (guard.name, guard.model_id, None)
+    assert twin.predictor is not guard.predictor and twin.fallback is not guard.fallback
+    failed = load_guarded("kmdkl", track, {"model_dir": str(tmp_path)})  # no model there: CAV stands in
+    assert failed.twin().load_error == failed.load_error is not None
+    assert failed.twin().fallback_label == failed.fallback_label

@@ -5,11 +5,13 @@ current Cartesian state, the EV's planned future) and returns a `TrajectoryDistr
 over steps 1..N: per-step mean and covariance in Frenet and Cartesian coordinates.
 
 The interface is `predict`, `history_length`, `ready` and `reset`; `predict_batch` predicts several
-OVs at once, in one network pass where their predictors share a model (`batch_key`). Recalibration is not part of
+OVs at once, in one network pass where their predictors share a model (`batch_key`), and `twin` gives
+the predictor of another OV on the same loaded model (not loaded again). Recalibration is not part of
 it: a recalibrated predictor is a `calibrated.CalibratedPredictor` around one of these, which
 also takes the OV's observed positions (`observe`) and reports its state.
 """
 import abc
+import copy
 from dataclasses import dataclass
 from typing import List, Optional, Sequence
 
@@ -64,6 +66,15 @@ class Predictor(abc.ABC):
 
     def ready(self, history: InteractionHistory) -> bool:
         return len(history.ov_frenet) >= self.history_length and len(history.ev_frenet) >= self.history_length
+
+    def twin(self) -> "Predictor":
+        """The predictor of another OV on the same model: what was loaded (weights, precomputed tables,
+        the track) shared, read only while predicting; what it learns of its OV its own, started afresh.
+        Here a shallow copy that is `reset` (a new generator): a predictor that keeps more of its OV
+        than `reset` replaces overrides this."""
+        twin = copy.copy(self)
+        twin.reset()
+        return twin
 
     @abc.abstractmethod
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:

@@ -67,6 +67,12 @@ class CalibratedPredictor(Predictor):
         predictions = self.inner.predict_many([predictor.inner for predictor in predictors], histories)
         return [predictor.recalibrator.calibrate(prediction) for predictor, prediction in zip(predictors, predictions)]
 
+    def twin(self) -> "CalibratedPredictor":
+        """Another OV's predictor (`base.Predictor.twin`) with a recalibrator of its own, at the start
+        this one had (the same settings and offline calibration)."""
+        start = self.recalibrator
+        return CalibratedPredictor(self.inner.twin(), OnlineRecalibrator(start.settings, start.horizon, start.offline))
+
     def calibration_status(self) -> dict:
         """The recalibrator's state (`calibration.OnlineRecalibrator.status`)."""
         return self.recalibrator.status()

@@ -12,10 +12,15 @@ refuses to start: `predictor:=typo` must not race on CAV), a model that does not
 guard that predicts with CAV and says so in every message, `<name>->cav (model failed to
 load: <why>)`, so that nobody mistakes it for the predictor that was asked for.
 
+Several OVs: a guard per OV, each with its own recalibration; `GuardedPredictor.twin` gives another
+OV's guard on the model already loaded (`base.Predictor.twin`), and `predict_guarded` predicts them
+together (one network pass for those of one model).
+
 The buffer takes one entry per new OV stamp: a state whose stamp has not moved (the exchange
 stalled) is not appended again, which would show the model a car that stopped; a stamp from
 before the newest one by more than `restart_after` (the clock jumped back) restarts it.
 """
+import copy
 import logging
 import time
 from collections import deque
@@ -115,6 +120,14 @@ class GuardedPredictor:
         if self.load_error is not None:
             return "%s->cav (model failed to load: %s)" % (self.requested, self.load_error)
         return "%s->cav" % self.requested
+
+    def twin(self) -> "GuardedPredictor":
+        """The guard of another OV on the same loaded model (`base.Predictor.twin`): the same name,
+        model id and load error, a predictor and stand-in of its own (its own recalibration)."""
+        twin = copy.copy(self)
+        twin.predictor = self.predictor.twin()
+        twin.fallback = self.fallback.twin()
+        return twin
 
     def observe(self, stamp: float, xy) -> int:
         """The OV's position at `stamp`, for a recalibrated predictor to score its earlier

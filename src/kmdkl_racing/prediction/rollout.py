@@ -9,9 +9,10 @@ planned state at that step. Mean and covariance follow eq. (5) (`base.distributi
 
 Several OVs (`predict_many`, through `base.predict_batch`): predictors of the same model (equal
 `batch_key`) roll out their B histories together, B x Q rows in each step's one encoder + GP
-evaluation. Each keeps its own generator, adaptation and recalibration, and each row's numbers
-depend on its own sample only, so an OV's prediction in a batch is the one it gets alone up to
-the BLAS's rounding of a larger matrix product.
+evaluation (`twin` makes another OV's predictor on the same model and engine). Each keeps its own
+generator, adaptation and recalibration, and each row's numbers depend on its own sample only, so
+an OV's prediction in a batch is the one it gets alone up to the BLAS's rounding of a larger
+matrix product.
 
 What is sampled: by default the predictive y = f + noise (`sample_noise: true`), as in the
 paper's Algorithm 1, whose variance it describes as epistemic plus aleatoric. In this
@@ -23,6 +24,7 @@ choice) samples only the GP's epistemic uncertainty and gives narrower ellipses.
 Without an EV plan in the history the EV is assumed to hold its speed along the track and
 its lateral offset and heading error (a logged warning says so).
 """
+import copy
 import logging
 from typing import List, NamedTuple, Optional, Sequence
 
@@ -167,6 +169,15 @@ class SampledRolloutPredictor(LearnedPredictor):
         super().reset(seed)
         if self.adapter is not None:
             self.adapter.reset()
+
+    def twin(self) -> "SampledRolloutPredictor":
+        """Another OV's predictor on this model and engine (`base.Predictor.twin`): its own generator and
+        adaptation, both at their start, and no window of a last rollout."""
+        twin = copy.copy(self)
+        twin.adapter = copy.deepcopy(self.adapter)  # before reset: the copy's reset must not restart ours
+        twin._last_window = None
+        twin.reset()
+        return twin
 
     def adaptation_status(self) -> Optional[dict]:
         """The in-race adaptation's state (`adaptation.StepAdapter.status`), None when off."""

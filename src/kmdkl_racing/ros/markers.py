@@ -49,9 +49,8 @@ def track_markers(track: Track, frame_id: str, stamp) -> MarkerArray:
 def prediction_markers(prediction: TrajectoryDistribution, frame_id: str, stamp, namespace: str,
                        color: Color, sigmas: Sequence[float] = (1.0, 2.0), min_diameter: float = 0.01) -> MarkerArray:
     """The mean path and flat k-sigma ellipses of each step; DELETEALL first so old steps vanish."""
-    clear = Marker(action=Marker.DELETEALL, ns=namespace)
-    clear.header.frame_id = frame_id
-    markers = [clear, _polyline(prediction.xy_mean, namespace, 0, frame_id, stamp, color, 0.02)]
+    markers = [delete_all_marker(frame_id, namespace),
+               _polyline(prediction.xy_mean, namespace, 0, frame_id, stamp, color, 0.02)]
     marker_id = 1
     for k_index, k in enumerate(sigmas):
         alpha = color[3] * (0.45 if k_index == 0 else 0.2)
@@ -65,6 +64,23 @@ def prediction_markers(prediction: TrajectoryDistribution, frame_id: str, stamp,
             ellipse.scale.z = 0.005
             markers.append(ellipse)
             marker_id += 1
+    return MarkerArray(markers=markers)
+
+
+def delete_all_marker(frame_id: str, namespace: str) -> Marker:
+    """The marker that clears a display (rviz clears all its markers, whatever their namespace)."""
+    clear = Marker(action=Marker.DELETEALL, ns=namespace)
+    clear.header.frame_id = frame_id
+    return clear
+
+
+def combined_markers(clear: Marker, arrays: Sequence[MarkerArray]) -> MarkerArray:
+    """Several `prediction_markers` arrays (one per car, each in a namespace of its own) as one
+    array on one topic: `clear` first, then their markers without their own DELETEALL, which would
+    clear the cars before them."""
+    markers = [clear]
+    for array in arrays:
+        markers.extend(marker for marker in array.markers if marker.action != Marker.DELETEALL)
     return MarkerArray(markers=markers)
 
 

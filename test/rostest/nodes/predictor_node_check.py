@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""rostest node: drives predictor_node with synthetic states and plans, then silences the opponent."""
+"""rostest node: drives predictor_node with synthetic states and plans, then silences the opponent; then
+drives the second predictor_node (/multi, ~others opp,opp2) with two opponents, one beyond the radius."""
 import sys
 import threading
 import time
@@ -12,10 +13,11 @@ import rostest
 from kmdkl_racing import realtime
 from kmdkl_racing.msg import TrajectoryPrediction, VehicleState
 from kmdkl_racing.paths import default_track_path
+from kmdkl_racing.ros.params import node_settings
 from kmdkl_racing.track import Track
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
-from rostest_helpers import Collector, Diagnostics, wait_until  # noqa: E402
+from rostest_helpers import Collector, Diagnostics, values, wait_until  # noqa: E402
 
 RATE, TOLERANCE, WINDOW = 10.0, 0.1, 5.0
 SPEED = 1.4
@@ -57,6 +59,37 @@ class SyntheticCars:
             plan.x, plan.y, plan.psi = list(x), list(y), list(psi)
             plan.xy_covariance, plan.s_variance, plan.e_lat_variance = [0.0] * 48, [0.0] * 12, [0.0] * 12
             self.plan.publish(plan)
+            rate.sleep()
+
+
+class TwoOpponents(SyntheticCars):
+    """For /multi/predictor (SyntheticCars' states, no plan): the EV, opp 1.2 m ahead and opp2
+    `opp2_gap` m ahead (beyond the prediction radius until moved), both on the one opponent/state under
+    their car ids; a few states of a car it does not predict."""
+
+    def __init__(self):
+        self.track = Track.from_yaml(default_track_path())
+        self.ev = rospy.Publisher("/multi/state", VehicleState, queue_size=5)
+        self.ov = rospy.Publisher("/multi/opponent/state", VehicleState, queue_size=20)
+        self.opp2_gap = node_settings("predictor_node", lambda name, default: default).prediction_radius + 2.0
+        self.start = time.monotonic()
+        threading.Thread(target=self.run, daemon=True).start()
+
+    def run(self):
+        rate = rospy.Rate(50)
+        sent = 0
+        while not rospy.is_shutdown():
+            stamp = rospy.Time.now()
+            s = SPEED * (time.monotonic() - self.start)
+            try:
+                self.ev.publish(self.state("ego", s, -0.2, stamp))
+                self.ov.publish(self.state("opp", s + 1.2, 0.2, stamp))
+                self.ov.publish(self.state("opp2", s + self.opp2_gap, 0.0, stamp))
+                if sent < 5:
+                    self.ov.publish(self.state("stranger", s + 3.0, 0.0, stamp))
+                    sent += 1
+            except rospy.ROSException:  # the test is over: its topics are closed
+                return
             rate.sleep()
 
 
@@ -123,6 +156,33 @@ class PredictorNode(unittest.TestCase):
         late = [t for t, _ in self.predictions.since(silenced + 1.3)]
         self.assertEqual(late, [], "still predicting from an opponent state lost for over a second")
         self.assertTrue(any("lost" in s.message for t, s in self.diagnostics.matching("prediction") if t >= silenced))
+
+    def test_3_two_opponents_each_under_its_car_id_only_within_the_radius(self):
+        predictions = Collector("/multi/opponent/prediction", TrajectoryPrediction)
+        cars = TwoOpponents()
+        self.assertTrue(wait_until(lambda: any(m.predictor == "kmdkl" for _, m in predictions.since(0.0)), 10.0),
+                        "no KM-DKL prediction of two opponents: %s"
+                        % sorted({(m.car_id, m.predictor) for _, m in predictions.since(0.0)}))
+        start = rospy.get_time()
+        time.sleep(1.0)
+        window = predictions.since(start)
+        self.assertGreaterEqual(len(window), 8, "%d predictions in 1 s" % len(window))
+        self.assertEqual({m.car_id for _, m in window}, {"opp"}, "opp2 is beyond the radius: not predicted")
+        out = [s for t, s in self.diagnostics.matching("multi/predictor: prediction of opp2") if t >= start]
+        self.assertTrue(out and "prediction radius" in out[-1].message, out[-1].message if out else "no status")
+        self.assertEqual(values(out[-1])["in prediction range"], "no")
+        network = [s for t, s in self.diagnostics.matching("multi/predictor: network")
+                   if t >= start and s.name == "multi/predictor: network"]  # not "network of opp2's plan"
+        self.assertTrue(network and "stranger" in network[-1].message, network[-1].message if network else "none")
+        cars.opp2_gap = -2.0  # behind the EV, within the radius: its history is full already
+        moved = rospy.get_time()
+        self.assertTrue(wait_until(lambda: any(m.car_id == "opp2" and m.predictor == "kmdkl"
+                                               for _, m in predictions.since(moved)), 3.0),
+                        "no KM-DKL prediction of opp2 once within the radius")
+        latest = {m.car_id: m for _, m in predictions.since(moved)}
+        self.assertEqual(set(latest), {"opp", "opp2"})
+        gap = self.cars.track.gap(latest["opp"].s[0], latest["opp2"].s[0])
+        self.assertAlmostEqual(gap, 3.2, delta=0.6, msg="each prediction starts from its own car")
 
 
 if __name__ == "__main__":
