@@ -40,6 +40,8 @@ mpcc_node:
   sim_profile: ""         # in simulation, config/sim.yaml's profile: with its `driver` part the opponent's
                           # policy parameters are drawn from driver_seed (as a headless race of that seed draws them)
   driver_seed: 0
+  opponent_index: 0       # the opponent's number among the OVs (0: the first, ov; 1: ov2, ...): with several OVs
+                          # each draws its own driver from driver_seed, as the headless race's OV of that number
   realtime_priority: 20   # SCHED_FIFO priority (0: normal scheduling; see predictor_node)
   degraded:               # when an input is missing or wrong, solves fail or overrun (kmdkl_racing.control.degraded)
     prediction_timeout: 0.25  # s: an older opponent prediction (the OV: the EV's plan) is not used as is

@@ -302,6 +302,7 @@ class ControlSupervisor:
         self.planned_stops = 0
         self.stopping = False
         self.view: Optional[ObstacleView] = None
+        self.views: Dict[Optional[str], ObstacleView] = {}  # car -> its view at the last decision (those watched)
         self.level, self.message = WARN, "starting"
         self.clock_jumps = 0
         self._jump: Optional[Tuple[float, float]] = None   # (size, new-clock time) of the newest jump
@@ -370,6 +371,7 @@ class ControlSupervisor:
         if self.uses_opponent:
             views = self._views(now, own.state[:2], k_sigma)
             self.view = _most_degraded(views)
+            self.views = dict(views)
             several = len(self.watches) > 1
             if several:
                 opponent = [view.distribution for _, view in views if view.distribution is not None]

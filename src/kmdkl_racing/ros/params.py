@@ -52,6 +52,7 @@ class MPCCNodeSettings:
     degraded: dict          # the degraded modes: control.degraded.DegradedConfig.from_dict checks them
     sim_profile: str        # a simulation profile of config/sim.yaml ("" on a car: the policy's nominal driver)
     driver_seed: int        # the race seed the opponent's driver is drawn from when sim_profile has `driver`
+    opponent_index: int     # the opponent's number among the OVs (0: the first), keying its driver draw as the race's
     realtime_priority: int  # SCHED_FIFO priority of the node's threads (0: normal scheduling)
     inputs: dict            # input -> {publishers, max_rate} (ros.input_guard)
 
