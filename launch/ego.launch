@@ -12,6 +12,8 @@
   <arg name="car_config" default="$(find kmdkl_racing)/config/cars/$(arg car)"
        doc="the car's configuration directory (config/cars/&lt;car&gt;: nodes.yaml, vehicle.yaml, estimator.yaml, mpcc.yaml)"/>
   <arg name="other" default="opp" doc="the opponent car's namespace"/>
+  <arg name="others" default="$(arg other)"
+       doc="every opponent car, comma separated (opp,opp2: several opponents, each predicted and avoided; other is the first)"/>
   <arg name="sim" default="false" doc="true: sensors and actuation come from sim_node"/>
   <arg name="predictor" default="kmdkl" doc="kmdkl, dkl, gpr, dnn, cav or nmpc"/>
   <arg name="model_dir" default="" doc="model directory (default: config/predictor.yaml's)"/>
@@ -37,6 +39,7 @@
   <include file="$(find kmdkl_racing)/launch/estimator.launch">
     <arg name="car" value="$(arg car)"/>
     <arg name="other" value="$(arg other)"/>
+    <arg name="others" value="$(arg others)"/>
     <arg name="car_config" value="$(arg car_config)"/>
     <arg name="track" value="$(arg track)"/>
     <arg name="pose_topic" value="$(arg pose_topic)"/>
@@ -56,6 +59,7 @@
       <param name="model_dir" value="$(arg model_dir)"/>
       <param name="track" value="$(arg track)"/>
       <param name="other" value="$(arg other)"/>
+      <param name="others" value="$(arg others)"/>
       <param unless="$(arg realtime)" name="realtime_priority" value="0"/>
       <!-- the OV's own plan, only for the privileged nmpc predictor -->
       <remap from="opponent/plan" to="/$(arg other)/plan"/>
@@ -63,6 +67,7 @@
     <node pkg="kmdkl_racing" type="mpcc_node" name="mpcc" output="screen" respawn="true" respawn_delay="1">
       <param name="role" value="ego"/>
       <param name="other" value="$(arg other)"/>
+      <param name="others" value="$(arg others)"/>
       <param name="config" value="$(arg car_config)/mpcc.yaml"/>
       <param name="vehicle" value="$(arg car_config)/vehicle.yaml"/>
       <param if="$(eval obstacle_k != '')" name="obstacle_k" value="$(arg obstacle_k)"/>

@@ -11,6 +11,9 @@
   <arg name="car_config" default="$(find kmdkl_racing)/config/cars/$(arg car)"
        doc="the car's configuration directory (config/cars/&lt;car&gt;: nodes.yaml, vehicle.yaml, estimator.yaml)"/>
   <arg name="other" default="ego" doc="the ego car's namespace"/>
+  <arg name="others" default="$(arg other)"
+       doc="every other car, comma separated, the ego car first (ego,opp2: an OV among several, avoiding them all)"/>
+  <arg name="opponent_index" default="0" doc="the OV's number on the grid (0: the first; its drawn driver is the headless race's OV of that number)"/>
   <arg name="sim" default="false" doc="true: sensors and actuation come from sim_node"/>
   <arg name="policy" default="aggressive" doc="a shipped policy (config/mpcc_opponent_NAME.yaml) or a policy YAML file"/>
   <arg name="max_wall_time" default="" doc="MPCC solver time cap in s (default: the MPCC YAML's)"/>
@@ -33,6 +36,7 @@
   <include file="$(find kmdkl_racing)/launch/estimator.launch">
     <arg name="car" value="$(arg car)"/>
     <arg name="other" value="$(arg other)"/>
+    <arg name="others" value="$(arg others)"/>
     <arg name="car_config" value="$(arg car_config)"/>
     <arg name="track" value="$(arg track)"/>
     <arg name="pose_topic" value="$(arg pose_topic)"/>
@@ -48,6 +52,7 @@
     <node pkg="kmdkl_racing" type="mpcc_node" name="mpcc" output="screen" respawn="true" respawn_delay="1">
       <param name="role" value="opponent"/>
       <param name="other" value="$(arg other)"/>
+      <param name="others" value="$(arg others)"/>
       <param name="vehicle" value="$(arg car_config)/vehicle.yaml"/>
       <param name="policy" value="$(arg policy)"/>
       <param name="track" value="$(arg track)"/>
@@ -57,6 +62,7 @@
       <param if="$(eval switch != '')" name="switch" value="$(arg switch)"/>
       <param name="sim_profile" value="$(arg sim_profile)"/>
       <param name="driver_seed" value="$(arg driver_seed)"/>
+      <param name="opponent_index" value="$(arg opponent_index)"/>
       <remap from="opponent/plan" to="/$(arg other)/plan"/>
     </node>
     <node if="$(arg ackermann)" pkg="kmdkl_racing" type="ackermann_adapter" name="ackermann_adapter" output="screen"

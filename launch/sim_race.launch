@@ -1,16 +1,25 @@
-<!-- A simulated head-to-head race on one machine: sim_node (both cars' physics and sensors,
-     the clock), both cars' full stacks (ego.launch, opponent.launch with sim:=true), the track
-     for rviz, and race_monitor, which ends the race after `laps` EV laps or a major collision
-     and writes `out`/result.json and race.png.
-       roslaunch kmdkl_racing sim_race.launch rviz:=true policy:=passive predictor:=kmdkl -->
+<!-- A simulated race on one machine: sim_node (every car's physics and sensors, the clock), every
+     car's full stack (ego.launch, opponent.launch with sim:=true), the track for rviz, and
+     race_monitor, which ends the race after `laps` EV laps or a major collision and writes
+     `out`/result.json and race.png. Head to head by default; opponents:= races up to three OVs
+     (cars opp, opp2, opp3 in grid order, each with its policy and its own drawn driver, each
+     avoiding every other car; the EV predicts and avoids each within prediction_radius).
+       roslaunch kmdkl_racing sim_race.launch rviz:=true policy:=passive predictor:=kmdkl
+       roslaunch kmdkl_racing sim_race.launch opponents:=aggressive,passive real_time_factor:=0.5 -->
 <launch>
   <arg name="ego" default="ego" doc="the EV's name (namespace, tf prefix, config/cars/&lt;name&gt;)"/>
   <arg name="opp" default="opp" doc="the OV's name"/>
   <arg name="ego_config" default="$(find kmdkl_racing)/config/cars/$(arg ego)" doc="the EV's configuration directory"/>
   <arg name="opp_config" default="$(find kmdkl_racing)/config/cars/$(arg opp)" doc="the OV's configuration directory"/>
+  <arg name="opp2" default="opp2" doc="the second OV's name (opponents:= with two or three policies)"/>
+  <arg name="opp3" default="opp3" doc="the third OV's name"/>
+  <arg name="opp2_config" default="$(find kmdkl_racing)/config/cars/opp" doc="the second OV's configuration directory"/>
+  <arg name="opp3_config" default="$(find kmdkl_racing)/config/cars/opp" doc="the third OV's configuration directory"/>
   <arg name="predictor" default="kmdkl" doc="the EV's predictor"/>
   <arg name="policy" default="aggressive" doc="the OV's driving policy: a shipped name or a policy YAML file"/>
-  <arg name="switch" default="" doc="the OV's policy switches, POLICY@SECONDS[,...] (e.g. cooperative@15)"/>
+  <arg name="opponents" default=""
+       doc="several OVs: their policies (shipped names or policy files), comma separated, in grid order, at most three (empty: one OV driving policy)"/>
+  <arg name="switch" default="" doc="the (first) OV's policy switches, POLICY@SECONDS[,...] (e.g. cooperative@15)"/>
   <arg name="laps" default="1" doc="the race ends after the EV's laps"/>
   <arg name="until_overtakes" default="0" doc="the race ends once the EV has completed this many overtakes (0: race the laps)"/>
   <arg name="time_limit" default="90" doc="s of simulated time after which the race ends anyway"/>
@@ -35,16 +44,22 @@
   <arg name="ego_opponent_state_publishers" default=""
        doc="the node(s) publishing ego_opponent_state_topic, when not the OV's estimator (a fault injector's name)"/>
 
+  <!-- the OVs: one per policy, up to three (race_monitor refuses more policies than OVs, naming them) -->
+  <arg name="policies" value="$(eval opponents if opponents else policy)"/>
+  <arg name="ov_count" value="$(eval min(len(policies.split(',')), 3))"/>
+  <arg name="ovs" value="$(eval ','.join([opp, opp2, opp3][:ov_count]))"/>
+
   <include file="$(find kmdkl_racing)/launch/sim.launch">
     <arg name="seed" value="$(arg seed)"/>
     <arg name="profile" value="$(arg profile)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
     <arg name="input" value="$(eval 'ackermann' if ackermann else 'command')"/>
   </include>
-  <rosparam ns="sim" param="cars" subst_value="true">[$(arg ego), $(arg opp)]</rosparam>
+  <rosparam ns="sim" param="cars" subst_value="true">[$(arg ego), $(arg ovs)]</rosparam>
   <include file="$(find kmdkl_racing)/launch/ego.launch">
     <arg name="car" value="$(arg ego)"/>
     <arg name="other" value="$(arg opp)"/>
+    <arg name="others" value="$(arg ovs)"/>
     <arg name="car_config" value="$(arg ego_config)"/>
     <arg name="sim" value="true"/>
     <arg name="ackermann" value="$(arg ackermann)"/>
@@ -61,11 +76,42 @@
   <include file="$(find kmdkl_racing)/launch/opponent.launch">
     <arg name="car" value="$(arg opp)"/>
     <arg name="other" value="$(arg ego)"/>
+    <arg name="others" value="$(eval ','.join([ego] + [opp2, opp3][:ov_count - 1]))"/>
     <arg name="car_config" value="$(arg opp_config)"/>
     <arg name="sim" value="true"/>
     <arg name="ackermann" value="$(arg ackermann)"/>
-    <arg name="policy" value="$(arg policy)"/>
+    <arg name="policy" value="$(eval policies.split(',')[0])"/>
     <arg name="switch" value="$(arg switch)"/>
+    <arg name="max_wall_time" value="$(arg max_wall_time)"/>
+    <arg name="backend" value="$(arg backend)"/>
+    <arg name="sim_profile" value="$(arg profile)"/>
+    <arg name="driver_seed" value="$(arg seed)"/>
+    <arg name="realtime" value="$(arg realtime)"/>
+  </include>
+  <include if="$(eval ov_count >= 2)" file="$(find kmdkl_racing)/launch/opponent.launch">
+    <arg name="car" value="$(arg opp2)"/>
+    <arg name="other" value="$(arg ego)"/>
+    <arg name="others" value="$(eval ','.join([ego, opp] + [opp3][:ov_count - 2]))"/>
+    <arg name="opponent_index" value="1"/>
+    <arg name="car_config" value="$(arg opp2_config)"/>
+    <arg name="sim" value="true"/>
+    <arg name="ackermann" value="$(arg ackermann)"/>
+    <arg name="policy" value="$(eval policies.split(',')[1])"/>
+    <arg name="max_wall_time" value="$(arg max_wall_time)"/>
+    <arg name="backend" value="$(arg backend)"/>
+    <arg name="sim_profile" value="$(arg profile)"/>
+    <arg name="driver_seed" value="$(arg seed)"/>
+    <arg name="realtime" value="$(arg realtime)"/>
+  </include>
+  <include if="$(eval ov_count >= 3)" file="$(find kmdkl_racing)/launch/opponent.launch">
+    <arg name="car" value="$(arg opp3)"/>
+    <arg name="other" value="$(arg ego)"/>
+    <arg name="others" value="$(eval ','.join([ego, opp, opp2]))"/>
+    <arg name="opponent_index" value="2"/>
+    <arg name="car_config" value="$(arg opp3_config)"/>
+    <arg name="sim" value="true"/>
+    <arg name="ackermann" value="$(arg ackermann)"/>
+    <arg name="policy" value="$(eval policies.split(',')[2])"/>
     <arg name="max_wall_time" value="$(arg max_wall_time)"/>
     <arg name="backend" value="$(arg backend)"/>
     <arg name="sim_profile" value="$(arg profile)"/>
@@ -76,6 +122,8 @@
   <node if="$(arg monitor)" pkg="kmdkl_racing" type="race_monitor" name="race_monitor" output="screen" required="true">
     <param name="ego" value="$(arg ego)"/>
     <param name="opp" value="$(arg opp)"/>
+    <param name="opponents" value="$(arg ovs)"/>
+    <param name="policies" value="$(arg policies)"/>
     <param name="laps" value="$(arg laps)"/>
     <param name="until_overtakes" value="$(arg until_overtakes)"/>
     <param name="time_limit" value="$(arg time_limit)"/>
@@ -89,6 +137,7 @@
     <arg name="prefix" value="$(arg bag_prefix)"/>
     <arg name="ego" value="$(arg ego)"/>
     <arg name="opp" value="$(arg opp)"/>
+    <arg name="opponents" value="$(arg ovs)"/>
   </include>
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find kmdkl_racing)/config/race.rviz"/>
 </launch>

@@ -1,5 +1,6 @@
 """config/race.rviz shows what the nodes publish: both robot models, both odometries with covariance,
-the plans and the predicted mean as paths, the ellipses, the lap times."""
+the plans and the predicted mean as paths, the ellipses, the lap times; the second and third OV of a
+multi-opponent race (sim_race.launch opponents:=) by their plans and footprints."""
 import yaml
 
 from kmdkl_racing.paths import config_path
@@ -11,7 +12,7 @@ def displays():
 
 
 def test_every_display_reads_a_topic_the_package_publishes():
-    published = {topics.car_topic(car, name) for car in topics.CARS
+    published = {topics.car_topic(car, name) for car in topics.CARS + ("opp2", "opp3")
                  for name in (topics.ODOM, topics.PLAN_PATH, topics.PLAN_MARKERS, topics.PREDICTION_PATH,
                               topics.PREDICTION_MARKERS, topics.LAP_MARKER)} | {"/" + topics.TRACK_MARKERS}
     for display in displays():
@@ -32,3 +33,10 @@ def test_both_robot_models_odometries_and_paths_are_shown():
     assert all(d["Covariance"]["Value"] and d["Covariance"]["Position"]["Value"] for d in odometry)
     assert {d["Topic"] for d in by_class["rviz/Path"]} == {"/ego/plan_path", "/opp/plan_path",
                                                           "/ego/opponent/prediction_path"}
+
+
+def test_the_further_opponents_show_their_plans_and_footprints():
+    shown = {display["Marker Topic"]: display["Enabled"] for display in displays()
+             if display["Class"] == "rviz/MarkerArray"}
+    assert shown["/opp2/plan_markers"] and shown["/opp3/plan_markers"]
+    assert shown["/ego/opponent/prediction_markers"]  # every OV's ellipses, one namespace each
