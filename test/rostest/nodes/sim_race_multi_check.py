@@ -23,7 +23,7 @@ from rostest_helpers import Collector, Diagnostics, values, wait_until  # noqa: 
 CARS = ("ego", "opp", "opp2")
 OPPONENTS = ("opp", "opp2")
 STARTUP_S = 200.0      # wall s: the model loaded, three MPCCs' solvers built or loaded
-MIN_PROGRESS_M = 3.0   # every car's centre-line progress in the race's 10 s (the passive OV drives slowest)
+MIN_PROGRESS_M = 3.0   # every car's centre-line progress in the race's 8 s (the passive OV drives slowest)
 RESULT_S = 120.0       # wall s for the monitor to end the race and write its result
 
 
