@@ -10,7 +10,7 @@ rosbag = pytest.importorskip("rosbag", reason="rosbag comes with the ROS set-up 
 import rospy  # noqa: E402  (rospy.Time only; no master needed)
 
 from kmdkl_racing.cli import main  # noqa: E402
-from kmdkl_racing.data.bag import BagError, read_state_streams, streams_to_races  # noqa: E402
+from kmdkl_racing.data.bag import BagError, read_prediction_stream, read_state_streams, streams_to_races  # noqa: E402
 from kmdkl_racing.data.dataset import read_dataset  # noqa: E402
 from bag_helpers import extract_both_ways  # noqa: E402
 from kmdkl_racing.prediction.training_data import load_windows  # noqa: E402
@@ -234,3 +234,34 @@ def test_a_stamp_reset_inside_a_bag_splits_it_with_a_warning(track, tmp_path, re
     assert any("stamps go back 1 time" in warning for warning in metadata["warnings"])
     for race in races:
         assert race.arrays["t"][-1] == pytest.approx(5.98, abs=0.06)
+
+
+def test_a_race_of_several_ovs_is_extracted_for_the_ov_named(track, tmp_path, reader, capsys):
+    """The EV's opponent/state carries every OV's state: one OV's dataset must not jump between them."""
+    bag = rosbag.Bag(str(tmp_path / "multi.bag"), "w")
+    for i in range(250):
+        stamp = 1000.0 + i / 50.0
+        t = i / 50.0
+        bag.write("/ego/state", state_message(track, "ego", stamp, 1.6 * t, -0.2), rospy.Time.from_sec(stamp))
+        for car, start, e_lat in (("opp", 2.0, 0.2), ("opp2", 6.0, -0.3)):
+            bag.write("/ego/opponent/state", state_message(track, car, stamp + 0.003, start + 1.5 * t, e_lat),
+                      rospy.Time.from_sec(stamp + 0.003))
+    for i in range(30):  # the EV's predictions of both OVs on its one topic: 30 of opp, 15 of opp2
+        for car in ("opp", "opp2") if i % 2 == 0 else ("opp",):
+            message = prediction_messages(track, 1000.0 + 0.1 * i, 1.0)
+            message.car_id = car
+            bag.write("/ego/opponent/prediction", message, rospy.Time.from_sec(1000.0 + 0.1 * i))
+    bag.close()
+    out = str(tmp_path / "data")
+    for extra, reason in (([], "several cars (opp: 250, opp2: 250): choose the OV with --ov-car"),
+                          (["--ov-car", "opp3"], "no state of car 'opp3'")):
+        with pytest.raises(SystemExit) as exit_info:  # the command line's clear error
+            main(["extract-bag", str(tmp_path / "multi.bag"), "--out", out, "--reader", reader] + extra)
+        assert exit_info.value.code == 2 and reason in capsys.readouterr().err
+    assert main(["extract-bag", str(tmp_path / "multi.bag"), "--out", out, "--reader", reader, "--ov-car", "opp2",
+                 "--prediction-topic", "/ego/opponent/prediction"]) == 0
+    _, races = read_dataset(tmp_path / "data")
+    assert len(races) == 1 and np.allclose(races[0].arrays["ov_frenet"][:, 1], -0.3, atol=1e-3)
+    assert "15 prediction(s) of /ego/opponent/prediction" in capsys.readouterr().out
+    with pytest.raises(BagError, match=r"the predictions of several cars \(opp: 30, opp2: 15\)"):
+        read_prediction_stream([str(tmp_path / "multi.bag")], "/ego/opponent/prediction", reader)

@@ -26,6 +26,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--ev-topic", default="/ego/state", help="VehicleState topic of the EV")
     parser.add_argument("--ov-topic", default="/ego/opponent/state",
                         help="VehicleState topic of the OV (use /sim/opp/ground_truth for simulated ground truth)")
+    parser.add_argument("--ov-car", default="",
+                        help="the OV's car id when --ov-topic (and --prediction-topic) carry several cars: a race of "
+                             "several OVs records them all on the EV's opponent/state (e.g. opp2)")
     parser.add_argument("--dt", type=float, default=0.05, help="s, sampling step of the dataset")
     parser.add_argument("--max-gap", type=float, default=0.25, help="s, a longer dropout splits the race")
     parser.add_argument("--min-duration", type=float, default=2.0, help="s, shorter pieces are dropped")
@@ -47,7 +50,8 @@ def run(args) -> int:
     track = Track.from_yaml(args.track)
     races, warnings, reports, ov = [], [], [], StateStream()
     for path in args.bags:  # each bag is its own recording: their stamps must not interleave
-        ev_bag, ov_bag, bag_reports = read_state_streams([path], args.ev_topic, args.ov_topic, args.reader)
+        ev_bag, ov_bag, bag_reports = read_state_streams([path], args.ev_topic, args.ov_topic, args.reader,
+                                                         args.ov_car)
         ov.extend(ov_bag)
         reports += bag_reports
         warnings += [w for report in bag_reports for w in report.warnings]
@@ -86,7 +90,7 @@ def extract_predictions(args, ov, track: Track) -> dict:
 
     from ..session.scores import prediction_scores
 
-    stream, reports = read_prediction_stream(args.bags, args.prediction_topic, args.reader)
+    stream, reports = read_prediction_stream(args.bags, args.prediction_topic, args.reader, args.ov_car)
     arrays = stream.arrays()
     if not len(arrays["pred_t"]):
         raise BagError("no TrajectoryPrediction on %s in %s" % (args.prediction_topic, args.bags))

@@ -66,6 +66,8 @@ class StateStream:
     non_finite: int = 0
     recorded: List[float] = field(default_factory=list)  # the bag's record time of each message
     wrong_type: Optional[str] = None  # the type of a message on the topic that is no VehicleState
+    car: str = ""  # only this car's states are kept ("": every state on the topic)
+    cars: Dict[str, int] = field(default_factory=dict)  # car id -> states read on the topic (kept or not)
 
     def add(self, message, recorded: Optional[float] = None) -> None:
         try:
@@ -73,6 +75,10 @@ class StateStream:
             lap, stamp = int(message.lap), stamp_seconds(message.header.stamp)
         except (AttributeError, TypeError, ValueError):  # a topic of another type (read_state_streams says so)
             self.wrong_type = message_type(message)
+            return
+        car_id = str(getattr(message, "car_id", ""))
+        self.cars[car_id] = self.cars.get(car_id, 0) + 1
+        if self.car and car_id != self.car:
             return
         if not np.all(np.isfinite(values)):
             self.non_finite += 1
@@ -431,10 +437,15 @@ def read_messages(paths: Sequence[str], topics: Sequence[str], reader: str = "au
     return collected, reports
 
 
-def read_state_streams(paths: Sequence[str], ev_topic: str, ov_topic: str, reader: str = "auto"):
+def read_state_streams(paths: Sequence[str], ev_topic: str, ov_topic: str, reader: str = "auto",
+                       ov_car: str = ""):
     """The EV and OV state streams of all bags, with a report per bag (one race per bag: call it
-    for each bag, as extract-bag does; `split_at_resets` cuts a bag whose clock restarted)."""
-    streams = {ev_topic: StateStream(), ov_topic: StateStream()}
+    for each bag, as extract-bag does; `split_at_resets` cuts a bag whose clock restarted).
+
+    A race of several OVs records all their states on the EV's one `opponent/state`, told apart by
+    their car id: `ov_car` keeps that OV's; without it a topic that carries several cars is refused
+    (one OV's dataset would jump between the cars)."""
+    streams = {ev_topic: StateStream(), ov_topic: StateStream(car=ov_car)}
     reports = []
     for path in paths:  # one bag at a time, so that each report counts its own dropped states
         dropped = {topic: stream.non_finite for topic, stream in streams.items()}
@@ -450,7 +461,17 @@ def read_state_streams(paths: Sequence[str], ev_topic: str, ov_topic: str, reade
         for text in report.warnings:
             LOG.warning(text)
         reports.append(report)
-    return streams[ev_topic], streams[ov_topic], reports
+    ov = streams[ov_topic]
+    if ov_car and ov_car not in ov.cars:
+        raise BagError("%s holds no state of car %r (it has %s)" % (ov_topic, ov_car, _car_list(ov.cars)))
+    if not ov_car and len(ov.cars) > 1:
+        raise BagError("%s holds the states of several cars (%s): choose the OV with --ov-car"
+                       % (ov_topic, _car_list(ov.cars)))
+    return streams[ev_topic], ov, reports
+
+
+def _car_list(cars: Dict[str, int]) -> str:
+    return ", ".join("%s: %d" % (car or "(no car id)", count) for car, count in sorted(cars.items())) or "none"
 
 
 @dataclass
@@ -466,8 +487,14 @@ class PredictionStream:
     rows: Dict[str, list] = field(default_factory=dict)
     dropped: int = 0
     wrong_type: Optional[str] = None  # the type of a message on the topic that is no TrajectoryPrediction
+    car: str = ""  # only the predictions of this car ("": every one; one recorded before car ids is kept)
+    cars: Dict[str, int] = field(default_factory=dict)  # car id -> predictions read on the topic
 
     def add(self, message) -> None:
+        car_id = str(getattr(message, "car_id", ""))  # empty: one opponent, or recorded before the field
+        self.cars[car_id] = self.cars.get(car_id, 0) + 1
+        if self.car and car_id and car_id != self.car:
+            return
         try:
             n = len(message.x)
             scale = np.asarray(getattr(message, "covariance_scale", ()), dtype=float)
@@ -505,9 +532,11 @@ class PredictionStream:
         return out
 
 
-def read_prediction_stream(paths: Sequence[str], topic: str, reader: str = "auto"):
-    """The predictions recorded on `topic` in the bags (`PredictionStream`), with a report per bag."""
-    stream = PredictionStream()
+def read_prediction_stream(paths: Sequence[str], topic: str, reader: str = "auto", car: str = ""):
+    """The predictions recorded on `topic` in the bags (`PredictionStream`), with a report per bag;
+    `car`: only those of that OV (the EV of a race of several OVs predicts each on its one topic);
+    without it a topic with the predictions of several cars is refused."""
+    stream = PredictionStream(car=car)
     reports = []
     for path in paths:
         dropped = stream.dropped
@@ -521,6 +550,10 @@ def read_prediction_stream(paths: Sequence[str], topic: str, reader: str = "auto
         for text in report.warnings:
             LOG.warning(text)
         reports.append(report)
+    named = {name for name in stream.cars if name}
+    if not car and len(named) > 1:
+        raise BagError("%s holds the predictions of several cars (%s): choose the OV with --ov-car"
+                       % (topic, _car_list(stream.cars)))
     return stream, reports
 
 
