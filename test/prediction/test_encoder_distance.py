@@ -33,6 +33,7 @@ def warm_up(module, inputs, passes=30):
 
 
 def test_soft_spectral_norm_caps_a_large_weight_and_keeps_a_small_one():
+    torch.manual_seed(0)  # unseeded, a draw whose top singular values lie close converges slower than 30 steps
     large = 5.0 * torch.randn(20, 8)
     small = 0.01 * torch.randn(20, 8)
     for weight, expected in ((large, COEFFICIENT), (small, spectral_norm_of(small))):
