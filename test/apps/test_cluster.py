@@ -33,7 +33,13 @@ def small_protocol(tmp_path):
     data["statistics"].update(compare="cav", resamples=200)
     path = tmp_path / "small.yaml"
     path.write_text(yaml.safe_dump(data))
-    return replace(ExperimentConfig.from_yaml(path), max_duration=2.5, workers=2)
+    # iteration caps only: a solve stalled past the 1 s wall-time cap of config/sim.yaml (a worker starved by
+    # the real-time rostest nodes of make test) ends early and changes its race; the same races must agree
+    sim = yaml.safe_load(experiment.config_path("sim.yaml").read_text())
+    sim["race"]["solver_time_limit"] = 3600.0
+    sim_path = tmp_path / "sim.yaml"
+    sim_path.write_text(yaml.safe_dump(sim))
+    return replace(ExperimentConfig.from_yaml(path), max_duration=2.5, workers=2, sim_config=str(sim_path))
 
 
 def _free_port() -> int:
