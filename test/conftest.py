@@ -21,6 +21,18 @@ def vehicle_model(vehicle_params):
     return VehicleModel(vehicle_params, dt=0.1, substeps=4)
 
 
+@pytest.fixture
+def one_torch_thread():
+    """torch on one thread for the test (a batch must equal its members alone, and the cores are shared);
+    torch is imported here, not at the top: the cars' Python 3.8 lane runs without it."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture(scope="session")
 def old_prediction_class():
     """kmdkl_racing/TrajectoryPrediction as it was before the calibration fields (another md5sum),

@@ -4,7 +4,6 @@ a larger matrix product), with the shipped models and config/predictor.yaml's op
 OV's predictor made on the loaded model (`twin`) is that of a model loaded again."""
 import numpy as np
 import pytest
-import torch
 
 from kmdkl_racing.prediction.base import InteractionHistory, predict_batch
 from kmdkl_racing.prediction.online import GuardedPredictor, load_guarded, predict_guarded
@@ -17,12 +16,7 @@ RTOL = 1e-9  # relative, each array against its largest entry (an angle near 0 i
 RTOL_FLOAT32 = 1e-6  # the DNN's network computes in float32: a batch rounds differently at its precision
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def drives(track, calls, steps, ovs=OVS):

@@ -4,7 +4,6 @@ several cars only), the cars in range predicted in one batched call, a stale or 
 its own prediction only, and a switch, a hot swap and a clock jump applied to every car."""
 import numpy as np
 import pytest
-import torch
 
 from kmdkl_racing.prediction.online import load_guarded
 from kmdkl_racing.prediction.rollout import SampledRolloutPredictor
@@ -16,12 +15,7 @@ SETTINGS = node_settings("predictor_node", lambda name, default: default)
 SPEED, DT = 1.5, 0.1
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
