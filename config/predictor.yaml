@@ -32,6 +32,10 @@ common:
   ood_alarm: hysteresis  # the OOD flag: hysteresis (ood_thresholds) or conformal (raised while the score is
                          # above the model's conformal threshold, kmdkl-racing calibrate-ood: false alarms
                          # on races like its calibration races at most its alpha)
+  calibration_band: null # m, [low, high] of s_ov - s_ev: predictions made with the OV that far ahead (the
+                         # passing band, [0.0, 2.0]) are recalibrated apart, from the model's band
+                         # calibration (kmdkl-racing calibrate-band, fitted on closed-loop races of the
+                         # trained policies); null: one group for all
   # In-race adaptation of the one-step GP models (prediction/adaptation.py) from the OV's matured
   # one-step deltas during the race (restarted per race and on a clock jump back): scale learns a
   # variance scale per output (and per context, adaptation_band); last_layer also a Bayesian linear

@@ -15,6 +15,8 @@ from .release import version_line
 COMMANDS = {
     # name: (module, one-line help)
     "calibrate": ("kmdkl_racing.apps.calibrate", "add the offline calibration of its covariances to a trained model"),
+    "calibrate-band": ("kmdkl_racing.apps.calibrate_band", "fit the passing band's own covariance scales on "
+                       "closed-loop races of the trained policies"),
     "calibrate-ood": ("kmdkl_racing.apps.calibrate_ood", "set a model's OOD alarm by split conformal prediction on "
                       "races of the trained policies"),
     "demo": ("kmdkl_racing.apps.demo", "one simulated race through roslaunch until the KM-DKL EV has passed the "

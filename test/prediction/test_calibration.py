@@ -299,6 +299,7 @@ def test_raw_scores_are_the_squared_mahalanobis_distances():
     (dict(scale_bounds=(1.5, 4.0)), "0 < low <= 1 <= high"),
     (dict(ood_thresholds=(0.2, 0.5)), "0 <= clear < raise <= 1"),
     (dict(ood_window=-1.0), "ood_window must be positive"),
+    (dict(band=(2.0, 0.0)), "calibration_band must be"),
 ])
 def test_bad_settings_are_refused(change, message):
     values = dict(mode="online", step_size=0.05, scale_bounds=(0.25, 25.0), ood_window=1.0, ood_thresholds=(0.5, 0.25))
@@ -438,3 +439,60 @@ def test_the_conformal_alarm_is_up_exactly_while_the_score_is_above_the_models_t
     assert OnlineRecalibrator(conformal, N).ood_threshold is None
     with pytest.raises(ValueError, match="ood_alarm must be one of"):
         OnlineRecalibrator(replace(SETTINGS, ood_alarm="sometimes"), N)
+
+
+# ---------------------------------------------------------------- the passing band's own group
+
+def _offline(scale, band_scale=None):
+    quantiles = {level: np.full(N, scale * chi2_2_quantile(level)) for level in (0.5, 0.8, 0.9, 0.95, 0.99)}
+    band = None if band_scale is None else _offline(band_scale)
+    return OfflineCalibration(np.full(N, scale), np.ones(N), quantiles, 100, band=band,
+                              band_gap=None if band is None else (0.0, 2.0))
+
+
+def _prediction(stamp, spread_mean=0.0):
+    mean = np.array([truth(stamp + DT * h) for h in range(1, N + 1)]) + spread_mean
+    return TrajectoryDistribution("synthetic", stamp, DT, np.zeros((N, 4)), np.zeros((N, 4, 4)), mean, np.zeros(N),
+                                  np.tile(SIGMA ** 2 * np.eye(2), (N, 1, 1)))
+
+
+def test_band_predictions_start_from_the_band_scales_and_learn_apart_from_the_others():
+    recalibrator = OnlineRecalibrator(replace(SETTINGS, band=(0.0, 2.0)), N, _offline(1.0, band_scale=9.0))
+    assert np.allclose(recalibrator.calibrate(_prediction(0.0), gap=1.0).covariance_scale, 9.0)
+    assert np.allclose(recalibrator.calibrate(_prediction(0.0), gap=3.0).covariance_scale, 1.0)
+    assert np.allclose(recalibrator.calibrate(_prediction(0.0)).covariance_scale, 1.0)  # no gap: the others
+    assert recalibrator.status()["band_scales"] == pytest.approx([9.0] * N)
+    # out-of-band predictions 3 sigma off: their scales grow; the band's stay where they started
+    rng = np.random.default_rng(0)
+    for index in range(300):
+        stamp = DT * (index + 1)
+        recalibrator.calibrate(_prediction(stamp, 3.0 * SIGMA * rng.standard_normal((N, 2))), gap=5.0)
+        recalibrator.observe(stamp, truth(stamp))
+    assert np.all(recalibrator.scales > 3.0)
+    # the band learnt only from its own prediction, which held the OV: one step down at most
+    band = recalibrator.conformal_scales(1)[2]
+    assert np.all(band <= 9.0 + 1e-9) and np.all(band >= 9.0 * math.exp(-SETTINGS.step_size * 0.14))
+    recalibrator.reset()
+    assert np.allclose(recalibrator.scales, 1.0) and np.allclose(recalibrator.conformal_scales(1)[2], 9.0)
+
+
+def test_without_a_band_every_prediction_is_in_one_group_as_before():
+    offline = _offline(2.0, band_scale=9.0)
+    one, banded = OnlineRecalibrator(SETTINGS, N, offline), OnlineRecalibrator(replace(SETTINGS, band=(0.0, 2.0)), N,
+                                                                                _offline(2.0))
+    for gap in (1.0, 5.0):
+        assert np.allclose(one.calibrate(_prediction(0.0), gap=gap).covariance_scale, 2.0)
+    # a model without a band calibration: the band starts from the validation scales
+    assert np.allclose(banded.calibrate(_prediction(0.0), gap=1.0).covariance_scale, 2.0)
+
+
+def test_a_band_calibration_round_trips_and_a_malformed_one_is_refused():
+    offline = _offline(2.0, band_scale=9.0)
+    back = OfflineCalibration.from_dict(offline.to_dict(), N)
+    assert back.band_gap == (0.0, 2.0) and np.allclose(back.band.scales, 9.0)
+    assert OfflineCalibration.from_dict(_offline(2.0).to_dict(), N).band is None
+    data = offline.to_dict()
+    with pytest.raises(ValueError, match="band: gap"):
+        OfflineCalibration.from_dict(dict(data, band=dict(data["band"], gap=[2.0, 1.0])), N)
+    with pytest.raises(ValueError, match="covariance_scale"):
+        OfflineCalibration.from_dict(dict(data, band=dict(data["band"], covariance_scale=[-1.0] * N)), N)

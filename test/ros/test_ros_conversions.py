@@ -117,8 +117,8 @@ def test_prediction_round_trip_keeps_the_calibration_and_refuses_bad_fields(trac
     message = prediction_to_msg(raw, "map")
     assert message.calibration == "" and list(message.covariance_scale) == [] and message.ood_score == -1.0
     recalibrator = OnlineRecalibrator(CalibrationSettings("online", 0.05, (0.25, 25.0), 1.0, (0.5, 0.25)), 12)
-    recalibrator._log_scale[2] = np.log(np.linspace(1.0, 4.0, 12)).tolist()
-    recalibrator._log_scale[1] = np.log(0.5 * np.linspace(1.0, 4.0, 12)).tolist()
+    recalibrator._log_scale[0][2] = np.log(np.linspace(1.0, 4.0, 12)).tolist()
+    recalibrator._log_scale[0][1] = np.log(0.5 * np.linspace(1.0, 4.0, 12)).tolist()
     recalibrator.ood_score, recalibrator.ood_flag = 0.7, True
     calibrated = recalibrator.calibrate(raw)
     message = prediction_to_msg(calibrated, "map")

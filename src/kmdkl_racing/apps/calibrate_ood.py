@@ -30,24 +30,29 @@ from ..session.race import NOT_SCORED
 CALIBRATION_POLICIES = ("passive", "aggressive")
 
 
-def add_arguments(parser) -> None:
+def add_race_arguments(parser, seed: int, races: int) -> None:
+    """The calibration races' flags (shared with calibrate-band, which has seeds of its own)."""
     parser.add_argument("--model-dir", required=True, metavar="DIR", help="model directory (model.json, model.pt)")
     parser.add_argument("--predictor", required=True, help="the model's predictor (kmdkl, dkl, gpr or dnn)")
     parser.add_argument("--policies", default=",".join(CALIBRATION_POLICIES),
                         help="the calibration races' OV policies, comma-separated (default: the trained %(default)s)")
-    parser.add_argument("--races", type=int, default=8, help="races per policy (default: %(default)s)")
+    parser.add_argument("--races", type=int, default=races, help="races per policy (default: %(default)s)")
     parser.add_argument("--laps", type=int, default=3, help="EV laps per race (default: %(default)s, as Table I)")
-    parser.add_argument("--seed", type=int, default=600000, help="grid seed of the first race (default: %(default)s)")
-    parser.add_argument("--alpha", type=float, default=0.05,
-                        help="the false-alarm share the threshold allows (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=seed, help="grid seed of the first race (default: %(default)s)")
     parser.add_argument("--profile", default="realistic",
                         help="simulation profile of the calibration races (default: %(default)s, the experiment's and "
                              "the closest to a car's: the scores of an ideal race are not a car's)")
     parser.add_argument("--workers", type=int, help="worker processes (default: one per core)")
+    parser.add_argument("--no-write", action="store_true", help="fit and check only; leave model.json as it is")
+
+
+def add_arguments(parser) -> None:
+    add_race_arguments(parser, seed=600000, races=8)
+    parser.add_argument("--alpha", type=float, default=0.05,
+                        help="the false-alarm share the threshold allows (default: %(default)s)")
     parser.add_argument("--check", nargs="+", default=[], metavar="RACE_DIR",
                         help="after fitting, the share of predictions above the threshold in these finished races "
                              "(directories holding <policy>_<i>/log.npz)")
-    parser.add_argument("--no-write", action="store_true", help="fit and check only; leave model.json as it is")
 
 
 def race_scores(log: Dict[str, np.ndarray]) -> np.ndarray:
@@ -91,6 +96,21 @@ def checked_shares(directories: Sequence[str], threshold: float) -> Dict[str, di
     return shares
 
 
+def calibration_configs(args, options: dict = None) -> List[RaceConfig]:
+    """The calibration races of the flags of `add_race_arguments`: `--races` per policy, seeds from
+    `--seed`, the model recalibrated online (and the predictor `options` changed)."""
+    policies = [policy.strip() for policy in args.policies.split(",") if policy.strip()]
+    for policy in policies:
+        load_policy(policy)
+    if not policies or args.races < 1 or args.laps < 1:
+        raise InputError("--policies must name a policy, and --races and --laps must be positive")
+    predictor_options = {"model_dir": str(Path(args.model_dir).resolve()), "calibration": "online", **(options or {})}
+    base = RaceConfig.from_yaml(None, policy=policies[0], predictor=args.predictor, laps=args.laps,
+                                profile=args.profile, predictor_options=predictor_options)
+    return [replace(base, policy=policy, seed=args.seed + j * args.races + i)
+            for j, policy in enumerate(policies) for i in range(args.races)]
+
+
 def run(args) -> int:
     from ..prediction.calibration import ConformalOOD, OfflineCalibration
     from ..prediction.storage import CALIBRATION_KEY, read_metadata, update_metadata
@@ -101,17 +121,9 @@ def run(args) -> int:
     if CALIBRATION_KEY not in metadata:
         raise InputError("%s has no offline calibration (its OOD score needs one): kmdkl-racing calibrate first"
                          % args.model_dir)
+    configs = calibration_configs(args)
     policies = [policy.strip() for policy in args.policies.split(",") if policy.strip()]
-    for policy in policies:
-        load_policy(policy)
-    if args.races < 1 or args.laps < 1:
-        raise InputError("--races and --laps must be positive")
-    overrides = {"predictor": args.predictor, "laps": args.laps,
-                 "predictor_options": {"model_dir": str(Path(args.model_dir).resolve()), "calibration": "online"}}
-    overrides["profile"] = args.profile
-    base = RaceConfig.from_yaml(None, policy=policies[0], **overrides)
-    configs = [replace(base, policy=policy, seed=args.seed + j * args.races + i)
-               for j, policy in enumerate(policies) for i in range(args.races)]
+    base = configs[0]
     races = calibration_scores(configs, args.workers)
     scores = np.concatenate([s for _, _, s in races]) if races else np.zeros(0)
     seeds = "%d-%d" % (configs[0].seed, configs[-1].seed)

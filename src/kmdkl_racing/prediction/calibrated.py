@@ -8,7 +8,9 @@ and a `CalibratedPredictor` also takes the OV's positions as the EV learnt them
 the recalibrator's state (`calibration_status`). Whoever feeds positions (the guard of
 `online.py`, the open-loop replay) asks `isinstance(predictor, CalibratedPredictor)`.
 `predict` returns the wrapped predictor's distribution with its covariances scaled per step
-(and the scales, the OOD score and flag); `reset(seed)` (a new race) restarts both. Attributes
+(and the scales, the OOD score and flag), in the calibration group of the gap s_ov - s_ev its
+history ends at (`calibration_band`: the passing band's scales of its own); `reset(seed)` (a new
+race) restarts both. Attributes
 the wrapper does not have (a model, its sample count, ...) are the wrapped predictor's.
 """
 from typing import List, Optional, Sequence
@@ -53,8 +55,15 @@ class CalibratedPredictor(Predictor):
         predictions that it matured; returns how many."""
         return self.recalibrator.observe(stamp, xy)
 
+    def gap(self, history: InteractionHistory) -> Optional[float]:
+        """m, s_ov - s_ev of the history's last step: which calibration group its prediction is in
+        (None when the recalibrator has one group)."""
+        if self.recalibrator.settings.band is None or len(history.ov_frenet) == 0 or len(history.ev_frenet) == 0:
+            return None
+        return float(self.track.gap(history.ov_frenet[-1, 0], history.ev_frenet[-1, 0]))
+
     def predict(self, history: InteractionHistory) -> TrajectoryDistribution:
-        return self.recalibrator.calibrate(self.inner.predict(history))
+        return self.recalibrator.calibrate(self.inner.predict(history), self.gap(history))
 
     @property
     def batch_key(self):
@@ -65,7 +74,8 @@ class CalibratedPredictor(Predictor):
                      ) -> List[TrajectoryDistribution]:
         """The wrapped predictors' batch, each prediction through its own recalibrator."""
         predictions = self.inner.predict_many([predictor.inner for predictor in predictors], histories)
-        return [predictor.recalibrator.calibrate(prediction) for predictor, prediction in zip(predictors, predictions)]
+        return [predictor.recalibrator.calibrate(prediction, predictor.gap(history))
+                for predictor, prediction, history in zip(predictors, predictions, histories)]
 
     def twin(self) -> "CalibratedPredictor":
         """Another OV's predictor (`base.Predictor.twin`) with a recalibrator of its own, at the start

@@ -113,6 +113,8 @@ OOD_QUANTILE = 0.9
 #: recent scores needed before the OOD score moves
 OOD_MIN_SCORES = 12
 OOD_ALARMS = ("hysteresis", "conformal")
+#: calibration groups (Mondrian): the predictions made in the passing band (settings.band) and the others
+OUT_OF_BAND, IN_BAND = 0, 1
 #: recent short-step scores needed before the local inflation moves
 LOCAL_MIN_SCORES = 3
 #: pending predictions kept at most (a caller that never observes must not grow memory)
@@ -135,6 +137,7 @@ class CalibrationSettings:
     local_window: float = 0.0              # s of short-step scores the local inflation looks at (0: off)
     local_steps: int = 6                   # the first steps whose scores drive the local inflation
     ood_alarm: str = "hysteresis"          # the flag: ood_thresholds' hysteresis, or the model's conformal threshold
+    band: Optional[Tuple[float, float]] = None  # m, s_ov - s_ev of the predictions with scales of their own (None: one group)
 
     def check(self, where: str = "calibration settings") -> None:
         """Raise ValueError (naming `where`) for settings no recalibrator can run with."""
@@ -156,6 +159,8 @@ class CalibrationSettings:
             problems.append("ood_window must be positive, got %r" % self.ood_window)
         if self.ood_alarm not in OOD_ALARMS:
             problems.append("ood_alarm must be one of %s, got %r" % (", ".join(OOD_ALARMS), self.ood_alarm))
+        if self.band is not None and not (len(self.band) == 2 and self.band[0] < self.band[1]):
+            problems.append("calibration_band must be [low, high] with low < high (or null), got %r" % (self.band,))
         if not 0.0 <= clear_at < raise_at <= 1.0:
             problems.append("ood_thresholds must be [raise, clear] with 0 <= clear < raise <= 1, got %r"
                             % (list(self.ood_thresholds),))
@@ -185,6 +190,8 @@ class OfflineCalibration:
     coverage_scaled: Optional[Dict[int, np.ndarray]] = None
     source: str = "validation"
     ood_conformal: Optional[dict] = None   # `ConformalOOD.to_dict()`: the OOD score's threshold (calibrate-ood)
+    band: Optional["OfflineCalibration"] = None  # the passing band's own scales (calibrate-band), fitted on `band_gap`
+    band_gap: Optional[Tuple[float, float]] = None
 
     @property
     def horizon(self) -> int:
@@ -215,7 +222,8 @@ class OfflineCalibration:
                                     "values": [[float(v) for v in self.quantiles[level]]
                                                for level in QUANTILE_LEVELS]},
                 "coverage_raw": lists(self.coverage_raw), "coverage_scaled": lists(self.coverage_scaled),
-                **({} if self.ood_conformal is None else {"ood_conformal": dict(self.ood_conformal)})}
+                **({} if self.ood_conformal is None else {"ood_conformal": dict(self.ood_conformal)}),
+                **({} if self.band is None else {"band": dict(self.band.to_dict(), gap=list(self.band_gap))})}
 
     @classmethod
     def from_dict(cls, data: dict, horizon: Optional[int] = None) -> "OfflineCalibration":
@@ -253,8 +261,17 @@ class OfflineCalibration:
         conformal = data.get("ood_conformal")
         if conformal is not None:
             conformal = ConformalOOD.from_dict(conformal).to_dict()  # a malformed one is a ValueError here
+        band, band_gap = None, None
+        if data.get("band") is not None:
+            try:
+                band_gap = tuple(float(v) for v in data["band"]["gap"])
+            except (KeyError, TypeError, ValueError) as error:
+                raise ValueError("calibration: band: missing or malformed field %s" % error) from error
+            if len(band_gap) != 2 or not band_gap[0] < band_gap[1]:
+                raise ValueError("calibration: band: gap must be [low, high] with low < high, got %r" % (band_gap,))
+            band = cls.from_dict({key: value for key, value in data["band"].items() if key != "band"}, n)
         return cls(scales[:n], one_sigma[:n], quantiles, windows, source=str(data.get("source", "validation")),
-                   ood_conformal=conformal)
+                   ood_conformal=conformal, band=band, band_gap=band_gap)
 
 
 @dataclass(frozen=True)
@@ -351,11 +368,11 @@ class _Pending:
     (under them) of the two sets it was issued with, and of the conformal sets (without the local
     inflation), per step."""
 
-    __slots__ = ("stamp", "dt", "xy", "inverse", "issued", "base", "next")
+    __slots__ = ("stamp", "dt", "xy", "inverse", "issued", "base", "next", "group")
 
     def __init__(self, stamp: float, dt: float, xy: np.ndarray, cov: np.ndarray, issued: Dict[int, np.ndarray],
-                 base: Dict[int, np.ndarray]):
-        self.stamp, self.dt = stamp, dt
+                 base: Dict[int, np.ndarray], group: int = 0):
+        self.stamp, self.dt, self.group = stamp, dt, group
         self.xy = xy.tolist()
         a, b, d = cov[:, 0, 0], 0.5 * (cov[:, 0, 1] + cov[:, 1, 0]), cov[:, 1, 1]
         det = a * d - b * b
@@ -389,9 +406,15 @@ class OnlineRecalibrator:
             raise ValueError("the offline calibration has %d steps, the predictor predicts %d"
                              % (self.offline.horizon, self.horizon))
         low, high = settings.scale_bounds
-        self._start = {k: np.asarray(scale[:self.horizon], dtype=float) for k, scale in self.offline.level_scales.items()}
-        self._log_low = {k: (np.log(start) + math.log(low)).tolist() for k, start in self._start.items()}
-        self._log_high = {k: (np.log(start) + math.log(high)).tolist() for k, start in self._start.items()}
+        starts = [self.offline.level_scales]  # per group: OUT_OF_BAND, and IN_BAND when settings.band is set
+        if settings.band is not None:
+            starts.append(self._band_start())
+        self._start = [{k: np.asarray(scale[:self.horizon], dtype=float) for k, scale in start.items()}
+                       for start in starts]
+        self._log_low = [{k: (np.log(start) + math.log(low)).tolist() for k, start in group.items()}
+                         for group in self._start]
+        self._log_high = [{k: (np.log(start) + math.log(high)).tolist() for k, start in group.items()}
+                          for group in self._start]
         self._threshold = self.offline.threshold()[:self.horizon].tolist()
         self._typical = self.offline.threshold(0.5)[:self.horizon].tolist()
         self.ood_threshold = None  # the conformal alarm's threshold (settings.ood_alarm "conformal")
@@ -404,10 +427,33 @@ class OnlineRecalibrator:
         self.restarts = 0  # at clock jumps (not at `reset`)
         self.reset()
 
+    def _band_start(self) -> Dict[int, np.ndarray]:
+        """The passing band's offline scales: the model's band calibration (calibrate-band), else the
+        validation split's (the band then only learns online, apart from the other predictions)."""
+        band, fitted = self.offline.band, self.offline.band_gap
+        if band is None:
+            LOG.warning("calibration_band %s, but the model has no band calibration: the band starts from the "
+                        "validation scales; kmdkl-racing calibrate-band --model-dir DIR adds one",
+                        list(self.settings.band))
+            return self.offline.level_scales
+        if band.horizon < self.horizon:
+            raise ValueError("the band calibration has %d steps, the predictor predicts %d" % (band.horizon, self.horizon))
+        if tuple(fitted) != tuple(self.settings.band):
+            LOG.warning("calibration_band %s, but the model's band calibration was fitted on %s",
+                        list(self.settings.band), list(fitted))
+        return band.level_scales
+
+    def group(self, gap: Optional[float]) -> int:
+        """The calibration group of a prediction made with the OV `gap` metres ahead of the EV."""
+        band = self.settings.band
+        if band is None or gap is None or not band[0] <= gap <= band[1]:
+            return OUT_OF_BAND
+        return IN_BAND
+
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
         """A new race: the offline scales, nothing pending or counted, the OOD score 0 and the flag down."""
-        self._log_scale = {k: np.log(start).tolist() for k, start in self._start.items()}
+        self._log_scale = [{k: np.log(start).tolist() for k, start in group.items()} for group in self._start]
         self._pending = deque(maxlen=MAX_PENDING)
         self._observations = deque()
         self._newest = None
@@ -435,24 +481,25 @@ class OnlineRecalibrator:
         """(N,) the next prediction's one_sigma_scale: its 1-sigma level's scale over `scales`."""
         return self._issued(self.conformal_scales())[1]
 
-    def _issued(self, conformal: Dict[int, np.ndarray]) -> Tuple[np.ndarray, np.ndarray]:
+    def _issued(self, conformal: Dict[int, np.ndarray], group: int = OUT_OF_BAND) -> Tuple[np.ndarray, np.ndarray]:
         """(scales, one-sigma scales) (N,) a prediction is issued with, from the `conformal` ones:
         the 2-sigma level's inflated scale and the 1-sigma level's over it, at most MAX_ONE_SIGMA_SCALE."""
-        inflated = self._inflated(conformal)
+        inflated = self._inflated(conformal, group)
         return inflated[2], np.minimum(inflated[1] / inflated[2], MAX_ONE_SIGMA_SCALE)
 
-    def _inflated(self, conformal: Dict[int, np.ndarray]) -> Dict[int, np.ndarray]:
+    def _inflated(self, conformal: Dict[int, np.ndarray], group: int = OUT_OF_BAND) -> Dict[int, np.ndarray]:
         """Each level's `conformal` scales times the local multiplier, at most its upper bound."""
         if self.local_multiplier == 1.0:
             return conformal
-        return {k: np.minimum(scale * self.local_multiplier, np.exp(self._log_high[k])) for k, scale in conformal.items()}
+        return {k: np.minimum(scale * self.local_multiplier, np.exp(self._log_high[group][k]))
+                for k, scale in conformal.items()}
 
-    def conformal_scales(self) -> Dict[int, np.ndarray]:
-        """{k: (N,)} the scales the conformal update tracks per level, relative to the raw covariance
-        (without the local inflation)."""
+    def conformal_scales(self, group: int = OUT_OF_BAND) -> Dict[int, np.ndarray]:
+        """{k: (N,)} the scales the conformal update tracks per level for `group`, relative to the raw
+        covariance (without the local inflation)."""
         if self.settings.mode == "none":
             return {k: np.ones(self.horizon) for k in LEVELS}
-        return {k: np.exp(log_scale) for k, log_scale in self._log_scale.items()}
+        return {k: np.exp(log_scale) for k, log_scale in self._log_scale[group].items()}
 
     def coverage(self) -> Dict[int, np.ndarray]:
         """{k: (N,)} running coverage of the issued k-sigma ellipses this race (NaN before any matured)."""
@@ -468,7 +515,9 @@ class OnlineRecalibrator:
                 "coverage": {k: coverage[k].tolist() for k in LEVELS}, "unscored": self.unscored,
                 "ood_score": self.ood_score, "ood_flag": self.ood_flag, "restarts": self.restarts,
                 "local_multiplier": self.local_multiplier,
-                "offline": self.offline.source}
+                "offline": self.offline.source,
+                **({} if self.settings.band is None else
+                   {"band_scales": self._issued(self.conformal_scales(IN_BAND), IN_BAND)[0].tolist()})}
 
     def _restart(self, why: str) -> None:
         LOG.warning("recalibrator: %s; restarting from the offline calibration", why)
@@ -486,23 +535,24 @@ class OnlineRecalibrator:
         return True
 
     # ------------------------------------------------------------------ predictions
-    def calibrate(self, distribution: TrajectoryDistribution) -> TrajectoryDistribution:
+    def calibrate(self, distribution: TrajectoryDistribution, gap: Optional[float] = None) -> TrajectoryDistribution:
         """The distribution with every step's covariances multiplied by its (2-sigma level's) scale,
         the scales, the one-sigma scales and the OOD score and flag; a finite prediction is kept to
-        be scored when it matures."""
+        be scored when it matures. `gap` (m, s_ov - s_ev when it was made) picks its group's scales."""
         stamp = float(distribution.stamp)
         self._clock(stamp)
         self._update_ood(stamp)
         self._update_local(stamp)
         n = min(self.horizon, distribution.horizon)
-        conformal = self.conformal_scales()
+        group = self.group(gap)
+        conformal = self.conformal_scales(group)
         scales, one_sigma = np.ones(distribution.horizon), np.ones(distribution.horizon)
-        scales[:n], one_sigma[:n] = (values[:n] for values in self._issued(conformal))
+        scales[:n], one_sigma[:n] = (values[:n] for values in self._issued(conformal, group))
         issued = {1: scales[:n] * one_sigma[:n], 2: scales[:n]}
         xy_cov = np.asarray(distribution.xy_cov, dtype=float)
         if np.all(np.isfinite(xy_cov)) and np.all(np.isfinite(distribution.xy_mean)):
             self._pending.append(_Pending(stamp, float(distribution.dt), np.asarray(distribution.xy_mean, float)[:n],
-                                          xy_cov[:n], issued, {k: conformal[k][:n] for k in LEVELS}))
+                                          xy_cov[:n], issued, {k: conformal[k][:n] for k in LEVELS}, group))
         return replace(distribution, xy_cov=xy_cov * scales[:, None, None],
                        frenet_cov=np.asarray(distribution.frenet_cov, dtype=float) * scales[:, None, None],
                        covariance_scale=scales, one_sigma_scale=one_sigma, ood_score=self.ood_score,
@@ -573,10 +623,11 @@ class OnlineRecalibrator:
         for index, k in enumerate(LEVELS):
             self.inside[k][step] += score <= issued[index]
             if online:
-                log_scale = self._log_scale[k]
+                group = pending.group
+                log_scale = self._log_scale[group][k]
                 signal = (score > base[index]) - TARGET_MISS[k]
                 log_scale[step] = min(max(log_scale[step] + self.settings.step_size * signal,
-                                          self._log_low[k][step]), self._log_high[k][step])
+                                          self._log_low[group][k][step]), self._log_high[group][k][step])
         self._recent.append((target, score > self._threshold[step]))
         if self.settings.mode == "online" and self.settings.local_window > 0.0 and step < self.settings.local_steps:
             self._short.append((target, score / self._typical[step]))

@@ -89,7 +89,8 @@ def calibration_settings(options: PredictorOptions, where: str = "predictor opti
     (an unknown mode, bounds that exclude 1, ...) are an InputError naming `where`."""
     settings = CalibrationSettings(options.calibration, options.calibration_step_size, options.calibration_bounds,
                                    options.ood_window, options.ood_thresholds, options.calibration_local_window,
-                                   options.calibration_local_steps, options.ood_alarm)
+                                   options.calibration_local_steps, options.ood_alarm,
+                                   None if options.calibration_band is None else tuple(options.calibration_band))
     try:
         settings.check(where)
     except ValueError as error:

@@ -27,6 +27,7 @@ class PredictorOptions:
     ood_window: float                         # s of matured scores the OOD score looks at
     ood_thresholds: Tuple[float, float]       # [raise, clear] of the OOD flag
     ood_alarm: str                            # "hysteresis" (ood_thresholds) or "conformal" (the model's threshold)
+    calibration_band: Optional[Tuple[float, float]]  # m, [low, high] of s_ov - s_ev recalibrated apart; null: one group
     adaptation: str                           # "none", "scale" or "last_layer": in-race adaptation (`adaptation.py`)
     adaptation_prior: float                   # prior standard deviation of the correction's weights
     adaptation_memory: float                  # s, time constant of its forgetting towards the prior

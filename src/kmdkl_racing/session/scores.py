@@ -26,6 +26,32 @@ def band_of(track: Track, log: Dict[str, np.ndarray], pred_t: np.ndarray, band=B
     return (gap >= band[0]) & (gap <= band[1])
 
 
+def matured_truth(log: Dict[str, np.ndarray], pred_t: np.ndarray, dt: float, horizon: int) -> np.ndarray:
+    """(P, N, 2) the OV's true (x, y) at every step of the predictions made at `pred_t`
+    (interpolated in the log; NaN for a step that matured after the race ended)."""
+    times = pred_t[:, None] + dt * np.arange(1, horizon + 1)[None, :]
+    truth_t, truth = log["t"], log["ov_state"]
+    actual = np.stack([np.interp(times, truth_t, truth[:, i]) for i in range(2)], axis=-1)
+    actual[times > truth_t[-1] + 1e-9] = np.nan
+    return actual
+
+
+def band_raw_scores(track: Track, log: Dict[str, np.ndarray], dt: float, band=BAND) -> np.ndarray:
+    """(P, N) the raw scores d2 (`metrics.mahalanobis_squared` under the predictor's own covariance:
+    the logged one over its calibration scale) of the race's own predictions made in `band` (the
+    true gap), against the OV's true positions; NaN where a step did not mature."""
+    scored = ~np.asarray(log["pred_fallback"], dtype=bool)
+    t = np.asarray(log["pred_t"], dtype=float)[scored]
+    if t.size == 0 or len(log["t"]) < 2:
+        return np.zeros((0, np.asarray(log["pred_xy_mean"]).shape[1]))
+    inside = band_of(track, log, t, band)
+    mean = np.asarray(log["pred_xy_mean"], dtype=float)[scored][inside]
+    cov = np.asarray(log["pred_xy_cov"], dtype=float)[scored][inside]
+    scale = np.asarray(log["pred_covariance_scale"], dtype=float)[scored][inside]
+    actual = matured_truth(log, t[inside], dt, mean.shape[1])
+    return metrics.mahalanobis_squared(mean, cov / scale[:, :, None, None], actual)
+
+
 def ood_flag_delays(log: Dict[str, np.ndarray], switches, recalibrated: bool) -> list:
     """Per policy switch (time, policy name): `{t, to, ood_flag_after_s}`, the seconds from the switch
     to the first prediction at or after it made with the OOD flag up (None if none was, or the
@@ -71,11 +97,7 @@ def prediction_scores(track: Track, log: Dict[str, np.ndarray], dt: float, statu
     cov = np.asarray(log["pred_xy_cov"], dtype=float)[scored]
     scale = np.asarray(log["pred_covariance_scale"], dtype=float)[scored]
     one_sigma = logged_one_sigma_scales(log, scored)
-    horizon = mean.shape[1]
-    times = t[:, None] + dt * np.arange(1, horizon + 1)[None, :]
-    truth_t, truth = log["t"], log["ov_state"]
-    actual = np.stack([np.interp(times, truth_t, truth[:, i]) for i in range(2)], axis=-1)
-    actual[times > truth_t[-1] + 1e-9] = np.nan
+    actual = matured_truth(log, t, dt, mean.shape[1])
     raw = cov / scale[:, :, None, None]
     per_step = {}
     for name, covariance, one_sigma_scale in (("calibrated", cov, one_sigma), ("uncalibrated", raw, 1.0)):
