@@ -10,8 +10,8 @@
 # `kmdkl-racing evaluate --config config/experiment_unseen_band.yaml --out out/unseen_band`; its
 # report.md, results.json and protocol.json are in results/unseen_band/.
 profile: realistic
-predictors:
-  - kmdkl
+predictors:               # kmdkl: one calibration group, the default when this ran (commit 8236704 + 1f1e485)
+  - {name: kmdkl, options: {calibration_band: null}}
   - {name: kmdkl, label: kmdkl-band, options: {calibration_band: [0.0, 2.0]}}
 policies: [passive, aggressive]
 races_per_policy: 30

@@ -52,7 +52,7 @@ predictors:
   nmpc: {calibration: none}
   gpr: {model_dir: models/gpr}
   dkl: {model_dir: models/dkl}
-  kmdkl: {model_dir: models/kmdkl}
+  kmdkl: {model_dir: models/kmdkl, calibration_band: [0.0, 2.0]}   # the band's own scales: results/unseen_band
   dnn: {model_dir: models/dnn}
 
 training:

@@ -389,6 +389,16 @@ def test_the_ov_switches_policy_mid_race_and_the_result_says_when_the_flag_rose(
     delay = entry["ood_flag_after_s"]
     flagged = session.outcome().log["pred_t"][session.outcome().log["pred_ood_flag"]]
     assert (delay is None) == (not np.any(flagged >= 1.5 - 1e-9))
+    # when the EV was first close behind the OV after the switch, and the flag from then
+    log = session.outcome().log
+    gap = track.gap(log["ov_frenet"][:, 0], log["ev_frenet"][:, 0])
+    close = log["t"][(log["t"] >= 1.5 - 1e-9) & (gap >= 0.0) & (gap <= 4.0)]
+    if close.size:
+        assert entry["ev_close_after_s"] == pytest.approx(max(close[0] - 1.5, 0.0), abs=1e-6)
+        raised = flagged[flagged >= close[0] - 1e-9]
+        assert entry["ood_flag_after_close_s"] == (pytest.approx(raised[0] - close[0]) if raised.size else None)
+    else:
+        assert entry["ev_close_after_s"] is None and entry["ood_flag_after_close_s"] is None
     # the next race starts on its own policy again
     session.reset()
     session.step()

@@ -32,12 +32,13 @@ def fixed_history(track, stamp: float) -> InteractionHistory:
     return InteractionHistory(stamp, ev, ov, ov_state, ev_plan=constant_speed_plan(track, ev[-1], 12, 0.1))
 
 
-def fixed_predictions(kind: str, track) -> dict:
-    """The figures the test compares (see the module docstring)."""
+def fixed_predictions(kind: str, track, options=None) -> dict:
+    """The figures the test compares (see the module docstring), the predictor's options changed by
+    `options`."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        predictor = create_predictor(kind, track)
+        predictor = create_predictor(kind, track, options=options)
         predictor.reset(0)
         first = predictor.predict(fixed_history(track, 0.0))
         for step in range(predictor.horizon):
@@ -125,7 +126,21 @@ EXPECTED = {
 
 @pytest.mark.parametrize("kind", ["kmdkl", "dkl", "gpr", "dnn"])
 def test_the_shipped_models_predict_as_before(track, kind):
-    found = fixed_predictions(kind, track)
+    # in one calibration group, as when the numbers were taken (KM-DKL ships with the band's own since)
+    found = fixed_predictions(kind, track, {"calibration_band": None})
     for key, expected in EXPECTED[kind].items():
         np.testing.assert_allclose(np.asarray(found[key], dtype=float), np.asarray(expected, dtype=float),
                                    rtol=1e-7, atol=1e-10, err_msg="%s: %s" % (kind, key))
+
+
+def test_in_the_band_kmdkl_starts_from_its_band_calibration(track):
+    """The fixed window has the OV 1.1 m ahead: in the passing band. With the shipped options the
+    first prediction is the one-group one with each step's covariance times the band's offline
+    scale over the validation one (nothing matured yet); means and samples are unchanged."""
+    shipped, one_group = fixed_predictions("kmdkl", track), fixed_predictions("kmdkl", track, {"calibration_band": None})
+    offline = create_predictor("kmdkl", track).recalibrator.offline
+    ratio = (offline.band.scales / offline.scales)[[0, 5, 11]]
+    assert ratio[-1] > 1.0  # the band widens the long steps (step 1: 0.88, its one-step errors are not larger)
+    np.testing.assert_allclose(shipped["xy_cov"], np.asarray(one_group["xy_cov"]) * ratio[:, None], rtol=1e-9)
+    for key in ("xy_mean", "frenet_mean_last", "samples"):
+        np.testing.assert_array_equal(shipped[key], one_group[key])

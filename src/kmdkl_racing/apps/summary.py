@@ -190,12 +190,17 @@ def suite_cells(pairs, bootstrap: Bootstrap) -> dict:
     outcomes = _outcomes(pairs)
     cells.update({metric: interval(outcomes[metric], bootstrap=bootstrap)
                   for metric in ("overtaking_rate", "minor_collision_rate", "major_collision_rate")})
-    delays = [switch["ood_flag_after_s"] for _, a in pairs for switch in a["race"].policy_switches]
-    if delays:
-        raised = [delay for delay in delays if delay is not None]
-        cells["switches"] = {"count": len(delays), "flagged": len(raised),
+    switches = [switch for _, a in pairs for switch in a["race"].policy_switches]
+    if switches:
+        raised = [switch["ood_flag_after_s"] for switch in switches if switch["ood_flag_after_s"] is not None]
+        cells["switches"] = {"count": len(switches), "flagged": len(raised),
                              "flagged_within_0_5_s": int(sum(1 for delay in raised if delay <= 0.5 + 1e-9)),
                              "delay_median_s": float(np.median(raised)) if raised else None}
+        if all("ev_close_after_s" in switch for switch in switches):  # results written before it lack the key
+            close = [switch for switch in switches if switch["ev_close_after_s"] is not None]
+            cells["switches"].update(ev_close=len(close), flagged_within_0_5_s_of_close=int(sum(
+                1 for switch in close if switch["ood_flag_after_close_s"] is not None
+                and switch["ood_flag_after_close_s"] <= 0.5 + 1e-9)))
     return cells
 
 

@@ -352,6 +352,11 @@ def suite_markdown(results: dict) -> str:
             row("policy switches: OOD flag within 0.5 s / ever",
                 lambda r: "%d / %d of %d" % (r["switches"]["flagged_within_0_5_s"], r["switches"]["flagged"],
                                             r["switches"]["count"]) if r.get("switches") else "n/a")
+        if any(r and (r.get("switches") or {}).get("ev_close") is not None for r in mine.values()):
+            row("policy switches: the EV within 4 m behind after it / OOD flag within 0.5 s of that",
+                lambda r: "%d of %d / %d" % (r["switches"]["ev_close"], r["switches"]["count"],
+                                             r["switches"]["flagged_within_0_5_s_of_close"])
+                if (r.get("switches") or {}).get("ev_close") is not None else "n/a")
     return _markdown([""] + [display(n) for n in names], rows)
 
 

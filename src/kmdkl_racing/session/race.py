@@ -422,7 +422,7 @@ class RaceSession:
         result.update(prediction_scores(self.track, log, self.predictor.predictor.dt,
                                         self.predictor.calibration_status()))
         result["policy_switches"] = ood_flag_delays(log, self.switched,
-                                                    self.predictor.calibration_status() is not None)
+                                                    self.predictor.calibration_status() is not None, self.track)
         result["ood_reaction"] = dict(asdict(config.ood_reaction),
                                       fraction=float(np.mean(log["ev_ood_reaction"])) if len(log["t"]) else 0.0)
         if not config.simulation.ideal:

@@ -52,18 +52,38 @@ def band_raw_scores(track: Track, log: Dict[str, np.ndarray], dt: float, band=BA
     return metrics.mahalanobis_squared(mean, cov / scale[:, :, None, None], actual)
 
 
-def ood_flag_delays(log: Dict[str, np.ndarray], switches, recalibrated: bool) -> list:
-    """Per policy switch (time, policy name): `{t, to, ood_flag_after_s}`, the seconds from the switch
-    to the first prediction at or after it made with the OOD flag up (None if none was, or the
-    predictor has no flag: not recalibrated)."""
+#: m, s_ov - s_ev: the EV this close behind the OV, where a blocking or yielding driver's term acts
+#: (every shipped policy's blocking range is at most 4 m) and the OV's obstacle constraints switch on (4 m)
+CLOSE_BEHIND = (0.0, 4.0)
+
+
+def ood_flag_delays(log: Dict[str, np.ndarray], switches, recalibrated: bool, track: Optional[Track] = None) -> list:
+    """Per policy switch (time, policy name): `{t, to, ood_flag_after_s, ev_close_after_s,
+    ood_flag_after_close_s}`: the seconds from the switch to the first prediction at or after it made
+    with the OOD flag up (None if none was, or the predictor has no flag: not recalibrated); with
+    `track`, the seconds from the switch to the first moment the EV was `CLOSE_BEHIND` the OV (None if
+    never: a switch between drivers that differ only in how they treat a car close behind cannot show
+    before then), and from that moment to the flag."""
     scored = ~np.asarray(log["pred_fallback"], dtype=bool)
     t = np.asarray(log["pred_t"], dtype=float)[scored]
     flags = np.asarray(log["pred_ood_flag"], dtype=bool)[scored]
+    close_t = np.zeros(0)
+    if track is not None and len(log["t"]):
+        gap = track.gap(log["ov_frenet"][:, 0], log["ev_frenet"][:, 0])
+        close_t = np.asarray(log["t"], dtype=float)[(gap >= CLOSE_BEHIND[0]) & (gap <= CLOSE_BEHIND[1])]
+
+    def after(since):
+        raised = t[(t >= since - 1e-9) & flags] if recalibrated else t[:0]
+        return round(float(raised[0] - since), 6) if raised.size else None
+
     entries = []
     for at, policy in switches:
-        raised = t[(t >= at - 1e-9) & flags] if recalibrated else t[:0]
-        entries.append({"t": round(float(at), 6), "to": policy,
-                        "ood_flag_after_s": round(float(raised[0] - at), 6) if raised.size else None})
+        entry = {"t": round(float(at), 6), "to": policy, "ood_flag_after_s": after(at)}
+        if track is not None:
+            close = close_t[close_t >= at - 1e-9]
+            entry["ev_close_after_s"] = round(max(float(close[0] - at), 0.0), 6) if close.size else None
+            entry["ood_flag_after_close_s"] = after(close[0]) if close.size else None
+        entries.append(entry)
     return entries
 
 
