@@ -119,7 +119,7 @@ class RaceResult:
     prediction_nll_median: Optional[float] = None
     ood_flag_fraction: Optional[float] = None
     prediction_calibration: Optional[dict] = None
-    policy_switches: List[dict] = field(default_factory=list)   # per OV policy switch: t, to, ood_flag_after_s
+    policy_switches: List[dict] = field(default_factory=list)   # per OV policy switch: t, to, delays (scores.ood_flag_delays)
     ood_reaction: Optional[dict] = None                     # OODReaction's settings and the share reacting
     # a race that was not ideal (session.senses.realism_summary)
     profile: Optional[str] = None
