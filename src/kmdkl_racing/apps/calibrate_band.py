@@ -39,12 +39,11 @@ def add_arguments(parser) -> None:
 
 
 def _race(config: RaceConfig):
-    from ..paths import default_track_path
-    from ..track import Track
     from .parallel import worker_racer
 
-    log = worker_racer().run(config).log
-    return config.seed, band_raw_scores(Track.from_yaml(default_track_path()), log, prediction_dt(config))
+    racer = worker_racer()
+    log = racer.run(config).log
+    return config.seed, band_raw_scores(racer.track(config), log, prediction_dt(config))
 
 
 def prediction_dt(config: RaceConfig) -> float:

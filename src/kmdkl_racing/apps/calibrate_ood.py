@@ -122,7 +122,7 @@ def run(args) -> int:
         raise InputError("%s has no offline calibration (its OOD score needs one): kmdkl-racing calibrate first"
                          % args.model_dir)
     configs = calibration_configs(args)
-    policies = [policy.strip() for policy in args.policies.split(",") if policy.strip()]
+    policies = list(dict.fromkeys(config.policy for config in configs))
     base = configs[0]
     races = calibration_scores(configs, args.workers)
     scores = np.concatenate([s for _, _, s in races]) if races else np.zeros(0)
