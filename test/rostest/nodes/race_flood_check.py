@@ -59,7 +59,9 @@ MIN_SIM_S = 1.0
 TOLERANCE = 0.05
 # Missed periods (the MPCCs' and the predictor's overruns, counted as their diagnostics count them):
 # the target is 1 %; on a loaded CI machine the race misses periods without any flood, so a flood may
-# add at most MISSED_MARGIN to the share measured before the floods.
+# add at most MISSED_MARGIN to the share measured before the floods. Like the rates, the share counts
+# whole periods: one missed period in a flood the slowed clock made 2 s of sim time (40 MPCC periods) is
+# already 2.5 %, so one period is allowed on top.
 MISSED_SHARE, MISSED_MARGIN = 0.01, 0.02
 NODES = ["/sim", "/ego/estimator", "/ego/state_exchange", "/ego/predictor", "/ego/mpcc", "/opp/estimator",
          "/opp/state_exchange", "/opp/mpcc"]
@@ -215,7 +217,8 @@ class Flooded(unittest.TestCase):
                     failures.append("%s: %s at %.1f Hz (nominal %.0f, baseline %.1f)"
                                     % (topic, label, rate, nominal, baseline["rates"][label]))
             for label, share in result["missed"].items():
-                allowed = max(MISSED_SHARE, baseline["missed"][label] + MISSED_MARGIN)
+                one_period = 1.0 / max(1.0, MISSED[label][1] * result["sim_s"])
+                allowed = max(MISSED_SHARE, baseline["missed"][label] + MISSED_MARGIN) + one_period
                 if share > allowed:
                     failures.append("%s: %s missed %.1f %% of its periods (allowed %.1f %%)"
                                     % (topic, label, 100.0 * share, 100.0 * allowed))
