@@ -32,7 +32,8 @@ unseen:                   # the unseen-policy study (Fig. 7): NLL and coverage, 
 suite:                    # the unseen-opponent suite: opponents no model was trained on, in closed loop. Held
                           # out: no model, scale or threshold is fitted on these races (the tuning set of the
                           # unseen-opponents work is the `cooperative` dataset of config/datasets.yaml); races: 0 leaves it out
-  opponents:              # a policy, or {policy, switch: [POLICY@SECONDS, ...], label}: the OV changes policy mid-race
+  opponents:              # a policy, or {policy, switch: [POLICY@SECONDS[+close], ...], label}: the OV changes policy
+                          # mid-race (+close: at the first moment from SECONDS on with a car 0-4 m behind it)
     - cooperative         # yields (the unseen policy)
     - fast                # the blocker, faster than every trained driver
     - late_blocker        # blocks later and harder than every trained driver

@@ -28,8 +28,9 @@ predictor_node:
 mpcc_node:
   role: ego               # ego | opponent
   policy: aggressive      # the opponent's policy: a shipped name or a policy file (dynamic_reconfigure switches it)
-  switch: ""              # the opponent's policy switches: "POLICY@SECONDS,..." (s after its first control period
-                          # with its own state, as a headless race's race --switch counts from the start); "": none
+  switch: ""              # the opponent's policy switches: "POLICY@SECONDS[+close],..." (s after its first control
+                          # period with its own state, as a headless race's race --switch counts from the start;
+                          # +close: from then on at the first period with another car 0-4 m behind it); "": none
   config: ""              # MPCC YAML ("": mpcc_ego.yaml, or the opponent's policy file)
   backend: ""             # solver back end: sqp | ipopt | fatrop, each with its own limits ("": the MPCC YAML's)
   max_wall_time: 0.0      # s, solver time cap (0: the MPCC YAML's); raise it when simulated time runs slower

@@ -17,7 +17,7 @@
   <arg name="sim" default="false" doc="true: sensors and actuation come from sim_node"/>
   <arg name="policy" default="aggressive" doc="a shipped policy (config/mpcc_opponent_NAME.yaml) or a policy YAML file"/>
   <arg name="max_wall_time" default="" doc="MPCC solver time cap in s (default: the MPCC YAML's)"/>
-  <arg name="switch" default="" doc="policy switches during the race, POLICY@SECONDS[,POLICY@SECONDS...] (s after the MPCC's first control period with its own state; e.g. cooperative@15)"/>
+  <arg name="switch" default="" doc="policy switches during the race, POLICY@SECONDS[+close][,...] (s after the MPCC's first control period with its own state; +close: from then on at the first period with another car 0-4 m behind; e.g. cooperative@15)"/>
   <arg name="backend" default="" doc="MPCC solver back end: sqp | ipopt | fatrop, each with its own iteration and time limits (default: the MPCC YAML's)"/>
   <arg name="sim_profile" default="" doc="in simulation, config/sim.yaml's profile: with its driver part the policy's parameters are drawn from driver_seed; with its exchange part the received states are delayed and dropped as over Wi-Fi, and the OV knows the EV only by them"/>
   <arg name="driver_seed" default="0"/>

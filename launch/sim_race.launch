@@ -19,7 +19,7 @@
   <arg name="policy" default="aggressive" doc="the OV's driving policy: a shipped name or a policy YAML file"/>
   <arg name="opponents" default=""
        doc="several OVs: their policies (shipped names or policy files), comma separated, in grid order, at most three (empty: one OV driving policy)"/>
-  <arg name="switch" default="" doc="the (first) OV's policy switches, POLICY@SECONDS[,...] (e.g. cooperative@15)"/>
+  <arg name="switch" default="" doc="the (first) OV's policy switches, POLICY@SECONDS[+close][,...] (e.g. cooperative@15, cooperative@8+close)"/>
   <arg name="laps" default="1" doc="the race ends after the EV's laps"/>
   <arg name="until_overtakes" default="0" doc="the race ends once the EV has completed this many overtakes (0: race the laps)"/>
   <arg name="time_limit" default="90" doc="s of simulated time after which the race ends anyway"/>

@@ -408,11 +408,38 @@ def test_the_ov_switches_policy_mid_race_and_the_result_says_when_the_flag_rose(
     assert plain.result.policy_switches[0]["ood_flag_after_s"] is None
 
 
+def test_a_close_switch_waits_for_a_car_close_behind_the_ov(track):
+    """`POLICY@SECONDS+close` fires at the first tick from SECONDS on whose OV view puts the EV 0-4 m
+    behind the OV, not before; the timed form at SECONDS whatever the gap."""
+    from kmdkl_racing.session.config import CLOSE_BEHIND, PolicySwitch
+
+    switch = PolicySwitch.parse("cooperative@0.5+close")
+    assert switch.when_close and switch.at == 0.5 and str(switch) == "cooperative@0.5+close"
+    assert PolicySwitch.parse(str(switch)) == switch
+    assert not PolicySwitch.parse("cooperative@0.5").when_close
+    assert not switch.due(0.4, True) and not switch.due(0.6, False) and not switch.due(0.6, None)
+    assert switch.due(0.6, True) and PolicySwitch.parse("cooperative@0.5").due(0.6, None)
+    for start_gap in (1.5, 6.0):  # the EV this far behind the OV on the grid (ideal: the OV sees the truth)
+        config = short_race(policy="aggressive", predictor="cav", max_duration=2.0, switches=(switch,),
+                            profile="ideal", start=dataclasses.replace(RaceConfig.from_yaml().start,
+                                                                       gap=(start_gap, start_gap)))
+        outcome = Racer().run(config)
+        log, switched = outcome.log, outcome.result.policy_switches
+        gap = track.gap(log["ov_frenet"][:, 0], log["ev_frenet"][:, 0])
+        close = log["t"][(gap >= CLOSE_BEHIND[0]) & (gap <= CLOSE_BEHIND[1]) & (log["t"] >= 0.5 - 1e-9)]
+        if start_gap > CLOSE_BEHIND[1]:
+            assert close.size == 0 and switched == []
+        else:
+            assert close.size and [entry["t"] for entry in switched] == [pytest.approx(close[0])]
+            assert switched[0]["ev_close_after_s"] == 0.0
+
+
 def test_bad_policy_switches_are_clear_errors(tmp_path, capsys):
     from kmdkl_racing.session.config import PolicySwitch
 
     for text, message in (("cooperative", "POLICY@SECONDS"), ("cooperative@soon", "not a number"),
-                          ("@3", "POLICY@SECONDS")):
+                          ("@3", "POLICY@SECONDS"), ("cooperative@3+far", "only trigger after '\\+' is 'close'"),
+                          ("cooperative@close", "not a number")):
         with pytest.raises(InputError, match=message):
             PolicySwitch.parse(text)
     with pytest.raises(InputError, match="positive number of seconds"):

@@ -119,6 +119,28 @@ def test_a_car_that_knows_the_others_by_their_states_sees_each_a_reaction_delay_
     assert cars.view_arrived(1.0, 0.05) == {} and watches["ego"].prediction is viewed  # nothing arrived since
 
 
+def test_a_close_switch_of_the_node_sees_the_cars_its_loop_was_given(controller, track):
+    """`any_close_behind`, what mpcc_node's `+close` policy switches wait for: another car 0-4 m behind
+    the own state, in the newest view the loop took (exchanged states: a reaction delay late; refused
+    ones not)."""
+    own = car(track, 0.5, 10.0, "opp")
+    cars = inputs_of(controller, track, ("ego", "opp2"), cav=create_predictor("cav", track, {}))
+    assert not cars.any_close_behind(own)  # nothing seen yet
+    cars.arrived("ego", car(track, 0.0, 7.0, "ego"), 0.02)   # 3 m behind
+    cars.arrived("opp2", car(track, 0.0, 16.0, "opp2"), 0.02)  # ahead
+    assert not cars.any_close_behind(own) and cars.view_arrived(0.04, 0.05) == {}
+    assert not cars.any_close_behind(own)  # not arrived a reaction delay ago
+    cars.view_arrived(0.10, 0.05)
+    assert cars.any_close_behind(own) and not cars.any_close_behind(None)
+    ahead = car(track, 0.5, 12.5, "opp")  # the own car 5.5 m ahead of the EV's view
+    assert not cars.any_close_behind(ahead)
+    cars.arrived("ego", car(track, 9.0, 9.5, "ego"), 0.12)   # 3 m behind it, but from the future: refused
+    assert cars.view_arrived(0.20, 0.05) == {"ego": "from the future"} and not cars.any_close_behind(ahead)
+    ideal = inputs_of(controller, track, ("ego",))
+    ideal.add_state("ego", car(track, 0.0, 9.0, "ego"), 0.0)
+    assert ideal.any_close_behind(own) and not ideal.any_close_behind(car(track, 0.5, 8.0, "opp"))  # ahead
+
+
 def test_a_topic_of_several_cars_queues_two_messages_a_car_one_car_only_the_newest():
     assert queue_size(1) == 1 and queue_size(3) == 6
 

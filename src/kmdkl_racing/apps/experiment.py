@@ -147,7 +147,7 @@ class UnseenStudy:
 @dataclass(frozen=True)
 class SuiteOpponent:
     """One opponent of the unseen-opponent suite: a policy (a shipped name or a policy file), the
-    policy switches it makes during the race (`POLICY@SECONDS`, `session.config.PolicySwitch`) and
+    policy switches it makes during the race (`POLICY@SECONDS[+close]`, `session.config.PolicySwitch`) and
     its label (default: the policy's name, then `_to_<policy>` per switch; it names directories)."""
 
     policy: str
@@ -428,7 +428,7 @@ class RaceJob:
     profile: str = "realistic"
     sim_config: Optional[str] = None
     max_duration: Optional[float] = None
-    switches: Tuple[str, ...] = ()        # the OV's policy switches, POLICY@SECONDS
+    switches: Tuple[str, ...] = ()        # the OV's policy switches, POLICY@SECONDS[+close]
     opponent: Optional[str] = None        # the OV's label in directories (default: the policy's name)
     opponents: Tuple[str, ...] = ()       # every OV's policy in grid order (more than one OV; `policy` is the first)
 

@@ -65,9 +65,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--backend", choices=BACKENDS,
                         help="both cars' MPCC solver back end, each with its own iteration and time limits "
                              "(default: the MPCC files')")
-    parser.add_argument("--switch", action="append", default=[], metavar="POLICY@SECONDS",
+    parser.add_argument("--switch", action="append", default=[], metavar="POLICY@SECONDS[+close]",
                         help="the OV drives POLICY (a shipped name or a policy file) from SECONDS after the start, "
-                             "e.g. cooperative@20; repeat for more switches")
+                             "e.g. cooperative@20; with +close at the first control period from then on with "
+                             "another car 0-4 m behind it, e.g. cooperative@8+close; repeat for more switches")
     parser.add_argument("--laps", type=int, help="EV laps to race (default: config/sim.yaml)")
     parser.add_argument("--seed", type=int, default=CHOICES["seed"],
                         help="seed of the starting grid (default: %(default)s)")

@@ -41,7 +41,7 @@ class PredictorNodeSettings:
 class MPCCNodeSettings:
     role: str               # ego | opponent
     policy: str             # the opponent's policy
-    switch: str             # the opponent's policy switches, "POLICY@SECONDS[,POLICY@SECONDS...]" after its first solve
+    switch: str             # the opponent's policy switches, "POLICY@SECONDS[+close][,...]" after its first solve
     config: str             # MPCC YAML ("" for the role's default)
     backend: str            # solver back end: sqp | ipopt | fatrop ("" for the MPCC YAML's)
     max_wall_time: float    # s, solver time cap (0: the MPCC YAML's)

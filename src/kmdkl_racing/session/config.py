@@ -44,6 +44,20 @@ def in_prediction_range(track: Track, own_s: float, other_s: Optional[float], ra
     return other_s is None or abs(float(track.gap(other_s, own_s))) <= radius
 
 
+#: m, s_own - s_other: another car this close behind, where a blocking or yielding driver's term acts
+#: (every shipped policy's blocking range is at most 4 m) and the obstacle constraints switch on (4 m)
+CLOSE_BEHIND = (0.0, 4.0)
+
+
+def close_behind(track: Track, own_s: float, other_s: Optional[float]) -> bool:
+    """Whether another car (its newest known progress `other_s`; None: unknown) is `CLOSE_BEHIND` a car
+    at `own_s`. The headless race, the ROS opponent and the switch scores decide by this one rule."""
+    if other_s is None:
+        return False
+    gap = float(track.gap(own_s, other_s))
+    return CLOSE_BEHIND[0] <= gap <= CLOSE_BEHIND[1]
+
+
 @dataclass(frozen=True)
 class StartConfig:
     """Ranges [low, high] of the uniformly drawn starting grid (config/sim.yaml `start`, every key required)."""
@@ -124,27 +138,37 @@ class OODReaction:
 class PolicySwitch:
     """The OV changes policy mid-race: from `at` simulated seconds after the start it drives
     `policy` (a shipped name or a policy file), with that policy's driver drawn for the race's seed
-    as at the start. Its MPCC must have the first policy's structure (horizon, dt, substeps, disks,
-    back end): the running controller takes the new numbers (`MPCCController.config`)."""
+    as at the start; with `when_close`, at the first control period from then on with another car
+    `CLOSE_BEHIND` it (as the OV sees it), so that the switch meets the situation in which the drivers
+    differ. Its MPCC must have the first policy's structure (horizon, dt, substeps, disks, back end):
+    the running controller takes the new numbers (`MPCCController.config`)."""
 
     at: float
     policy: str
+    when_close: bool = False
+
+    FORM = "POLICY@SECONDS[+close]"
 
     @classmethod
     def parse(cls, text: str) -> "PolicySwitch":
-        """`POLICY@SECONDS`, e.g. `cooperative@20` (the form of `race --switch`)."""
+        """`POLICY@SECONDS` or `POLICY@SECONDS+close`, e.g. `cooperative@20` (the form of `race --switch`)."""
         policy, separator, at = str(text).rpartition("@")
         if not separator or not policy:
-            raise InputError("a policy switch is POLICY@SECONDS (e.g. cooperative@20), got %r" % (text,))
+            raise InputError("a policy switch is %s (e.g. cooperative@20, cooperative@10+close), got %r"
+                             % (cls.FORM, text))
+        at, plus, trigger = at.partition("+")
+        if plus and trigger != "close":
+            raise InputError("a policy switch is %s: the only trigger after '+' is 'close', got %r"
+                             % (cls.FORM, trigger))
         try:
             seconds = float(at)
         except ValueError:
-            raise InputError("a policy switch is POLICY@SECONDS: %r is not a number of seconds" % (at,)) from None
-        return cls(seconds, policy)
+            raise InputError("a policy switch is %s: %r is not a number of seconds" % (cls.FORM, at)) from None
+        return cls(seconds, policy, bool(plus))
 
     @classmethod
     def parse_list(cls, text: str) -> Tuple["PolicySwitch", ...]:
-        """`POLICY@SECONDS[,POLICY@SECONDS...]` (mpcc_node's `switch` setting), checked, in time order."""
+        """`POLICY@SECONDS[+close][,...]` (mpcc_node's `switch` setting), checked, in time order."""
         switches = sorted((cls.parse(part.strip()) for part in str(text or "").split(",") if part.strip()),
                           key=lambda switch: switch.at)
         for switch in switches:
@@ -152,7 +176,14 @@ class PolicySwitch:
         return tuple(switches)
 
     def __str__(self) -> str:
-        return "%s@%g" % (self.policy, self.at)
+        return "%s@%g%s" % (self.policy, self.at, "+close" if self.when_close else "")
+
+    def due(self, elapsed: float, close: Optional[bool]) -> bool:
+        """Whether the switch happens now, `elapsed` s after the start, `close`: whether another car is
+        `CLOSE_BEHIND` the OV (None: not known yet this period, so only a timed switch can be due)."""
+        if elapsed < self.at - 1e-9:
+            return False
+        return not self.when_close or bool(close)
 
     def check(self) -> None:
         if isinstance(self.at, bool) or not isinstance(self.at, (int, float)) or not 0.0 < self.at < float("inf"):

@@ -16,7 +16,7 @@ from typing import Dict, List, Optional, Sequence
 from ..ros.opponents import route
 from ..track import Track
 from ..vehicle_state import CarState
-from .config import in_prediction_range
+from .config import close_behind, in_prediction_range
 from .control_loop import VIEW_MODES, ArrivalBuffer, CarControlLoop
 
 
@@ -39,7 +39,7 @@ class OtherCarInputs:
         self.radius = radius
         self.lock = threading.Lock()
         self.arrivals: Dict[str, ArrivalBuffer] = {car: ArrivalBuffer() for car in self.others}
-        self.newest: Dict[str, Optional[CarState]] = dict.fromkeys(self.others)  # for the ranges
+        self.newest: Dict[str, Optional[CarState]] = dict.fromkeys(self.others)  # the ranges, close_behind
         self.in_range: Dict[str, bool] = dict.fromkeys(self.others, True)
         self.dropped: Dict[str, int] = {}  # car id -> inputs of a car this node does not deal with
 
@@ -78,6 +78,8 @@ class OtherCarInputs:
         with self.lock:
             seen = {car: buffer.newest(now, delay) for car, buffer in self.arrivals.items()}
         refused = {car: self.loop.view_state(state, now, car) for car, state in seen.items()}
+        with self.lock:  # the view the loop took, for `any_close_behind`
+            self.newest.update((car, state) for car, state in seen.items() if state is not None and not refused[car])
         return {car: reason for car, reason in refused.items() if reason}
 
     def update_ranges(self, own: Optional[CarState]) -> None:
@@ -91,6 +93,15 @@ class OtherCarInputs:
                                                       self.radius) for car, newest in self.newest.items()}
             watched = [car for car in self.others if self.in_range[car]]
         self.loop.watch_only(watched)
+
+    def any_close_behind(self, own: Optional[CarState]) -> bool:
+        """Whether the loop's newest view of some other car puts it `CLOSE_BEHIND` the own state `own`
+        (what a `+close` policy switch waits for, `session.config.PolicySwitch`)."""
+        if own is None:
+            return False
+        with self.lock:
+            return any(close_behind(self.track, own.s, None if state is None else state.s)
+                       for state in self.newest.values())
 
     def planned_against(self) -> List[str]:
         """The other cars the loop takes into account (within the radius; every one without it)."""

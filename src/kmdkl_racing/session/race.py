@@ -41,7 +41,8 @@ predicts each OV within `RaceConfig.prediction_radius` along the track with a pr
 own (its own online recalibration), from the EV's and that OV's states only (the other OVs are
 not in its interaction features), several in range in one batched pass of the model
 (`online.predict_guarded`), and its loop plans against those predictions; an OV out of
-range is neither predicted nor planned against. Policy switches are the first OV's.
+range is neither predicted nor planned against. Policy switches are the first OV's; one `+close`
+(`PolicySwitch.when_close`) waits for a tick on which the OV's view puts another car close behind it.
 
 Prediction: the history holds the last M = `predictor.history_length` Frenet states of both cars
 as the EV had them, spaced by the predictor's dt, `ev_plan` the EV's latest plan and `ov_plan` the
@@ -73,7 +74,7 @@ from ..vehicle import VehicleParams
 from ..vehicle_state import EV, OV, CarState
 from ..sim.overtake import OvertakeDetector
 from ..sim.world import World
-from .config import RaceConfig, in_prediction_range, starting_states
+from .config import RaceConfig, close_behind, in_prediction_range, starting_states
 from .control_loop import CarControlLoop, LoopStep
 from .profiles import drawn_driver, drawn_world
 from .result import SCHEMA_VERSION, RaceResult
@@ -243,8 +244,7 @@ class RaceSession:
         if self.tick_index >= self.max_ticks:
             return self._finish("time_limit")
         now = world.time
-        while self.pending_switches and now >= self.pending_switches[0].at - 1e-9:
-            self._switch(self.pending_switches.pop(0).policy, now)
+        self._due_switches(now, None)
         senses = self.senses
         self.recorder.add_state(world, now)
         own = {name: senses.own_state(name, now) for name in self.cars}
@@ -252,6 +252,10 @@ class RaceSession:
         seen_by = {name: {other: senses.other_state(name, now, delay=opponent.driver.get("reaction_delay", 0.0),
                                                     sender=other) for other in self.cars if other != name}
                    for name, opponent in self.opponents.items()}
+        if self.pending_switches and self.pending_switches[0].when_close:  # as the OV's own loop sees the others
+            self._due_switches(now, own[OV] is not None and any(
+                close_behind(self.track, own[OV].s, None if state is None else state.s)
+                for state in seen_by[OV].values()))
         self.recorder.add_seen(now, own, seen_by_ev, seen_by[OV][EV])
         with world.sealed("a car's control loop"):
             steps = {EV: self._ego_software(now, own[EV], seen_by_ev)}
@@ -399,6 +403,12 @@ class RaceSession:
             ev_frenet=np.array([ev_views[i] for i in rows]),
             ov_frenet=np.array([ov_views[i] for i in rows]),
             ov_state=ov_seen.state, ev_plan=plan(self.results[EV]), ov_plan=plan(self.results[opponent.name]))
+
+    def _due_switches(self, now: float, close: Optional[bool]) -> None:
+        """Make the first OV's switches that are due at `now` (`PolicySwitch.due`; `close`: whether a car
+        is close behind it, None before its view of this period: a switch waiting for one waits)."""
+        while self.pending_switches and self.pending_switches[0].due(now, close):
+            self._switch(self.pending_switches.pop(0).policy, now)
 
     def _switch(self, policy: str, now: float) -> None:
         """The first OV drives `policy` from now: its numbers, with its driver drawn for this race's seed."""

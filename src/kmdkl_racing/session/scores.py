@@ -6,6 +6,7 @@ import numpy as np
 
 from .. import metrics
 from ..track import Track
+from .config import CLOSE_BEHIND
 
 
 def logged_one_sigma_scales(log: Dict[str, np.ndarray], rows):
@@ -19,11 +20,15 @@ def logged_one_sigma_scales(log: Dict[str, np.ndarray], rows):
 BAND = (0.0, 2.0)  # m, s_ov - s_ev: the EV close behind the OV, where it decides to pass (the experiment's proximity)
 
 
+def gap_within(track: Track, log: Dict[str, np.ndarray], rows, window) -> np.ndarray:
+    """Per log row of `rows`: whether the true gap s_ov - s_ev then was inside `window` [low, high]."""
+    gap = track.gap(log["ov_frenet"][rows, 0], log["ev_frenet"][rows, 0])
+    return (gap >= window[0]) & (gap <= window[1])
+
+
 def band_of(track: Track, log: Dict[str, np.ndarray], pred_t: np.ndarray, band=BAND) -> np.ndarray:
     """Per prediction made at `pred_t`: whether the true gap s_ov - s_ev then was inside `band`."""
-    rows = np.clip(np.searchsorted(log["t"], pred_t - 1e-9), 0, len(log["t"]) - 1)
-    gap = track.gap(log["ov_frenet"][rows, 0], log["ev_frenet"][rows, 0])
-    return (gap >= band[0]) & (gap <= band[1])
+    return gap_within(track, log, np.clip(np.searchsorted(log["t"], pred_t - 1e-9), 0, len(log["t"]) - 1), band)
 
 
 def matured_truth(log: Dict[str, np.ndarray], pred_t: np.ndarray, dt: float, horizon: int) -> np.ndarray:
@@ -52,11 +57,6 @@ def band_raw_scores(track: Track, log: Dict[str, np.ndarray], dt: float, band=BA
     return metrics.mahalanobis_squared(mean, cov / scale[:, :, None, None], actual)
 
 
-#: m, s_ov - s_ev: the EV this close behind the OV, where a blocking or yielding driver's term acts
-#: (every shipped policy's blocking range is at most 4 m) and the OV's obstacle constraints switch on (4 m)
-CLOSE_BEHIND = (0.0, 4.0)
-
-
 def ood_flag_delays(log: Dict[str, np.ndarray], switches, recalibrated: bool, track: Optional[Track] = None) -> list:
     """Per policy switch (time, policy name): `{t, to, ood_flag_after_s, ev_close_after_s,
     ood_flag_after_close_s}`: the seconds from the switch to the first prediction at or after it made
@@ -69,8 +69,7 @@ def ood_flag_delays(log: Dict[str, np.ndarray], switches, recalibrated: bool, tr
     flags = np.asarray(log["pred_ood_flag"], dtype=bool)[scored]
     close_t = np.zeros(0)
     if track is not None and len(log["t"]):
-        gap = track.gap(log["ov_frenet"][:, 0], log["ev_frenet"][:, 0])
-        close_t = np.asarray(log["t"], dtype=float)[(gap >= CLOSE_BEHIND[0]) & (gap <= CLOSE_BEHIND[1])]
+        close_t = np.asarray(log["t"], dtype=float)[gap_within(track, log, slice(None), CLOSE_BEHIND)]
 
     def after(since):
         raised = t[(t >= since - 1e-9) & flags] if recalibrated else t[:0]
