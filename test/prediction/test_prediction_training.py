@@ -264,10 +264,15 @@ def test_nmpc_returns_the_opponents_plan_with_a_fixed_circle(track):
 
 
 def test_make_models_generates_the_datasets_then_trains(tmp_path, monkeypatch):
-    """make-models (used by `make models` and `evaluate --train`) wires generate and train together."""
-    from kmdkl_racing.apps import models
+    """make-models (used by `make models` and `evaluate --train`) wires generate, train and the
+    closed-loop calibrations the shipped model of a kind carries together."""
+    from kmdkl_racing.apps import calibrate_band, calibrate_ood, models
 
-    generated, trained = [], []
+    generated, trained, calibrated = [], [], []
+    for command, module in (("calibrate-ood", calibrate_ood), ("calibrate-band", calibrate_band)):
+        monkeypatch.setattr(module, "run", lambda args, command=command: calibrated.append(
+            (command, args.model_dir, args.predictor, args.races, args.seed, args.policies, args.profile,
+             args.no_write)) or 0)
 
     def fake_generate(base, races, seed, out, workers, progress, predictors):
         generated.append((base.policy, races, seed, base.laps, base.profile, predictors))
@@ -285,6 +290,10 @@ def test_make_models_generates_the_datasets_then_trains(tmp_path, monkeypatch):
                           collection.collecting_predictors) for p in ("aggressive", "passive")]
     assert trained == [("kmdkl", ["aggressive", "passive"], tmp_path / "models" / "kmdkl"),
                        ("dnn", ["aggressive", "passive"], tmp_path / "models" / "dnn")]
-    assert set(timings) == {"generate_aggressive_s", "generate_passive_s", "train_kmdkl_s", "train_dnn_s"}
+    kmdkl_dir = str(tmp_path / "models" / "kmdkl")
+    assert calibrated == [("calibrate-band", kmdkl_dir, "kmdkl", 20, 610000, "passive,aggressive", "realistic", False),
+                          ("calibrate-ood", kmdkl_dir, "kmdkl", 6, 600000, "passive,aggressive", "realistic", False)]
+    assert set(timings) == {"generate_aggressive_s", "generate_passive_s", "train_kmdkl_s", "train_dnn_s",
+                            "calibrate_ood_kmdkl_s", "calibrate_band_kmdkl_s"}
     with pytest.raises(models.InputError, match="unknown model"):
         models.make_models(tmp_path / "d", tmp_path / "m", ["oracle"], progress=False)

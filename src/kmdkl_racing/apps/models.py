@@ -2,13 +2,16 @@
 
 Generates the default training datasets (config/datasets.yaml presets of the trained
 policies) with the simulator, then trains every model on them pooled, exactly as
-`kmdkl-racing generate` and `kmdkl-racing train` would; `make models` and
-`kmdkl-racing evaluate --train` both run this.
+`kmdkl-racing generate` and `kmdkl-racing train` would, then fits the closed-loop calibrations
+the shipped model of a kind carries (`CLOSED_LOOP_CALIBRATIONS`: calibrate-ood's conformal OOD
+threshold, calibrate-band's passing-band scales), exactly as those commands would with the races
+given there; `make models` and `kmdkl-racing evaluate --train` both run this.
 """
+import argparse
 import shutil
 import time
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Dict, Optional, Sequence
 
 from ..errors import InputError
 from ..paths import config_path, default_track_path, package_root
@@ -16,6 +19,30 @@ from ..track import Track
 from ..prediction.kinds import MODEL_KINDS
 
 TRAINING_POLICIES = ("aggressive", "passive")
+#: kind -> {command: races per trained policy}: the closed-loop calibrations (on races of the trained
+#: policies at each command's own seeds) that the shipped model of the kind carries in model.json
+#: (`calibration.band`: config/predictor.yaml gives KM-DKL `calibration_band`; `calibration.ood_conformal`),
+#: fitted after training in this order: calibrate-band races one group, calibrate-ood the predictor as
+#: configured, so its threshold is set on races like those it is used in (the band's scales in them)
+CLOSED_LOOP_CALIBRATIONS: Dict[str, Dict[str, int]] = {"kmdkl": {"calibrate-band": 20, "calibrate-ood": 6}}
+
+
+def closed_loop_calibrate(kind: str, model_dir, workers: Optional[int] = None) -> Dict[str, float]:
+    """Run the kind's `CLOSED_LOOP_CALIBRATIONS` on `model_dir` as the commands would (their own
+    flags and defaults, `--races` as given there); seconds per command."""
+    from . import calibrate_band, calibrate_ood
+
+    commands = {"calibrate-ood": calibrate_ood, "calibrate-band": calibrate_band}
+    timings = {}
+    for command, races in CLOSED_LOOP_CALIBRATIONS.get(kind, {}).items():
+        parser = argparse.ArgumentParser(prog="kmdkl-racing " + command)
+        commands[command].add_arguments(parser)
+        flags = ["--model-dir", str(model_dir), "--predictor", kind, "--races", str(races)]
+        args = parser.parse_args(flags + ([] if workers is None else ["--workers", str(workers)]))
+        started = time.monotonic()
+        commands[command].run(args)
+        timings["%s_%s_s" % (command.replace("-", "_"), kind)] = time.monotonic() - started
+    return timings
 
 
 def make_models(datasets_dir=None, models_dir=None, kinds: Sequence[str] = MODEL_KINDS,
@@ -50,6 +77,7 @@ def make_models(datasets_dir=None, models_dir=None, kinds: Sequence[str] = MODEL
         started = time.monotonic()
         train_model(kind, directories, models_dir / kind, track, progress=progress)
         timings["train_%s_s" % kind] = time.monotonic() - started
+        timings.update(closed_loop_calibrate(kind, models_dir / kind, workers))
     return timings
 
 
