@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <package format="3">
   <name>kmdkl_racing</name>
-  <version>0.6.0</version>
+  <version>0.7.0</version>
   <description>
     Opponent trajectory prediction with kernel-metric deep kernel learning (KM-DKL) and
     uncertainty-aware MPCC overtaking for two 1/10-scale autonomous racecars:

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Dict, Optional
 
 #: the release, as package.xml's <version> (semantic versioning; CHANGELOG.md says what each one holds)
-VERSION = "0.6.0"
+VERSION = "0.7.0"
 
 
 def git_commit(root: Optional[Path] = None) -> Dict[str, Optional[object]]:
