@@ -125,6 +125,7 @@ nav:
           - experiment_ood_switch.yaml: reference/config/experiment_ood_switch.md
           - experiment_unseen_ablation.yaml: reference/config/experiment_unseen_ablation.md
           - experiment_unseen_band.yaml: reference/config/experiment_unseen_band.md
+          - experiment_unseen_band_step.yaml: reference/config/experiment_unseen_band_step.md
           - experiment_unseen_suite.yaml: reference/config/experiment_unseen_suite.md
           - mpcc_ego.yaml: reference/config/mpcc_ego.md
           - mpcc_opponent_aggressive.yaml: reference/config/mpcc_opponent_aggressive.md

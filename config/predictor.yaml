@@ -36,6 +36,8 @@ common:
                          # passing band, [0.0, 2.0]) are recalibrated apart, from the model's band
                          # calibration (kmdkl-racing calibrate-band, fitted on closed-loop races of the
                          # trained policies); null: one group for all
+  calibration_band_step_size: null # gamma of the band group's online update (its predictions mature after the
+                                   # passing episode is over, so it may need to move faster); null: calibration_step_size
   # In-race adaptation of the one-step GP models (prediction/adaptation.py) from the OV's matured
   # one-step deltas during the race (restarted per race and on a clock jump back): scale learns a
   # variance scale per output (and per context, adaptation_band); last_layer also a Bayesian linear

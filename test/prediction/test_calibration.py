@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from kmdkl_racing.metrics import NOMINAL_COVERAGE
-from kmdkl_racing.prediction.calibration import (CalibrationSettings, OfflineCalibration, OnlineRecalibrator,
-                                                 chi2_2_quantile, fit_offline, offline_scales, raw_scores)
+from kmdkl_racing.prediction.calibration import (TARGET_MISS, CalibrationSettings, OfflineCalibration,
+                                                 OnlineRecalibrator, chi2_2_quantile, fit_offline, offline_scales,
+                                                 raw_scores)
 from kmdkl_racing.trajectory import TrajectoryDistribution
 
 N, DT = 12, 0.1
@@ -474,6 +475,26 @@ def test_band_predictions_start_from_the_band_scales_and_learn_apart_from_the_ot
     assert np.all(band <= 9.0 + 1e-9) and np.all(band >= 9.0 * math.exp(-SETTINGS.step_size * 0.14))
     recalibrator.reset()
     assert np.allclose(recalibrator.scales, 1.0) and np.allclose(recalibrator.conformal_scales(1)[2], 9.0)
+
+
+def test_the_band_group_can_learn_at_a_step_size_of_its_own():
+    """`band_step_size`: every miss of a band prediction moves the band's log-scales by that gamma, the
+    others' by `step_size`; null: both by `step_size`."""
+    def misses(settings, gap):
+        recalibrator = OnlineRecalibrator(settings, N, _offline(1.0, band_scale=1.0))
+        for index in range(5 + N):  # 5 predictions 20 sigma off: every step of each misses both ellipses
+            stamp = DT * (index + 1)
+            if index < 5:
+                recalibrator.calibrate(_prediction(stamp, np.full((N, 2), 20.0 * SIGMA)), gap=gap)
+            recalibrator.observe(stamp, truth(stamp))
+        return np.log(recalibrator.conformal_scales(1 if gap < 2.0 else 0)[2])
+    fast = replace(SETTINGS, band=(0.0, 2.0), band_step_size=0.2)
+    moved = misses(fast, 1.0)
+    assert np.allclose(moved, moved[0]) and moved[0] == pytest.approx(5 * 0.2 * (1.0 - TARGET_MISS[2]))
+    assert misses(fast, 5.0)[0] == pytest.approx(5 * SETTINGS.step_size * (1.0 - TARGET_MISS[2]))
+    assert misses(replace(SETTINGS, band=(0.0, 2.0)), 1.0)[0] == pytest.approx(misses(fast, 5.0)[0])
+    with pytest.raises(ValueError, match="calibration_band_step_size must be positive"):
+        replace(SETTINGS, band_step_size=0.0).check()
 
 
 def test_without_a_band_every_prediction_is_in_one_group_as_before():

@@ -138,6 +138,11 @@ class CalibrationSettings:
     local_steps: int = 6                   # the first steps whose scores drive the local inflation
     ood_alarm: str = "hysteresis"          # the flag: ood_thresholds' hysteresis, or the model's conformal threshold
     band: Optional[Tuple[float, float]] = None  # m, s_ov - s_ev of the predictions with scales of their own (None: one group)
+    band_step_size: Optional[float] = None  # gamma of the band group's update (None: step_size)
+
+    def group_step_size(self, group: int) -> float:
+        """gamma of `group`'s update: the band's own where it has one."""
+        return self.band_step_size if group == IN_BAND and self.band_step_size is not None else self.step_size
 
     def check(self, where: str = "calibration settings") -> None:
         """Raise ValueError (naming `where`) for settings no recalibrator can run with."""
@@ -148,6 +153,8 @@ class CalibrationSettings:
             problems.append("calibration must be one of %s, got %r" % (", ".join(MODES), self.mode))
         if not self.step_size > 0.0:
             problems.append("calibration_step_size must be positive, got %r" % self.step_size)
+        if self.band_step_size is not None and not self.band_step_size > 0.0:
+            problems.append("calibration_band_step_size must be positive (or null), got %r" % self.band_step_size)
         if not 0.0 < low <= 1.0 <= high:
             problems.append("calibration_bounds must be [low, high] with 0 < low <= 1 <= high, got %r"
                             % (list(self.scale_bounds),))
@@ -626,7 +633,7 @@ class OnlineRecalibrator:
                 group = pending.group
                 log_scale = self._log_scale[group][k]
                 signal = (score > base[index]) - TARGET_MISS[k]
-                log_scale[step] = min(max(log_scale[step] + self.settings.step_size * signal,
+                log_scale[step] = min(max(log_scale[step] + self.settings.group_step_size(group) * signal,
                                           self._log_low[group][k][step]), self._log_high[group][k][step])
         self._recent.append((target, score > self._threshold[step]))
         if self.settings.mode == "online" and self.settings.local_window > 0.0 and step < self.settings.local_steps:

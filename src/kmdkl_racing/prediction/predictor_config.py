@@ -90,7 +90,8 @@ def calibration_settings(options: PredictorOptions, where: str = "predictor opti
     settings = CalibrationSettings(options.calibration, options.calibration_step_size, options.calibration_bounds,
                                    options.ood_window, options.ood_thresholds, options.calibration_local_window,
                                    options.calibration_local_steps, options.ood_alarm,
-                                   None if options.calibration_band is None else tuple(options.calibration_band))
+                                   None if options.calibration_band is None else tuple(options.calibration_band),
+                                   options.calibration_band_step_size)
     try:
         settings.check(where)
     except ValueError as error:

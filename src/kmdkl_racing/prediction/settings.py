@@ -28,6 +28,7 @@ class PredictorOptions:
     ood_thresholds: Tuple[float, float]       # [raise, clear] of the OOD flag
     ood_alarm: str                            # "hysteresis" (ood_thresholds) or "conformal" (the model's threshold)
     calibration_band: Optional[Tuple[float, float]]  # m, [low, high] of s_ov - s_ev recalibrated apart; null: one group
+    calibration_band_step_size: Optional[float]      # gamma of the band group's update; null: calibration_step_size
     adaptation: str                           # "none", "scale" or "last_layer": in-race adaptation (`adaptation.py`)
     adaptation_prior: float                   # prior standard deviation of the correction's weights
     adaptation_memory: float                  # s, time constant of its forgetting towards the prior
