@@ -54,7 +54,7 @@ predictors:
   nmpc: {calibration: none}
   gpr: {model_dir: models/gpr}
   dkl: {model_dir: models/dkl}
-  kmdkl: {model_dir: models/kmdkl, calibration_band: [0.0, 2.0]}   # the band's own scales: results/unseen_band
+  kmdkl: {model_dir: models/kmdkl, calibration_band: [0.0, 2.0], calibration_band_step_size: 0.2}   # results/unseen_band(_step)
   dnn: {model_dir: models/dnn}
 
 training:

@@ -292,7 +292,7 @@ def test_make_models_generates_the_datasets_then_trains(tmp_path, monkeypatch):
                        ("dnn", ["aggressive", "passive"], tmp_path / "models" / "dnn")]
     kmdkl_dir = str(tmp_path / "models" / "kmdkl")
     assert calibrated == [("calibrate-band", kmdkl_dir, "kmdkl", 20, 610000, "passive,aggressive", "realistic", False),
-                          ("calibrate-ood", kmdkl_dir, "kmdkl", 6, 600000, "passive,aggressive", "realistic", False)]
+                          ("calibrate-ood", kmdkl_dir, "kmdkl", 30, 600000, "passive,aggressive", "realistic", False)]
     assert set(timings) == {"generate_aggressive_s", "generate_passive_s", "train_kmdkl_s", "train_dnn_s",
                             "calibrate_ood_kmdkl_s", "calibrate_band_kmdkl_s"}
     with pytest.raises(models.InputError, match="unknown model"):

@@ -24,7 +24,7 @@ TRAINING_POLICIES = ("aggressive", "passive")
 #: (`calibration.band`: config/predictor.yaml gives KM-DKL `calibration_band`; `calibration.ood_conformal`),
 #: fitted after training in this order: calibrate-band races one group, calibrate-ood the predictor as
 #: configured, so its threshold is set on races like those it is used in (the band's scales in them)
-CLOSED_LOOP_CALIBRATIONS: Dict[str, Dict[str, int]] = {"kmdkl": {"calibrate-band": 20, "calibrate-ood": 6}}
+CLOSED_LOOP_CALIBRATIONS: Dict[str, Dict[str, int]] = {"kmdkl": {"calibrate-band": 20, "calibrate-ood": 30}}
 
 
 def closed_loop_calibrate(kind: str, model_dir, workers: Optional[int] = None) -> Dict[str, float]:
