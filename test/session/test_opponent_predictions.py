@@ -139,6 +139,17 @@ def test_a_stale_car_falls_back_alone_and_a_lost_one_stops_alone(track, kmdkl):
     assert opp.reason == "ok" and opp.fallbacks == length - 1 < opp2.fallbacks
 
 
+def test_the_age_rule_names_the_oldest_input_and_is_the_headless_races_too():
+    """`input_age`, the one rule of predictor_node and the headless race: lost beyond lost_after (no
+    prediction), stale beyond state_timeout (CAV stands in), naming the older of the two states."""
+    from kmdkl_racing.session.config import input_age
+
+    assert input_age(1.0, 0.95, 0.9, 0.25, 1.0) == (None, None)
+    assert input_age(1.0, 0.95, 0.6, 0.25, 1.0) == (None, "opponent state 0.40 s old")
+    assert input_age(1.0, 0.5, 0.9, 0.25, 1.0) == (None, "own state 0.50 s old")
+    assert input_age(2.0, 0.5, 1.9, 0.25, 1.0) == ("own state lost (1.5 s old): not predicting", None)
+
+
 def test_a_switch_a_swap_and_a_clock_jump_apply_to_every_car(track, kmdkl):
     predictions = predictions_of(track, kmdkl.twin(), ("opp", "opp2"))
     drive(track, predictions, {"opp": 1.2, "opp2": -1.5}, 3)

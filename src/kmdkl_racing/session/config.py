@@ -15,7 +15,7 @@ End: after the EV has completed `laps` laps, at the first major collision (when
 """
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, NamedTuple, Optional, Tuple
 
 import numpy as np
 
@@ -42,6 +42,25 @@ def in_prediction_range(track: Track, own_s: float, other_s: Optional[float], ra
     unknown position (None) counts as in range, so that the EV's loop treats it as unseen. The
     headless race and the ROS nodes decide by this one rule."""
     return other_s is None or abs(float(track.gap(other_s, own_s))) <= radius
+
+
+class InputAge(NamedTuple):
+    """How old the inputs of one prediction are: `lost` (the reason no prediction is made: one of the
+    two states older than `lost_after`) or `stale` (the reason CAV stands in: older than
+    `state_timeout`), each None when it does not apply."""
+
+    lost: Optional[str]
+    stale: Optional[str]
+
+
+def input_age(now: float, own_stamp: float, other_stamp: float, state_timeout: float, lost_after: float) -> InputAge:
+    """The age rule of a prediction of another car from the own state and its state at `now`; the
+    headless race and predictor_node decide by this one rule (`session.opponent_predictions`)."""
+    ages = {"own": now - own_stamp, "opponent": now - other_stamp}
+    oldest = max(ages, key=ages.get)
+    if ages[oldest] > lost_after:
+        return InputAge("%s state lost (%.1f s old): not predicting" % (oldest, ages[oldest]), None)
+    return InputAge(None, "%s state %.2f s old" % (oldest, ages[oldest]) if ages[oldest] > state_timeout else None)
 
 
 #: m, s_own - s_other: another car this close behind, where a blocking or yielding driver's term acts

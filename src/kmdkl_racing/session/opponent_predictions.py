@@ -10,7 +10,8 @@ not predicted in the last period, the predictions and CAV fallbacks made, their 
 
 A period (`period(now)`) is the headless race's (`session.race.RaceSession._predict`) for every
 car: CAV stands in while the car's or the EV's state is older than `state_timeout`; the car is not
-predicted while one is older than `lost_after` (its history restarts); with several cars only those
+predicted while one is older than `lost_after` (its history restarts; `config.input_age`, the one
+rule of both); with several cars only those
 within `radius` along the track are predicted (`config.in_prediction_range`; one car: everywhere),
 all of them in one `online.predict_guarded` call (one network pass for those of one model). A car's
 history grows with each new state of it while it is out of range too, so it is predicted on a full
@@ -28,7 +29,7 @@ from ..timing import RollingStats
 from ..track import Track
 from ..trajectory import TrajectoryDistribution, align_plan
 from ..vehicle_state import CarState
-from .config import in_prediction_range
+from .config import in_prediction_range, input_age
 
 OBSERVATIONS_KEPT = 200  # states of one car received between two periods, at most
 TIMES_KEPT = 100         # computation times per car in the diagnostics' statistics
@@ -200,16 +201,12 @@ class OpponentPredictions:
         if state is None or own is None:
             car.reason = "waiting for the %s state" % ("opponent's" if state is None else "own")
             return None
-        ages = {"own": now - own.stamp, "opponent": now - state.stamp}
-        oldest = max(ages, key=ages.get)
-        if ages[oldest] > self.lost_after:
+        lost, stale = input_age(now, own.stamp, state.stamp, self.state_timeout, self.lost_after)
+        if lost:
             buffer.clear()
-            car.reason = "%s state lost (%.1f s old): not predicting" % (oldest, ages[oldest])
+            car.reason = lost
             return None
-        stale = None
-        if ages[oldest] > self.state_timeout:
-            stale = "%s state %.2f s old" % (oldest, ages[oldest])
-        else:
+        if stale is None:
             buffer.append(state.stamp, own.frenet, state.frenet, state.state)
         car.in_range = not self.several or in_prediction_range(self.track, own.s, state.s, self.radius)
         if not car.in_range:

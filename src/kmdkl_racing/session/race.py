@@ -74,7 +74,7 @@ from ..vehicle import VehicleParams
 from ..vehicle_state import EV, OV, CarState
 from ..sim.overtake import OvertakeDetector
 from ..sim.world import World
-from .config import RaceConfig, close_behind, in_prediction_range, starting_states
+from .config import RaceConfig, close_behind, in_prediction_range, input_age, starting_states
 from .control_loop import CarControlLoop, LoopStep
 from .profiles import drawn_driver, drawn_world
 from .result import SCHEMA_VERSION, RaceResult
@@ -351,14 +351,12 @@ class RaceSession:
         missing, or lost: counted)."""
         if own is None or ov_seen is None:
             return None
-        s = self.settings
-        ages = {"own": now - own.stamp, "opponent": now - ov_seen.stamp}
-        oldest = max(ages, key=ages.get)
-        if ages[oldest] > s.prediction_lost_after:
+        age = input_age(now, own.stamp, ov_seen.stamp, self.settings.prediction_state_timeout,
+                        self.settings.prediction_lost_after)
+        if age.lost:
             self.predictions_lost += 1
             return None
-        stale = "%s state %.2f s old" % (oldest, ages[oldest]) if ages[oldest] > s.prediction_state_timeout else None
-        return self._history(ov_seen, opponent), stale
+        return self._history(ov_seen, opponent), age.stale
 
     def _opponent_software(self, name: str, now: float, own, seen: Dict[str, Optional[CarState]]) -> LoopStep:
         """OV `name`'s control loop: every other car's plan and state (ideal), or its exchanged state only."""
