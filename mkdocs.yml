@@ -120,6 +120,7 @@ nav:
           - experiment_multi.yaml: reference/config/experiment_multi.md
           - experiment_multi_band.yaml: reference/config/experiment_multi_band.md
           - experiment_multi_calibration.yaml: reference/config/experiment_multi_calibration.md
+          - experiment_multi_step.yaml: reference/config/experiment_multi_step.md
           - experiment_ood.yaml: reference/config/experiment_ood.md
           - experiment_ood_close_switch.yaml: reference/config/experiment_ood_close_switch.md
           - experiment_ood_switch.yaml: reference/config/experiment_ood_switch.md
